@@ -1,0 +1,344 @@
+"""Gear-set parameters: one immutable, validated object per variant (MODEL.md sections 1-4, names of section 7).
+
+A :class:`GearSet` holds the physical parameters and the operating point of one planetary set or one
+gear pair, in the user-facing units of MODEL.md section 7 (mm, um, deg, r/min, N*m, GN/m, kg*m^2).
+It is built from a mapping (a preset, a YAML file, ``--set`` overrides, a study row) by
+:func:`gearset_from_mapping`, which checks names, types and ranges and then the physics (concentric
+tooth numbers, equal spacing, contact ratio, tip interference) through :mod:`engine.geometry`.
+Conversion to SI happens in :mod:`engine.geometry` and :mod:`engine.assembly`, never here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import InputError, nearest
+from .yamlio import load_yaml_file
+
+TOPOLOGIES = ("planetary", "pair")
+WAVEFORMS = ("trapezoid", "sinusoid", "constant")
+SINUSOID_PHASES = ("aligned", "sine")
+MESH_DAMPING = ("always", "contact")
+
+
+@dataclass(frozen=True)
+class GearSet:
+    """One gear set and its operating point. Field names and units: MODEL.md section 7.
+
+    Per-half quantities (``face_width_mm``, inertias of sun, planet, pinion and gear) refer to one
+    helix half; with ``halves: 1`` the single half is the whole gear. ``None`` marks a parameter that
+    does not apply to the topology, or one derived on demand (``sinusoid_ratio_*``, ``gamma_rs``).
+    """
+
+    topology: str = "planetary"
+    halves: int = 2
+    # --- planetary tooth numbers and layout
+    n_planets: int | None = 3
+    planet_angles_deg: tuple[float, ...] | None = None
+    z_sun: int | None = None
+    z_planet: int | None = None
+    z_ring: int | None = None
+    # --- pair tooth numbers
+    z_pinion: int | None = None
+    z_gear: int | None = None
+    # --- tooth geometry (normal module and pressure angle; face width of one half)
+    module_mm: float = 4.0
+    pressure_angle_deg: float = 20.0
+    helix_angle_deg: float = 16.0
+    face_width_mm: float = 20.0
+    addendum_coef: float = 1.0
+    gap_mm: float = 40.0
+    # --- mesh stiffness of one half-mesh; a number in GN/m or "iso" (ISO 6336-1 estimate)
+    k_mean_sp_gn_m: float | str | None = None
+    k_mean_rp_gn_m: float | str | None = None
+    k_mean_gn_m: float | str | None = None
+    iso_single_stiffness_n_mm_um: float = 14.0
+    # --- twist coupling of the two halves of one body (N*m/rad)
+    twist_stiffness_sun_nm_rad: float | None = None
+    twist_stiffness_planet_nm_rad: float | None = None
+    twist_stiffness_pinion_nm_rad: float | None = None
+    twist_stiffness_gear_nm_rad: float | None = None
+    # --- inertias (one half) and masses
+    inertia_sun_kgm2: float | None = None
+    inertia_planet_kgm2: float | None = None
+    inertia_carrier_kgm2: float | None = None
+    mass_planet_kg: float | None = None
+    inertia_pinion_kgm2: float | None = None
+    inertia_gear_kgm2: float | None = None
+    # --- damping
+    damping_ratio_mesh: float = 0.02
+    damping_ratio_twist: float = 0.02
+    mesh_damping: str = "always"
+    # --- nonlinearity and load
+    backlash_um: float = 0.0
+    torque_nm: float = 1000.0
+    speed_rpm: float = 6000.0
+    # --- excitation
+    te_amplitude_um: float = 0.0
+    te_phase_deg: float = 0.0
+    waveform: str = "trapezoid"
+    sinusoid_ratio_sp: float | None = None
+    sinusoid_ratio_rp: float | None = None
+    sinusoid_ratio: float | None = None
+    sinusoid_phase: str = "aligned"
+    stagger: float = 0.0
+    gamma_rs: float | None = None
+
+    # ------------------------------------------------------------------ convenience
+    def replace(self, **changes: Any) -> "GearSet":
+        """A validated copy with some parameters changed (same rules as a mapping)."""
+        data = self.to_dict()
+        data.update(changes)
+        return gearset_from_mapping(data)
+
+    def to_dict(self, *, drop_none: bool = False) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, tuple):
+                v = list(v)
+            if drop_none and v is None:
+                continue
+            out[f.name] = v
+        return out
+
+    @property
+    def is_planetary(self) -> bool:
+        return self.topology == "planetary"
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """Mesh kinds: ``sp`` and ``rp`` for a planetary set, one unnamed kind for a pair."""
+        return ("sp", "rp") if self.is_planetary else ("",)
+
+
+# Which parameters belong to which topology (the rest are shared).
+_PLANETARY_ONLY = {
+    "n_planets", "planet_angles_deg", "z_sun", "z_planet", "z_ring", "k_mean_sp_gn_m",
+    "k_mean_rp_gn_m", "twist_stiffness_sun_nm_rad", "twist_stiffness_planet_nm_rad",
+    "inertia_sun_kgm2", "inertia_planet_kgm2", "inertia_carrier_kgm2", "mass_planet_kg",
+    "sinusoid_ratio_sp", "sinusoid_ratio_rp", "gamma_rs",
+}
+_PAIR_ONLY = {
+    "z_pinion", "z_gear", "k_mean_gn_m", "twist_stiffness_pinion_nm_rad",
+    "twist_stiffness_gear_nm_rad", "inertia_pinion_kgm2", "inertia_gear_kgm2", "sinusoid_ratio",
+}
+_REQUIRED = {
+    "planetary": ("z_sun", "z_planet", "z_ring", "k_mean_sp_gn_m", "k_mean_rp_gn_m",
+                  "inertia_sun_kgm2", "inertia_planet_kgm2", "inertia_carrier_kgm2", "mass_planet_kg"),
+    "pair": ("z_pinion", "z_gear", "k_mean_gn_m", "inertia_pinion_kgm2", "inertia_gear_kgm2"),
+}
+_TWIST = {
+    "planetary": ("twist_stiffness_sun_nm_rad", "twist_stiffness_planet_nm_rad"),
+    "pair": ("twist_stiffness_pinion_nm_rad", "twist_stiffness_gear_nm_rad"),
+}
+PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(GearSet))
+
+_INT = {"halves", "n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear"}
+_CHOICE = {"topology": TOPOLOGIES, "waveform": WAVEFORMS, "sinusoid_phase": SINUSOID_PHASES,
+           "mesh_damping": MESH_DAMPING}
+_STIFFNESS = {"k_mean_sp_gn_m", "k_mean_rp_gn_m", "k_mean_gn_m"}
+# (lower, lower inclusive, upper, upper inclusive) for numeric parameters
+_RANGE: dict[str, tuple[float | None, bool, float | None, bool]] = {
+    "halves": (1, True, 2, True),
+    "n_planets": (1, True, 32, True),
+    "z_sun": (5, True, None, False), "z_planet": (5, True, None, False),
+    "z_ring": (10, True, None, False), "z_pinion": (5, True, None, False), "z_gear": (5, True, None, False),
+    "module_mm": (0.0, False, None, False),
+    "pressure_angle_deg": (0.0, False, 45.0, False),
+    "helix_angle_deg": (0.0, True, 90.0, False),
+    "face_width_mm": (0.0, False, None, False),
+    "addendum_coef": (0.0, False, 2.0, True),
+    "gap_mm": (0.0, True, None, False),
+    "iso_single_stiffness_n_mm_um": (0.0, False, None, False),
+    "k_mean_sp_gn_m": (0.0, False, None, False), "k_mean_rp_gn_m": (0.0, False, None, False),
+    "k_mean_gn_m": (0.0, False, None, False),
+    "twist_stiffness_sun_nm_rad": (0.0, False, None, False),
+    "twist_stiffness_planet_nm_rad": (0.0, False, None, False),
+    "twist_stiffness_pinion_nm_rad": (0.0, False, None, False),
+    "twist_stiffness_gear_nm_rad": (0.0, False, None, False),
+    "inertia_sun_kgm2": (0.0, False, None, False), "inertia_planet_kgm2": (0.0, False, None, False),
+    "inertia_carrier_kgm2": (0.0, True, None, False), "mass_planet_kg": (0.0, True, None, False),
+    "inertia_pinion_kgm2": (0.0, False, None, False), "inertia_gear_kgm2": (0.0, False, None, False),
+    "damping_ratio_mesh": (0.0, True, 1.0, False), "damping_ratio_twist": (0.0, True, 1.0, False),
+    "backlash_um": (0.0, True, 1000.0, True),
+    "torque_nm": (0.0, False, None, False),
+    "speed_rpm": (0.0, False, 1e6, True),
+    "te_amplitude_um": (0.0, True, 1000.0, True),
+    "te_phase_deg": (None, False, None, False),
+    "sinusoid_ratio_sp": (0.0, True, 1.0, False), "sinusoid_ratio_rp": (0.0, True, 1.0, False),
+    "sinusoid_ratio": (0.0, True, 1.0, False),
+    "stagger": (None, False, None, False),
+    "gamma_rs": (None, False, None, False),
+}
+
+
+def _check_number(name: str, value: Any) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        kind = "an integer" if name in _INT else "a number"
+        raise InputError(f"expected {kind}, got {value!r}", key=name)
+    if name in _INT:
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise InputError(f"expected an integer, got {value!r}", key=name)
+            value = int(value)
+    else:
+        value = float(value)
+        if not math.isfinite(value):
+            raise InputError(f"expected a finite number, got {value!r}", key=name)
+    lo, lo_inc, hi, hi_inc = _RANGE.get(name, (None, False, None, False))
+    if lo is not None and (value < lo or (value == lo and not lo_inc)):
+        rel = ">=" if lo_inc else ">"
+        raise InputError(f"must be {rel} {lo:g}, got {value:g}", key=name)
+    if hi is not None and (value > hi or (value == hi and not hi_inc)):
+        rel = "<=" if hi_inc else "<"
+        raise InputError(f"must be {rel} {hi:g}, got {value:g}", key=name)
+    return value
+
+
+def _coerce(name: str, value: Any) -> Any:
+    if value is None:
+        return None
+    if name in _CHOICE:
+        if not isinstance(value, str) or value not in _CHOICE[name]:
+            raise InputError(f"must be one of {', '.join(_CHOICE[name])}, got {value!r}", key=name)
+        return value
+    if name in _STIFFNESS and isinstance(value, str):
+        if value != "iso":
+            raise InputError(f"expected a stiffness in GN/m or 'iso', got {value!r}", key=name)
+        return value
+    if name == "planet_angles_deg":
+        if not isinstance(value, (list, tuple)) or not value:
+            raise InputError("expected a non-empty list of angles in degrees", key=name)
+        out = []
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"expected a number, got {v!r}", key=f"{name}[{i}]")
+            out.append(float(v))
+        return tuple(out)
+    return _check_number(name, value)
+
+
+def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
+                         lines: dict | None = None, check_physics: bool = True) -> GearSet:
+    """Build and validate a GearSet from a mapping of MODEL.md section 7 names.
+
+    Raises :class:`InputError` naming the key for an unknown name (with the nearest valid one), a wrong
+    type, a value out of range, a parameter of the other topology, a missing required value, or an
+    unphysical set (checked by :func:`engine.geometry.check_gearset`).
+    """
+    try:
+        if not isinstance(data, Mapping):
+            raise InputError(f"expected a mapping of gear-set parameters, got {type(data).__name__}")
+        topology = data.get("topology", "planetary")
+        topology = _coerce("topology", topology)
+        values: dict[str, Any] = {}
+        for key, value in data.items():
+            if not isinstance(key, str) or key not in PARAMETER_NAMES:
+                hint = nearest(str(key), PARAMETER_NAMES)
+                raise InputError("unknown parameter" + (f" (did you mean '{hint}'?)" if hint else ""),
+                                 key=str(key))
+            other = _PAIR_ONLY if topology == "planetary" else _PLANETARY_ONLY
+            if key in other and value is not None:
+                raise InputError(f"not a parameter of topology '{topology}'", key=key)
+            values[key] = _coerce(key, value)
+        if topology == "pair":
+            values.setdefault("n_planets", None)
+            values["n_planets"] = None
+        for key in _REQUIRED[topology]:
+            if values.get(key) is None:
+                raise InputError("required parameter is missing", key=key)
+        halves = values.get("halves", 2)
+        for key in _TWIST[topology]:
+            if halves == 2 and values.get(key) is None:
+                raise InputError("required for a double-helical set (halves: 2)", key=key)
+        gs = GearSet(**values)
+        if check_physics:
+            from .geometry import check_gearset
+
+            check_gearset(gs)
+        return gs
+    except InputError as exc:
+        raise exc.located(source=source, lines=lines) from None
+
+
+# ---------------------------------------------------------------------------------------- presets
+def preset_names() -> list[str]:
+    folder = resources.files("engine") / "presets"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def _preset_path(name: str):
+    return resources.files("engine") / "presets" / f"{name}.yaml"
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``key=value`` from the command line; the value is read as YAML (numbers, lists, strings)."""
+    import yaml
+
+    from .yamlio import parse_scalar
+
+    if "=" not in text:
+        raise InputError(f"expected key=value, got {text!r}", source="--set")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    try:
+        value = parse_scalar(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        value = raw
+    return key, value
+
+
+def gearset_mapping(spec: str | Mapping[str, Any]) -> tuple[dict[str, Any], str, dict]:
+    """The raw parameter mapping of a preset name, a YAML file or an inline mapping, with its source."""
+    if isinstance(spec, Mapping):
+        return dict(spec), "<inline>", {}
+    path = Path(spec)
+    if spec.endswith((".yaml", ".yml")) or path.exists():
+        data, lines = load_yaml_file(path)
+        src = str(spec)
+    else:
+        res = _preset_path(spec)
+        if not res.is_file():
+            hint = nearest(spec, preset_names())
+            raise InputError(f"unknown preset or file '{spec}'"
+                             + (f" (did you mean '{hint}'?)" if hint else "")
+                             + f"; presets: {', '.join(preset_names())}", source="GEARSET")
+        text = res.read_text(encoding="utf-8")
+        from .yamlio import load_yaml_text
+
+        data, lines = load_yaml_text(text, f"preset {spec}")
+        src = f"preset {spec}"
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise InputError("expected a mapping of gear-set parameters", source=src)
+    return dict(data), src, lines
+
+
+def load_gearset(spec: str | Mapping[str, Any], overrides: Mapping[str, Any] | None = None,
+                 *, override_source: str = "--set") -> GearSet:
+    """A validated GearSet from a preset name, a YAML path or a mapping, with overrides applied."""
+    data, src, lines = gearset_mapping(spec)
+    base = gearset_from_mapping(data, source=src, lines=lines)
+    if not overrides:
+        return base
+    merged = base.to_dict()
+    for key, value in overrides.items():
+        if key not in PARAMETER_NAMES:
+            hint = nearest(str(key), PARAMETER_NAMES)
+            raise InputError("unknown parameter" + (f" (did you mean '{hint}'?)" if hint else ""),
+                             source=override_source, key=str(key))
+        merged[key] = value
+    return gearset_from_mapping(merged, source=f"{src} with {override_source}")
+
+
+__all__ = [
+    "GearSet", "PARAMETER_NAMES", "TOPOLOGIES", "WAVEFORMS", "gearset_from_mapping", "load_gearset",
+    "preset_names", "parse_override", "gearset_mapping",
+]
+

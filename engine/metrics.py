@@ -1,0 +1,96 @@
+"""Reductions over the record window and their result columns (MODEL.md 5 and 7).
+
+The definitions here are the contract that every integrator (the numpy reference, the Taichi kernels)
+implements: samples at the start of each of the P*S fixed steps of the record window, means by the
+rectangle rule (exact trapezoid for a periodic window), contact-regime fractions time-weighted with the
+crossing times located by linear interpolation of delta within each step, harmonic amplitudes
+a = 2 |c| of the single-sided DFT of delta at l f_m / q.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+PER_MESH_METRICS = ("kv_max", "kv_min", "kv_mean", "kv_rms", "kv_back_max", "dpp_um", "sep_frac", "back_frac")
+PER_KIND_METRICS = ("kv_max", "kv_peak_mean", "kv_mean", "kv_rms", "kv_min", "kv_back_max", "dpp_um",
+                    "sep_frac", "back_frac")
+REGIMES = ("no_impact", "single_sided", "double_sided")
+
+
+def interval_fractions(d0: np.ndarray, d1: np.ndarray, b: float) -> tuple[np.ndarray, np.ndarray]:
+    """Shares of a step with |delta| <= b and with delta < -b, for delta linear between d0 and d1."""
+    d0 = np.asarray(d0, dtype=float)
+    d1 = np.asarray(d1, dtype=float)
+    dd = d1 - d0
+    flat = dd == 0.0
+    safe = np.where(flat, 1.0, dd)
+    # share below a level c: increasing -> theta < (c - d0)/dd ; decreasing -> theta > (c - d0)/dd
+    def below(c: float) -> np.ndarray:
+        th = np.clip((c - d0) / safe, 0.0, 1.0)
+        share = np.where(dd > 0.0, th, 1.0 - th)
+        return np.where(flat, (d0 < c).astype(float), share)
+
+    back = below(-b)
+    under_b = below(b)
+    sep = under_b - back
+    return np.maximum(sep, 0.0), back
+
+
+def detect_period(defl: np.ndarray, rate: np.ndarray, tol: float, q_max: int) -> int:
+    """Smallest q <= q_max with |P_{n-m} - P_{n-m-q}| <= tol max|P_n| for m = 0..3, else 0.
+
+    ``defl`` and ``rate`` are the Poincare points (points, meshes): the section state in mesh
+    coordinates, equivalent to the reduced state (y, y'). Deflections and rates are compared each
+    against its own scale so the test does not depend on units.
+    """
+    n = defl.shape[0]
+    for q in range(1, q_max + 1):
+        if n < q + 4:
+            break
+        ok = True
+        for block in (defl, rate):
+            scale = np.abs(block[-1]).max()
+            scale = scale if scale > 0.0 else 1.0
+            for m in range(4):
+                if np.abs(block[n - 1 - m] - block[n - 1 - m - q]).max() > tol * scale:
+                    ok = False
+                    break
+            if not ok:
+                break
+        if ok:
+            return q
+    return 0
+
+
+def kind_columns(per_mesh: dict[str, np.ndarray], kind_index: np.ndarray, kinds: tuple[str, ...]) -> dict:
+    """Per-kind columns from per-mesh metrics of shape (variants, meshes)."""
+    out = {}
+    for k, kind in enumerate(kinds):
+        sel = kind_index == k
+        suffix = f"_{kind}" if kind else ""
+        mx = per_mesh["kv_max"][:, sel]
+        out[f"kv_max{suffix}"] = mx.max(axis=1)
+        out[f"kv_peak_mean{suffix}"] = mx.mean(axis=1)
+        out[f"kv_mean{suffix}"] = per_mesh["kv_mean"][:, sel].mean(axis=1)
+        out[f"kv_rms{suffix}"] = np.sqrt((per_mesh["kv_rms"][:, sel] ** 2).mean(axis=1))
+        out[f"kv_min{suffix}"] = per_mesh["kv_min"][:, sel].min(axis=1)
+        out[f"kv_back_max{suffix}"] = per_mesh["kv_back_max"][:, sel].max(axis=1)
+        out[f"dpp_um{suffix}"] = per_mesh["dpp_um"][:, sel].max(axis=1)
+        out[f"sep_frac{suffix}"] = per_mesh["sep_frac"][:, sel].mean(axis=1)
+        out[f"back_frac{suffix}"] = per_mesh["back_frac"][:, sel].mean(axis=1)
+    return out
+
+
+def regime_of(sep: np.ndarray, back: np.ndarray) -> np.ndarray:
+    """Worst contact regime over the meshes of each variant (rows of (variants, meshes) arrays)."""
+    has_back = (back > 0.0).any(axis=1)
+    has_sep = (sep > 0.0).any(axis=1)
+    return np.where(has_back, "double_sided", np.where(has_sep, "single_sided", "no_impact"))
+
+
+def mesh_columns(per_mesh: dict[str, np.ndarray], names: tuple[str, ...]) -> dict:
+    out = {}
+    for metric in PER_MESH_METRICS:
+        for j, nm in enumerate(names):
+            out[f"{metric}_{nm}"] = per_mesh[metric][:, j]
+    return out

@@ -1,0 +1,171 @@
+"""Modal analysis of the mean-stiffness linear system and Campbell data (MODEL.md 3 and 5).
+
+The rigid-body rotation is removed by working in the reduced basis Phi (Phi^T M Phi = I), so every
+mode returned is vibratory: 2N + 2 of them for a double-helical planetary set. Each mode is labelled
+``rotational`` (all planets alike, sun and carrier move) or ``planet`` (sun and carrier at rest,
+multiplicity N - 1), and ``in_phase`` (halves together) or ``twist`` (halves opposite).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eig, eigh
+
+from .assembly import Model, mesh_frequency_per_rpm_hz
+
+MULTIPLICITY_REL_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Mode:
+    frequency_hz: float
+    damping_ratio: float          # from the complex eigenvalue of the damped mean system
+    kind: str                     # rotational | planet
+    family: str                   # in_phase | twist
+    multiplicity: int
+    shape: np.ndarray             # q-shape (physical coordinates), M-normalised
+    group: int                    # index of its group of equal frequencies
+
+    def to_dict(self) -> dict:
+        return {"frequency_hz": self.frequency_hz, "kind": self.kind, "family": self.family,
+                "multiplicity": self.multiplicity, "damping_ratio": self.damping_ratio}
+
+
+def _coord_groups(model: Model) -> dict[str, list[int]]:
+    names = model.coord_names
+    groups: dict[str, list[int]] = {"central": [], "halves_L": [], "halves_R": []}
+    for i, nm in enumerate(names):
+        if nm == "carrier" or nm.startswith("sun_"):
+            groups["central"].append(i)
+        if nm.endswith("_L"):
+            groups["halves_L"].append(i)
+        elif nm.endswith("_R"):
+            groups["halves_R"].append(i)
+    return groups
+
+
+def _label(model: Model, shape: np.ndarray) -> tuple[str, str]:
+    gs = model.gearset
+    w = np.sqrt(model.mass) * shape           # mass-weighted: each entry's share of kinetic energy
+    total = float(w @ w)
+    groups = _coord_groups(model)
+    if gs.is_planetary:
+        central = float(np.sum(w[groups["central"]] ** 2))
+        kind = "planet" if central <= 1e-8 * total else "rotational"
+    else:
+        kind = "rotational"
+    if gs.halves == 2:
+        L, R = np.array(groups["halves_L"]), np.array(groups["halves_R"])
+        sym = float(np.sum((w[L] + w[R]) ** 2))
+        anti = float(np.sum((w[L] - w[R]) ** 2))
+        family = "twist" if anti > sym else "in_phase"
+    else:
+        family = "in_phase"
+    return kind, family
+
+
+def modal_analysis(model: Model) -> list[Mode]:
+    """Natural frequencies (Hz), damping ratios, labels and multiplicities, sorted by frequency."""
+    K_red, C_red = model.reduced_matrices()
+    lam, Y = eigh(K_red)
+    lam = np.maximum(lam, 0.0)
+    omega = np.sqrt(lam)
+    shapes = model.basis @ Y                  # q = Phi y; M-normalised because Phi^T M Phi = I
+    # Damping ratios from the damped state matrix, matched to the undamped modes by frequency.
+    n = K_red.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K_red, -C_red]])
+    ev = eig(A, right=False)
+    ev = ev[np.imag(ev) > 0]
+    zetas = np.empty(n)
+    for j in range(n):
+        k = int(np.argmin(np.abs(np.abs(ev) - omega[j]))) if ev.size else 0
+        zetas[j] = float(-ev[k].real / abs(ev[k])) if ev.size else 0.0
+    freqs = omega / (2.0 * math.pi)
+    groups = np.zeros(n, dtype=int)
+    g = 0
+    for j in range(1, n):
+        if abs(freqs[j] - freqs[j - 1]) > MULTIPLICITY_REL_TOL * max(freqs[j], 1.0):
+            g += 1
+        groups[j] = g
+    mult = np.bincount(groups)
+    modes = []
+    for j in range(n):
+        kind, family = _label(model, shapes[:, j])
+        modes.append(Mode(frequency_hz=float(freqs[j]), damping_ratio=zetas[j], kind=kind, family=family,
+                          multiplicity=int(mult[groups[j]]), shape=shapes[:, j], group=int(groups[j])))
+    # Within a degenerate group the eigenvectors are an arbitrary basis; label the group by its members.
+    for gi in range(g + 1):
+        members = [m for m in modes if m.group == gi]
+        kinds = {m.kind for m in members}
+        fams = {m.family for m in members}
+        if len(kinds) > 1 or len(fams) > 1:
+            kind = "planet" if "planet" in kinds else members[0].kind
+            fam = members[0].family
+            modes = [Mode(m.frequency_hz, m.damping_ratio, kind, fam, m.multiplicity, m.shape, m.group)
+                     if m.group == gi else m for m in modes]
+    return modes
+
+
+def mode_groups(modes: list[Mode]) -> list[list[Mode]]:
+    out: dict[int, list[Mode]] = {}
+    for m in modes:
+        out.setdefault(m.group, []).append(m)
+    return [out[k] for k in sorted(out)]
+
+
+def slowest_decay_rate(modes: list[Mode]) -> float:
+    """min_j zeta_j omega_j (1/s): the slowest modal decay of the mean-stiffness system."""
+    return min(m.damping_ratio * 2.0 * math.pi * m.frequency_hz for m in modes)
+
+
+def harmonic_excites(model: Model, group: list[Mode], order: int, rel_tol: float = 1e-9) -> bool:
+    """Whether mesh harmonic ``order`` can excite a mode group, from the mesh phases alone.
+
+    Harmonic l of mesh m carries the phase exp(-2 pi i l gamma_m). For each mesh kind the generalised
+    force on the group's eigenspace is sum_m (G psi)_m exp(-2 pi i l gamma_m); the harmonic excites the
+    group iff that vector is nonzero for some kind. For equally spaced planets this reproduces MODEL.md
+    5: rotational modes iff l z_s / N is an integer, planet modes iff not, in-phase iff cos(pi l s) != 0,
+    twist iff sin(pi l s) != 0.
+    """
+    phases = np.exp(-2j * np.pi * order * model.delays)
+    psi = np.array([m.shape for m in group]).T          # (n, r)
+    proj_rows = model.G @ psi                           # (m, r)
+    scale = np.abs(proj_rows).max() or 1.0
+    for k in range(len(model.kinds)):
+        sel = model.kind_index == k
+        f = phases[sel] @ proj_rows[sel]
+        if np.abs(f).max() > rel_tol * scale * sel.sum():
+            return True
+    return False
+
+
+@dataclass(frozen=True)
+class CampbellEntry:
+    frequency_hz: float
+    kind: str
+    family: str
+    multiplicity: int
+    harmonic: int
+    speed_rpm: float
+    excited: bool
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def campbell(model: Model, modes: list[Mode] | None = None, harmonics: int = 4) -> list[CampbellEntry]:
+    """Resonance speed of every mode group and mesh harmonic l: l f_m(n) = f (MODEL.md 5)."""
+    modes = modes if modes is not None else modal_analysis(model)
+    per_rpm = mesh_frequency_per_rpm_hz(model.gearset)
+    out = []
+    for group in mode_groups(modes):
+        m0 = group[0]
+        for l in range(1, harmonics + 1):
+            out.append(CampbellEntry(frequency_hz=m0.frequency_hz, kind=m0.kind, family=m0.family,
+                                     multiplicity=m0.multiplicity, harmonic=l,
+                                     speed_rpm=m0.frequency_hz / (l * per_rpm),
+                                     excited=harmonic_excites(model, group, l)))
+    return out

@@ -1,0 +1,47 @@
+# The example of Lin, Wang, Dowell et al. (J. Harbin Inst. Tech. 23(4), 2016), MODEL.md section 6.
+# Values the paper gives are marked "paper". Its Table 1 (module, inertias, torque, twist stiffness,
+# stagger) is missing; each assumed value says why it was chosen.
+topology: planetary
+halves: 2                      # paper: double-helical
+n_planets: 3                   # paper
+z_sun: 23                      # paper
+z_planet: 43                   # paper
+z_ring: 109                    # paper
+pressure_angle_deg: 20.0       # paper (normal)
+helix_angle_deg: 16.0          # paper
+face_width_mm: 20.0            # paper, one helix half
+addendum_coef: 1.0             # standard full-depth teeth, no profile shift
+# Assumed: with m_n = 4.70 mm the paper's own criterion (P17) on the S-P mesh gives its beta0 = 48.5 deg
+# (the R-P mesh would need 4.09 mm); this is the module that makes the paper's numbers consistent.
+module_mm: 4.70
+# Assumed: gap between the helix halves (tool run-out for hobbing herringbones); drawing only.
+gap_mm: 40.0
+k_mean_sp_gn_m: 0.32           # paper (mean stiffness of one half-mesh)
+k_mean_rp_gn_m: 0.45           # paper
+# Assumed: the gear bodies between the halves as torsion tubes of steel (G = 79 GPa) over the distance
+# between half centres (gap + B = 60 mm): sun solid to its root radius (50.4 mm), J = 1.0e-5 m^4;
+# planet a rim of 91-99 mm radius, J = 4.3e-5 m^4. Stagger 0 keeps them out of the fundamental response.
+twist_stiffness_sun_nm_rad: 1.3e7
+twist_stiffness_planet_nm_rad: 5.7e7
+# Assumed: planet inertia per half chosen so that the in-phase planet mode
+# sqrt((k_sp + k_rp) cos^2(beta_b) / m_p,half) / 2 pi equals the mesh frequency at the paper's global
+# resonance, 11 600 r/min (3672 Hz): 0.01304 kg m^2 per half, a thin-rimmed steel planet (bore ~182 mm).
+inertia_planet_kgm2: 0.01304
+mass_planet_kg: 2.70           # assumed: the whole planet of that rim, 1.35 kg per half, steel
+# Assumed: steel disc of the sun's pitch radius (56.2 mm), 20 mm wide, per half.
+inertia_sun_kgm2: 0.00247
+# Assumed: two steel carrier plates of 200 mm radius, 15 mm thick, without the planets.
+inertia_carrier_kgm2: 0.0592
+damping_ratio_mesh: 0.02       # paper (xi)
+damping_ratio_twist: 0.02      # paper (zeta)
+mesh_damping: always           # the paper's Kelvin-Voigt mesh: the damper acts in the gap too
+backlash_um: 10.0              # paper: b_n = 10 um on each flank (half of the total backlash)
+# Assumed: input torque. Chosen so the set runs loaded (static deflection about twice the backlash
+# gap left to close), as the paper's Kv levels suggest, with no tooth separation at 6000 r/min.
+torque_nm: 1500.0
+speed_rpm: 6000.0              # paper's example speed
+te_amplitude_um: 0.0           # paper: errors enter only as "tooth space errors"; none given
+te_phase_deg: 0.0
+waveform: trapezoid            # the paper's TW (compare: waveform: sinusoid)
+sinusoid_phase: aligned        # SW shares mean, range and fundamental phase with the TW (MODEL.md 2)
+stagger: 0.0                   # assumed: aligned apex

@@ -1,0 +1,221 @@
+"""Reference integrator: one variant, numpy right-hand side, fixed-step RK4 or scipy DOP853.
+
+This is the oracle the Taichi ensemble is tested against, so it favours clarity over speed. It
+integrates (M3) in physical coordinates in the dimensionless form of (P12): lengths over b_hat
+(the backlash b, or 1 um without backlash) and time over 1/omega_0 (omega_0 = sqrt(k_m / m_e) of the
+first mesh kind), starting with no momentum along the rigid mode, and reduces the record window
+exactly as :mod:`engine.metrics` defines.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .assembly import Model, assemble, static_solution
+from .gearset import GearSet
+from .metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
+from .modes import modal_analysis, slowest_decay_rate
+from .run_settings import ResolvedRun, RunSettings, resolve_run
+
+DIVERGENCE_FACTOR = 1e4   # |delta| beyond this many static deflections (plus b) is divergence
+
+
+@dataclass
+class ReferenceResult:
+    row: dict                          # scalar result columns (MODEL.md 7)
+    per_mesh: dict                     # metric -> (meshes,) array
+    poincare_defl_um: np.ndarray       # (P, meshes) deflection at t = n T_m
+    poincare_rate_mm_s: np.ndarray     # (P, meshes) deflection rate at t = n T_m
+    harmonics_um: np.ndarray           # (meshes, L, Q) amplitude at l f_m / q
+    final_state: tuple[np.ndarray, np.ndarray]
+    run: ResolvedRun
+    series: dict = field(default_factory=dict)
+
+
+def resolve_for(model: Model, settings: RunSettings) -> ResolvedRun:
+    modes = modal_analysis(model)
+    return resolve_run(settings, model.T_m, max(m.frequency_hz for m in modes), slowest_decay_rate(modes))
+
+
+def initial_state(model: Model, how: str, previous: tuple[np.ndarray, np.ndarray] | None = None):
+    if how == "static":
+        q, qd = static_solution(model), np.zeros(model.n_coords)
+    elif how == "zero":
+        q, qd = np.zeros(model.n_coords), np.zeros(model.n_coords)
+    else:
+        if previous is None:
+            raise ValueError("initial_state 'previous' needs a previous state")
+        q, qd = previous
+    P = model.projector
+    return P @ q, P @ qd
+
+
+class _Scaled:
+    """(M3) as a first-order system in the dimensionless variables of (P12)."""
+
+    def __init__(self, model: Model):
+        self.m = model
+        self.L = model.length_scale_m
+        self.w = model.omega_ref
+        self.n = model.n_coords
+
+    def to_state(self, q, qd):
+        return np.concatenate([q / self.L, qd / (self.L * self.w)])
+
+    def from_state(self, z):
+        return z[: self.n] * self.L, z[self.n:] * self.L * self.w
+
+    def rhs(self, tau, z):
+        q, qd = self.from_state(z)
+        acc = self.m.acceleration(q, qd, tau / self.w)
+        return np.concatenate([z[self.n:], acc / (self.L * self.w * self.w)])
+
+
+def _rk4_step(f, tau, z, h):
+    k1 = f(tau, z)
+    k2 = f(tau + 0.5 * h, z + 0.5 * h * k1)
+    k3 = f(tau + 0.5 * h, z + 0.5 * h * k2)
+    k4 = f(tau + h, z + h * k3)
+    return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None, *, method: str = "rk4",
+                       rtol: float = 1e-10, atol: float = 1e-12, previous=None,
+                       keep_series: bool = False) -> ReferenceResult:
+    """Integrate one variant through its transient and reduce its record window (MODEL.md 5).
+
+    ``method``: ``rk4`` (fixed steps, the same steps as the Taichi kernels) or ``dop853`` (scipy,
+    adaptive, sampled at the same instants through its dense output).
+    """
+    model = gs if isinstance(gs, Model) else assemble(gs)
+    settings = settings or RunSettings()
+    run = resolve_for(model, settings)
+    sys_ = _Scaled(model)
+    S, T, P = run.steps_per_period, run.transient_periods, run.record_periods
+    h_t = model.T_m / S
+    h = h_t * sys_.w
+    q0, qd0 = initial_state(model, run.initial_state, previous)
+    z = sys_.to_state(q0, qd0)
+    n_rec = P * S
+    samples = np.empty((n_rec + 1, 2 * model.n_coords))
+    status, detail = "ok", ""
+    q_static = static_solution(model)
+    d_static = model.G @ q_static
+    bound = DIVERGENCE_FACTOR * (np.abs(d_static).max() + model.backlash_m) / sys_.L
+
+    if method == "rk4":
+        for k in range(T * S):
+            z = _rk4_step(sys_.rhs, k * h, z, h)
+            if not np.all(np.isfinite(z)) or np.abs(z[: sys_.n]).max() > bound * 10:
+                status, detail = "diverged", f"diverged at t = {(k + 1) * h_t:.6g} s"
+                break
+        if status == "ok":
+            for k in range(n_rec + 1):
+                samples[k] = z
+                if k < n_rec:
+                    z = _rk4_step(sys_.rhs, (T * S + k) * h, z, h)
+    elif method == "dop853":
+        tau_rec0 = T * S * h
+        if T > 0:
+            sol = solve_ivp(sys_.rhs, (0.0, tau_rec0), z, method="DOP853", rtol=rtol, atol=atol)
+            if not sol.success:
+                status, detail = "failed", sol.message
+            z = sol.y[:, -1]
+        if status == "ok":
+            t_eval = tau_rec0 + h * np.arange(n_rec + 1)
+            t_eval[-1] = min(t_eval[-1], tau_rec0 + n_rec * h)
+            sol = solve_ivp(sys_.rhs, (tau_rec0, t_eval[-1]), z, method="DOP853", rtol=rtol, atol=atol,
+                            t_eval=t_eval)
+            if not sol.success:
+                status, detail = "failed", sol.message
+            else:
+                samples[:] = sol.y.T
+    else:
+        raise ValueError(f"unknown method {method!r}")
+
+    if status != "ok" or not np.all(np.isfinite(samples)):
+        if status == "ok":
+            status, detail = "diverged", "non-finite state in the record window"
+        return _failed(model, run, status, detail)
+
+    q = samples[:, : sys_.n] * sys_.L
+    qd = samples[:, sys_.n:] * sys_.L * sys_.w
+    t = (T * S + np.arange(n_rec + 1)) * h_t
+    e, ed = model.transmission_error(t)
+    delta = q @ model.G.T - e
+    rate = qd @ model.G.T - ed
+    b = model.backlash_m
+    hfun = np.where(delta > b, delta - b, np.where(delta < -b, delta + b, 0.0))
+    damp = rate * model.c_mesh
+    if not model.damping_always:
+        damp = np.where(np.abs(delta) > b, damp, 0.0)
+    force = damp + model.stiffness(t) * hfun
+    if np.abs(delta).max() > bound * sys_.L:
+        return _failed(model, run, "diverged", "deflection grew beyond the divergence bound")
+    kv = force[:-1] / model.F0
+    d = delta[:-1]
+    sep_i, back_i = interval_fractions(delta[:-1], delta[1:], b)
+    back_force = np.where(d < -b, force[:-1], np.inf)
+    per_mesh = {
+        "kv_max": kv.max(axis=0), "kv_min": kv.min(axis=0), "kv_mean": kv.mean(axis=0),
+        "kv_rms": np.sqrt((kv ** 2).mean(axis=0)),
+        "kv_back_max": np.maximum(0.0, -np.min(back_force, axis=0)) / model.F0,
+        "dpp_um": (d.max(axis=0) - d.min(axis=0)) / 1e-6,
+        "sep_frac": sep_i.mean(axis=0), "back_frac": back_i.mean(axis=0),
+    }
+    per_mesh["kv_back_max"] = np.where(np.isfinite(per_mesh["kv_back_max"]), per_mesh["kv_back_max"], 0.0)
+    # Harmonics: a = 2 |c|, c = mean of (delta - delta_static) exp(-2 pi i l k / (q S)).
+    L_, Q_ = run.harmonics, run.subharmonics
+    k_idx = np.arange(n_rec)
+    harm = np.empty((model.n_meshes, L_, Q_))
+    dev = d - d_static
+    for qq in range(1, Q_ + 1):
+        for l in range(1, L_ + 1):
+            ph = np.exp(-2j * np.pi * l * k_idx / (qq * S))
+            harm[:, l - 1, qq - 1] = 2.0 * np.abs(ph @ dev) / n_rec / 1e-6
+    idx = S * np.arange(1, P + 1)
+    pdefl = delta[idx] / 1e-6
+    prate = rate[idx] / 1e-3
+    period = detect_period(pdefl, prate, run.period_tol, run.period_max)
+    row = _row(model, run, per_mesh, period, "ok", "")
+    series = {}
+    if keep_series:
+        series = {"t_s": t, "delta_um": delta / 1e-6, "force_n": force, "kv": force / model.F0,
+                  "stiffness_n_m": model.stiffness(t)}
+    return ReferenceResult(row=row, per_mesh=per_mesh, poincare_defl_um=pdefl, poincare_rate_mm_s=prate,
+                           harmonics_um=harm, final_state=(q[-1], qd[-1]), run=run, series=series)
+
+
+def _row(model: Model, run: ResolvedRun, per_mesh: dict, period: int, status: str, detail: str) -> dict:
+    pm = {k: np.asarray(v, dtype=float)[None, :] for k, v in per_mesh.items()}
+    row = {}
+    for k, v in kind_columns(pm, model.kind_index, model.kinds).items():
+        row[k] = float(v[0])
+    for k, v in mesh_columns(pm, model.mesh_names).items():
+        row[k] = float(v[0])
+    row["regime"] = str(regime_of(pm["sep_frac"], pm["back_frac"])[0]) if status == "ok" else ""
+    row["period"] = int(period)
+    row["dynamics"] = ("periodic" if period > 0 else "aperiodic") if status == "ok" else ""
+    row["status"] = status
+    row["status_detail"] = detail or "; ".join(run.notes)
+    row["steps_per_period"] = run.steps_per_period
+    row["transient_periods"] = run.transient_periods
+    row["record_periods"] = run.record_periods
+    row["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
+    return row
+
+
+def _failed(model: Model, run: ResolvedRun, status: str, detail: str) -> ReferenceResult:
+    nan = np.full(model.n_meshes, np.nan)
+    per_mesh = {k: nan.copy() for k in ("kv_max", "kv_min", "kv_mean", "kv_rms", "kv_back_max", "dpp_um",
+                                         "sep_frac", "back_frac")}
+    row = _row(model, run, per_mesh, 0, status, detail)
+    P = run.record_periods
+    return ReferenceResult(row=row, per_mesh=per_mesh, poincare_defl_um=np.full((P, model.n_meshes), np.nan),
+                           poincare_rate_mm_s=np.full((P, model.n_meshes), np.nan),
+                           harmonics_um=np.full((model.n_meshes, run.harmonics, run.subharmonics), np.nan),
+                           final_state=(nan, nan), run=run)
