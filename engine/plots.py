@@ -1,0 +1,66 @@
+"""Stiffness figures (the paper's Figs. 5-7) with matplotlib, written to PNG without a display."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .assembly import Model
+from .stiffness import make_waveform, n_pair_terms, single_pair_ratio
+
+
+def stiffness_figure(model: Model, t_s: np.ndarray, tw: np.ndarray, sw: np.ndarray, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = model.kinds
+    fig, axes = plt.subplots(len(kinds), 2, figsize=(12, 3.6 * len(kinds)), squeeze=False)
+    geo = model.geometry
+    for k, kind in enumerate(kinds):
+        mg = geo.meshes[kind]
+        km = float(model.k_mean[model.kind_index == k][0])
+        label = {"sp": "S-P", "rp": "R-P", "": "pair"}[kind]
+        # Fig. 5: single tooth pairs and their sum over one cycle, in mesh periods.
+        ax = axes[k, 0]
+        u = np.linspace(0.0, 3.0, 1500)
+        total = np.zeros_like(u)
+        for n in range(-n_pair_terms(mg.eps_alpha, mg.eps_beta), 4):
+            one = single_pair_ratio(u - n, mg.eps_alpha, mg.eps_beta) * km / 1e9
+            total += one
+            if one.max() > 0:
+                ax.plot(u, one, "--", lw=0.9, color="0.5")
+        ax.plot(u, total, "k-", lw=1.6, label="total (TW)")
+        ax.set_title(f"{label}: single tooth pairs and total TW stiffness (case {mg.case}, "
+                     f"eps_alpha={mg.eps_alpha:.3f}, eps_beta={mg.eps_beta:.3f})", fontsize=9)
+        ax.set_xlabel("time / mesh period")
+        ax.set_ylabel("stiffness (GN/m)")
+        ax.legend(fontsize=8)
+        # Fig. 7: TW against SW of planet 1 (L half) over the time window, at the set's speed.
+        ax = axes[k, 1]
+        j = int(np.flatnonzero(model.kind_index == k)[0])
+        ax.plot(t_s * 1e3, tw[:, j] / 1e9, "k-", lw=1.4, label=f"TW {model.mesh_names[j]}")
+        ax.plot(t_s * 1e3, sw[:, j] / 1e9, "C3-", lw=1.2, label=f"SW {model.mesh_names[j]}")
+        for jj in np.flatnonzero(model.kind_index == k)[1:]:
+            if model.phasing.sides[jj] == "L":
+                ax.plot(t_s * 1e3, tw[:, jj] / 1e9, lw=0.7, alpha=0.6, label=f"TW {model.mesh_names[jj]}")
+        ax.set_title(f"{label}: TW against SW at {model.gearset.speed_rpm:g} r/min", fontsize=9)
+        ax.set_xlabel("time (ms)")
+        ax.set_ylabel("stiffness (GN/m)")
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sinusoid_twin(model: Model):
+    """The same model's stiffness with the sinusoidal waveform (aligned, default ratio) per kind."""
+    gs = model.gearset
+    out = []
+    for kind in model.kinds:
+        mg = model.geometry.meshes[kind]
+        ratio = {"sp": gs.sinusoid_ratio_sp, "rp": gs.sinusoid_ratio_rp, "": gs.sinusoid_ratio}[kind]
+        out.append(make_waveform("sinusoid", mg.eps_alpha, mg.eps_beta, ratio, gs.sinusoid_phase))
+    return tuple(out)
