@@ -79,7 +79,8 @@ def pairs_in_contact(u: np.ndarray, ea: float, eb: float) -> np.ndarray:
 def breakpoints(ea: float, eb: float) -> np.ndarray:
     """Positions in [0, 1) where the piecewise-linear k(u) changes slope (or jumps, for spur)."""
     edges = [0.0, ea] if eb <= SPUR_EPS_BETA else [0.0, eb, ea, ea + eb]
-    pts = sorted({(-e) % 1.0 for e in edges} | {0.0})
+    # one pair's corner at u + n = e lies at u = e mod 1 within the period
+    pts = sorted({e % 1.0 for e in edges} | {0.0})
     return np.array(pts)
 
 
