@@ -1,0 +1,468 @@
+"""Ensemble driver: many variants through the Taichi RK4 kernel at once (MODEL.md 3 and 5).
+
+The driver assembles every variant (:func:`engine.assembly.assemble`), resolves its run settings
+(:func:`engine.run_settings.resolve_run` with the modal data of :mod:`engine.modes`), packs the
+dimensionless per-variant parameters into numpy arrays, groups variants by kernel shape (topology, N,
+halves), chunks each group to a memory budget, calls the kernel and turns its running reductions into
+the metrics of :mod:`engine.metrics`.
+
+Memory: per variant O(states + P x meshes + meshes x L x Q) numbers (about 17 kB for the paper's set
+with the defaults), independent of the number of steps; :data:`DEFAULT_MEMORY_BUDGET_MB` bounds one
+chunk. Time series are stored only for the rows asked for, decimated.
+
+Results are bit-identical whatever the batch size or chunking: each variant is integrated by one
+thread from its own parameters, with the same compiled code.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .assembly import Model, assemble, static_solution
+from .gearset import GearSet
+from .metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
+from .modes import modal_analysis, slowest_decay_rate
+from .run_settings import ResolvedRun, RunSettings, resolve_run
+from .stiffness import SPUR_EPS_BETA, n_pair_terms
+
+UM = 1e-6
+DIVERGENCE_FACTOR = 1e4            # as engine.reference: |delta| beyond 1e4 (max static deflection + b)
+DEFAULT_MEMORY_BUDGET_MB = 256.0
+MIN_PAIR_TERMS = 4                 # one compiled trapezoid sum serves every contact ratio up to 3
+# Largest Lyapunov exponent per mesh period above which a non-periodic response is called chaotic; a
+# finite-time estimate over 48 periods of a quasi-periodic orbit scatters by about +-0.005.
+CHAOS_LYAPUNOV_PER_PERIOD = 0.01
+
+_TI_LOCK = threading.Lock()
+_TI_READY = False
+
+
+def ensure_taichi(threads: int | None = None) -> None:
+    """Initialise Taichi once per process (CPU, f64 default), never at import time.
+
+    The block settings follow ANCHORS.md: Taichi's default CPU loop gives each thread a chunk of at
+    least 512 iterations, which leaves one core idle for small batches; block size 1 without the
+    adaptive split keeps both cores busy from a handful of variants up.
+    """
+    global _TI_READY
+    with _TI_LOCK:
+        if _TI_READY:
+            return
+        import taichi as ti
+
+        kw = dict(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, fast_math=True,
+                  make_cpu_multithreading_loop=False, cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
+                  offline_cache=True, log_level=ti.WARN)
+        if threads:
+            kw["cpu_max_num_threads"] = int(threads)
+        ti.init(**kw)
+        _TI_READY = True
+
+
+# ---------------------------------------------------------------------------------------- results
+@dataclass
+class BatchResult:
+    """Raw per-variant arrays of one batch (physical units). Meshes are padded with NaN to the largest
+    mesh count of the batch when topologies are mixed; ``mesh_names[v]`` names variant v's meshes.
+
+    per_mesh[metric]: (V, meshes) for metric in engine.metrics.PER_MESH_METRICS;
+    poincare_defl_um, poincare_rate_mm_s: (V, P, meshes), the section at the end of each record period;
+    harmonics_um: (V, meshes, L, Q) amplitude 2|c| at l f_m / q; final_q_m, final_qd_m_s: (V, n)
+    (padded); status: 'ok' | 'diverged' | 'failed'; diverged_at_s: time of divergence (NaN if none);
+    period: (V,) int; lyapunov_1_s: (V,) (NaN unless requested); series: {row: dict of arrays}.
+    """
+
+    models: list
+    runs: list
+    mesh_names: list
+    per_mesh: dict
+    poincare_defl_um: np.ndarray
+    poincare_rate_mm_s: np.ndarray
+    harmonics_um: np.ndarray
+    final_q_m: np.ndarray
+    final_qd_m_s: np.ndarray
+    status: np.ndarray
+    status_detail: list
+    diverged_at_s: np.ndarray
+    period: np.ndarray
+    lyapunov_1_s: np.ndarray
+    series: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.models)
+
+    def final_state(self, v: int) -> tuple[np.ndarray, np.ndarray]:
+        """(q, qd) of variant v at the end of its record window: a start for ``initial_state: previous``."""
+        n = self.models[v].n_coords
+        return self.final_q_m[v, :n].copy(), self.final_qd_m_s[v, :n].copy()
+
+    def dynamics(self) -> np.ndarray:
+        """periodic | quasi_periodic | chaotic | aperiodic (MODEL.md 5); '' where not ok."""
+        out = []
+        for v in range(len(self)):
+            if self.status[v] != "ok":
+                out.append("")
+            elif self.period[v] > 0:
+                out.append("periodic")
+            elif np.isfinite(self.lyapunov_1_s[v]):
+                per_period = self.lyapunov_1_s[v] * self.models[v].T_m
+                out.append("chaotic" if per_period > CHAOS_LYAPUNOV_PER_PERIOD else "quasi_periodic")
+            else:
+                out.append("aperiodic")
+        return np.array(out, dtype=object)
+
+    def rows(self) -> list[dict]:
+        """One dict of MODEL.md section 7 result columns per variant (metrics, regime, period, ...)."""
+        dyn = self.dynamics()
+        out = []
+        for v, model in enumerate(self.models):
+            m = model.n_meshes
+            pm = {k: np.asarray(a[v, :m], dtype=float)[None, :] for k, a in self.per_mesh.items()}
+            row = {k: float(val[0]) for k, val in kind_columns(pm, model.kind_index, model.kinds).items()}
+            row.update({k: float(val[0]) for k, val in mesh_columns(pm, model.mesh_names).items()})
+            ok = self.status[v] == "ok"
+            row["regime"] = str(regime_of(pm["sep_frac"], pm["back_frac"])[0]) if ok else ""
+            row["period"] = int(self.period[v])
+            row["dynamics"] = str(dyn[v])
+            if np.isfinite(self.lyapunov_1_s[v]):
+                row["lyapunov_1_s"] = float(self.lyapunov_1_s[v])
+            row["status"] = str(self.status[v])
+            run = self.runs[v]
+            row["status_detail"] = "; ".join([d for d in [self.status_detail[v], *run.notes] if d])
+            row["steps_per_period"] = run.steps_per_period
+            row["transient_periods"] = run.transient_periods
+            row["record_periods"] = run.record_periods
+            row["initial_state"] = run.initial_state
+            row["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
+            out.append(row)
+        return out
+
+
+# ---------------------------------------------------------------------------------------- packing
+def resolve_for(model: Model, settings: RunSettings) -> ResolvedRun:
+    """Steps from the highest natural frequency, transient from the slowest modal decay (MODEL.md 5)."""
+    modes = modal_analysis(model)
+    return resolve_run(settings, model.T_m, max(m.frequency_hz for m in modes), slowest_decay_rate(modes))
+
+
+def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics: int, precision: str,
+                    lyapunov: bool):
+    """The compile-time structure of a model's topology (see engine.kernels.rk4.KernelShape)."""
+    from .kernels.rk4 import KernelShape
+
+    g_cols = tuple(tuple(int(c) for c in np.flatnonzero(row != 0.0)) for row in model.G)
+    pairs = _twist_pairs(model)
+    return KernelShape(n=model.n_coords, g_cols=g_cols, pairs=pairs,
+                       kind_of=tuple(int(k) for k in model.kind_index), n_kinds=len(model.kinds),
+                       n_terms=n_terms, harmonics=harmonics, subharmonics=subharmonics,
+                       precision=precision, lyapunov=bool(lyapunov))
+
+
+def _twist_pairs(model: Model) -> tuple[tuple[int, int], ...]:
+    n = model.n_coords
+    pat = (model.K_t != 0.0) | (model.C_t != 0.0)
+    pairs = tuple((i, j) for i in range(n) for j in range(i + 1, n) if pat[i, j])
+    return pairs
+
+
+def _pair_values(model: Model, mat: np.ndarray, pairs) -> np.ndarray:
+    vals = np.array([-mat[i, j] for i, j in pairs])
+    rebuilt = np.zeros_like(mat)
+    for (i, j), k in zip(pairs, vals):
+        rebuilt[i, i] += k
+        rebuilt[j, j] += k
+        rebuilt[i, j] -= k
+        rebuilt[j, i] -= k
+    if not np.allclose(rebuilt, mat, rtol=1e-12, atol=0.0):
+        raise ValueError("twist matrix is not a sum of two-coordinate springs; the kernel cannot represent it")
+    return vals
+
+
+def _initial(model: Model, how: str, previous) -> tuple[np.ndarray, np.ndarray]:
+    if previous is not None:
+        q, qd = (np.asarray(a, dtype=float) for a in previous)
+    elif how == "static":
+        q, qd = static_solution(model), np.zeros(model.n_coords)
+    elif how == "zero":
+        q, qd = np.zeros(model.n_coords), np.zeros(model.n_coords)
+    else:
+        raise ValueError("initial_state 'previous' needs initial_states= from a neighbouring run")
+    P = model.projector   # no momentum (and no offset) along the rigid mode (MODEL.md 3)
+    return P @ q, P @ qd
+
+
+def pack_variant(model: Model, run: ResolvedRun, shape, previous=None) -> tuple[np.ndarray, np.ndarray]:
+    """(real parameter row, initial scaled state) of one variant, in the kernel's layout."""
+    from .kernels.rk4 import param_layout
+
+    lay = param_layout(shape)
+    pr = np.zeros(lay["_size"][0])
+    L, w = model.length_scale_m, model.omega_ref
+
+    def put(name, val):
+        o, n = lay[name]
+        val = np.atleast_1d(np.asarray(val, dtype=float))
+        if val.size != n:
+            raise ValueError(f"{name}: expected {n} values, got {val.size}")
+        pr[o:o + n] = val
+
+    put("minv", 1.0 / model.mass)
+    put("fext", model.f_ext / (L * w * w))
+    put("gval", np.concatenate([model.G[mi, list(cols)] for mi, cols in enumerate(shape.g_cols)]))
+    if shape.pairs:
+        put("kt", _pair_values(model, model.K_t, shape.pairs) / (w * w))
+        put("ct", _pair_values(model, model.C_t, shape.pairs) / w)
+    put("km", model.k_mean / (w * w))
+    put("cm", model.c_mesh / w)
+    put("delay", model.delays)
+    put("wave_code", [wf.code for wf in model.waveforms])
+    put("wave_ea", [wf.ea for wf in model.waveforms])
+    put("wave_eb", [wf.eb for wf in model.waveforms])
+    put("wave_ratio", [wf.ratio for wf in model.waveforms])
+    put("wave_phase", [wf.phase for wf in model.waveforms])
+    b = model.backlash_m
+    put("b", b / L)
+    put("te_a", model.te_amplitude_m / L)
+    put("te_r", model.te_amplitude_m * model.omega_m / (L * w))
+    put("te_phi", model.te_phase_rad)
+    put("damp_always", 1.0 if model.damping_always else 0.0)
+    put("h", model.T_m / run.steps_per_period * w)
+    put("f0", model.F0 / (L * w * w))
+    d_static = model.G @ static_solution(model)
+    bound = DIVERGENCE_FACTOR * (np.abs(d_static).max() + b) / L
+    put("bound_x", 10.0 * bound)
+    put("bound_d", bound)
+    put("dstat", d_static / L)
+    phi = model.rigid_mode
+    put("proj_w", phi * model.mass / float(phi @ (model.mass * phi)))
+    put("phi", phi)
+    put("t_per_tau", 1.0 / w)
+    q0, qd0 = _initial(model, run.initial_state, previous)
+    return pr, np.concatenate([q0 / L, qd0 / (L * w)])
+
+
+def _n_terms_for(models: Sequence[Model]) -> int:
+    need = MIN_PAIR_TERMS
+    for mdl in models:
+        for wf in mdl.waveforms:
+            if wf.code == 0:
+                eb = wf.eb if wf.eb > SPUR_EPS_BETA else 0.0
+                need = max(need, n_pair_terms(wf.ea, eb))
+    return need
+
+
+def bytes_per_variant(shape, record_periods: int) -> int:
+    """Kernel memory of one variant: parameters, state, reductions, Poincare points, Fourier sums."""
+    from .kernels.rk4 import N_PINT, N_STATS, param_layout
+
+    m, n = shape.m, shape.n
+    words = (param_layout(shape)["_size"][0] + 2 * n * 2 + m * N_STATS + m * shape.harmonics * shape.subharmonics * 2
+             + record_periods * m * 2 + 2)
+    return 8 * words + 4 * (N_PINT + 1)
+
+
+# ---------------------------------------------------------------------------------------- running
+def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None, *,
+              initial_states: Sequence | None = None, time_series_rows: Sequence[int] = (), decimate: int = 1,
+              precision: str = "f64", lyapunov: bool = False, steps_per_period: Sequence[int] | None = None,
+              memory_budget_mb: float = DEFAULT_MEMORY_BUDGET_MB, threads: int | None = None) -> BatchResult:
+    """Integrate a batch of variants with fixed-step RK4 and reduce their record windows (MODEL.md 5).
+
+    items: GearSet or assembled Model per variant; they may differ in every parameter, including the
+      topology and the number of planets (variants are grouped by kernel shape; each shape compiles
+      once per process and precision).
+    settings: one RunSettings for all, or one per variant (steps per period, transient, record window,
+      L harmonics, Q subharmonics, period test). ``steps_per_period`` overrides the resolved steps per
+      variant (the convergence check uses it).
+    initial_states: None, or per variant None | (q_m, qd_m_s) in physical coordinates (a neighbour's
+      :meth:`BatchResult.final_state` for ``initial_state: previous``); the rigid-mode content is removed.
+    time_series_rows: indices of the variants whose record window is kept, every ``decimate`` steps:
+      result.series[row] = {'t_s', 'delta_um', 'kv', 'force_n'} with arrays (samples, meshes).
+    precision: 'f64' (default) or 'f32' (state and arithmetic; reductions accumulate in f64).
+    lyapunov: also integrate a tangent vector and return the largest Lyapunov exponent (1/s).
+    memory_budget_mb: upper bound of the kernel arrays of one chunk.
+    """
+    if precision not in ("f64", "f32"):
+        raise ValueError(f"precision must be 'f64' or 'f32', got {precision!r}")
+    ensure_taichi(threads)
+    from .kernels.rk4 import (N_PINT, N_STATS, PI_DECIMATE, PI_RECORD, PI_SERIES_SLOT, PI_STEPS,
+                              PI_TRANSIENT, STAT_BACK_KV_MIN, STAT_BACK_SUM, STAT_D_MAX, STAT_D_MIN,
+                              STAT_KV2_SUM, STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_SEP_SUM, STATUS_OK,
+                              get_kernel)
+
+    models = [it if isinstance(it, Model) else assemble(it) for it in items]
+    V = len(models)
+    if isinstance(settings, RunSettings) or settings is None:
+        settings_list = [settings or RunSettings()] * V
+    else:
+        settings_list = list(settings)
+    runs = []
+    for v, (mdl, st) in enumerate(zip(models, settings_list)):
+        run = resolve_for(mdl, st)
+        if steps_per_period is not None and steps_per_period[v]:
+            run = _with_steps(run, int(steps_per_period[v]))
+        runs.append(run)
+    prev = list(initial_states) if initial_states is not None else [None] * V
+    series_rows = [int(r) for r in time_series_rows]
+    dec = max(int(decimate), 1)
+
+    m_max = max(m.n_meshes for m in models) if V else 0
+    n_max = max(m.n_coords for m in models) if V else 0
+    P_max = max(r.record_periods for r in runs) if V else 0
+    L_max = max(r.harmonics for r in runs) if V else 0
+    Q_max = max(r.subharmonics for r in runs) if V else 0
+    per_mesh = {k: np.full((V, m_max), np.nan) for k in PER_MESH_METRICS}
+    pdefl = np.full((V, P_max, m_max), np.nan)
+    prate = np.full((V, P_max, m_max), np.nan)
+    harm_out = np.full((V, m_max, L_max, Q_max), np.nan)
+    fq = np.full((V, n_max), np.nan)
+    fqd = np.full((V, n_max), np.nan)
+    status = np.array(["ok"] * V, dtype=object)
+    detail = [""] * V
+    div_t = np.full(V, np.nan)
+    period = np.zeros(V, dtype=np.int64)
+    lyap = np.full(V, np.nan)
+    series = {}
+
+    # Group by kernel shape: same topology, N, halves, L, Q -> one compiled kernel.
+    groups: dict = {}
+    for v, (mdl, run) in enumerate(zip(models, runs)):
+        key = (mdl.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in mdl.G), _twist_pairs(mdl),
+               tuple(mdl.kind_index), len(mdl.kinds), run.harmonics, run.subharmonics)
+        groups.setdefault(key, []).append(v)
+
+    for key, members in groups.items():
+        gm = [models[v] for v in members]
+        shape = kernel_shape_of(gm[0], n_terms=_n_terms_for(gm), harmonics=key[5], subharmonics=key[6],
+                                precision=precision, lyapunov=lyapunov)
+        kernel = get_kernel(shape)
+        P_g = max(runs[v].record_periods for v in members)
+        per_var = bytes_per_variant(shape, P_g)
+        chunk = max(1, int(memory_budget_mb * 1e6 // per_var))
+        for c0 in range(0, len(members), chunk):
+            idx = members[c0:c0 + chunk]
+            _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g,
+                       per_mesh, pdefl, prate, harm_out, fq, fqd, status, detail, div_t, lyap, series,
+                       consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
+                                   PI_SERIES_SLOT=PI_SERIES_SLOT, PI_STEPS=PI_STEPS, PI_TRANSIENT=PI_TRANSIENT,
+                                   STATUS_OK=STATUS_OK, STAT=(STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM,
+                                                              STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX,
+                                                              STAT_D_MIN, STAT_SEP_SUM, STAT_BACK_SUM)))
+    for v in range(V):
+        if status[v] == "ok":
+            P = runs[v].record_periods
+            m = models[v].n_meshes
+            period[v] = detect_period(pdefl[v, :P, :m], prate[v, :P, :m], runs[v].period_tol, runs[v].period_max)
+    return BatchResult(models=models, runs=runs, mesh_names=[m.mesh_names for m in models], per_mesh=per_mesh,
+                       poincare_defl_um=pdefl, poincare_rate_mm_s=prate, harmonics_um=harm_out, final_q_m=fq,
+                       final_qd_m_s=fqd, status=status, status_detail=detail, diverged_at_s=div_t,
+                       period=period, lyapunov_1_s=lyap, series=series)
+
+
+def _with_steps(run: ResolvedRun, steps: int) -> ResolvedRun:
+    from dataclasses import replace
+
+    return replace(run, steps_per_period=steps)
+
+
+def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, per_mesh, pdefl, prate, harm_out,
+               fq, fqd, status, detail, div_t, lyap, series, consts):
+    C = consts
+    Vc = len(idx)
+    m, n = shape.m, shape.n
+    LH, QH = shape.harmonics, shape.subharmonics
+    rows_pr, rows_init = [], []
+    pint = np.zeros((Vc, C["N_PINT"]), dtype=np.int32)
+    slots = {}
+    for c, v in enumerate(idx):
+        pr, z0 = pack_variant(models[v], runs[v], shape, prev[v])
+        rows_pr.append(pr)
+        rows_init.append(z0)
+        run = runs[v]
+        pint[c, C["PI_STEPS"]] = run.steps_per_period
+        pint[c, C["PI_TRANSIENT"]] = run.transient_periods
+        pint[c, C["PI_RECORD"]] = run.record_periods
+        pint[c, C["PI_SERIES_SLOT"]] = -1
+        pint[c, C["PI_DECIMATE"]] = dec
+        if v in series_rows:
+            slots[v] = len(slots)
+            pint[c, C["PI_SERIES_SLOT"]] = slots[v]
+    pr = np.ascontiguousarray(np.array(rows_pr))
+    init = np.ascontiguousarray(np.array(rows_init))
+    stats = np.zeros((Vc, m, C["N_STATS"]))
+    harm = np.zeros((Vc, m, LH, QH, 2))
+    poinc = np.full((Vc, max(P_g, 1), m, 2), np.nan)
+    final = np.zeros((Vc, 2 * n))
+    st = np.zeros(Vc, dtype=np.int32)
+    st_tau = np.zeros(Vc)
+    ly = np.zeros(Vc)
+    n_series = 1
+    if slots:
+        n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
+    ser = np.full((max(len(slots), 1), n_series, m, 2), np.nan)
+    kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser)
+
+    (S_MAX, S_MIN, S_SUM, S_SUM2, S_BACK, S_DMAX, S_DMIN, S_SEP, S_BACKF) = C["STAT"]
+    for c, v in enumerate(idx):
+        mdl, run = models[v], runs[v]
+        L, w = mdl.length_scale_m, mdl.omega_ref
+        nrec = run.record_periods * run.steps_per_period
+        P = run.record_periods
+        fq[v, :n] = final[c, :n] * L
+        fqd[v, :n] = final[c, n:] * L * w
+        if st[c] != C["STATUS_OK"]:
+            status[v] = "diverged"
+            div_t[v] = st_tau[c] / w
+            detail[v] = f"diverged at t = {div_t[v]:.6g} s"
+            continue
+        s = stats[c]
+        back = s[:, S_BACK]
+        per_mesh["kv_max"][v, :m] = s[:, S_MAX]
+        per_mesh["kv_min"][v, :m] = s[:, S_MIN]
+        per_mesh["kv_mean"][v, :m] = s[:, S_SUM] / nrec
+        per_mesh["kv_rms"][v, :m] = np.sqrt(s[:, S_SUM2] / nrec)
+        per_mesh["kv_back_max"][v, :m] = np.where(back < 1e299, np.maximum(0.0, -back), 0.0)
+        per_mesh["dpp_um"][v, :m] = (s[:, S_DMAX] - s[:, S_DMIN]) * L / UM
+        per_mesh["sep_frac"][v, :m] = s[:, S_SEP] / nrec
+        per_mesh["back_frac"][v, :m] = s[:, S_BACKF] / nrec
+        cplx = (harm[c, ..., 0] + 1j * harm[c, ..., 1]) / nrec
+        harm_out[v, :m, :LH, :QH] = 2.0 * np.abs(cplx) * L / UM
+        pdefl[v, :P, :m] = poinc[c, :P, :, 0] * L / UM
+        prate[v, :P, :m] = poinc[c, :P, :, 1] * L * w / 1e-3
+        if shape.lyapunov:
+            lyap[v] = ly[c] / (P * mdl.T_m)
+        if v in slots:
+            ns = (nrec - 1) // dec + 1
+            t0 = run.transient_periods * mdl.T_m
+            data = ser[slots[v], :ns]
+            kv = data[:, :, 1]
+            series[v] = {"t_s": t0 + np.arange(ns) * dec * mdl.T_m / run.steps_per_period,
+                         "delta_um": data[:, :, 0] * L / UM, "kv": kv, "force_n": kv * mdl.F0}
+
+
+def convergence_check(items: Sequence[GearSet | Model], settings: RunSettings | None = None, *,
+                      factor: int = 2, precision: str = "f64"):
+    """Halve the step (``factor`` x the resolved steps per period) and compare the peak Kv (MODEL.md 5).
+
+    Returns a pandas DataFrame, one row per variant: steps_per_period, steps_refined, kv_max (worst
+    mesh) at both, and rel_change = max over meshes |kv_max_fine - kv_max| / |kv_max_fine|.
+    """
+    import pandas as pd
+
+    coarse = run_batch(items, settings, precision=precision)
+    fine_steps = [r.steps_per_period * factor for r in coarse.runs]
+    fine = run_batch(coarse.models, settings, precision=precision, steps_per_period=fine_steps)
+    rows = []
+    for v in range(len(coarse)):
+        a = coarse.per_mesh["kv_max"][v]
+        b = fine.per_mesh["kv_max"][v]
+        rel = float(np.nanmax(np.abs(b - a) / np.abs(b))) if coarse.status[v] == "ok" == fine.status[v] else np.nan
+        rows.append({"steps_per_period": coarse.runs[v].steps_per_period, "steps_refined": fine_steps[v],
+                     "kv_max": float(np.nanmax(a)), "kv_max_refined": float(np.nanmax(b)), "rel_change": rel,
+                     "status": coarse.status[v] if coarse.status[v] != "ok" else fine.status[v]})
+    return pd.DataFrame(rows)

@@ -1,0 +1,488 @@
+"""Fixed-step RK4 ensemble kernel: one parallel loop over variants, the time loop inside (MODEL.md 3, 5).
+
+Each variant integrates (M3), M q'' + C_t q' + K_t q + G^T F(t) = F_ext, in physical coordinates and the
+dimensionless form of (P12) (x = q / b_hat, tau = omega_0 t, exactly as :mod:`engine.reference`), with
+its own parameters, and reduces its record window on the fly as :mod:`engine.metrics` defines: nothing
+of size O(steps) is stored.
+
+Why physical coordinates and not the reduced basis q = Phi y: M is diagonal and every row of G has at
+most three nonzeros, so one right-hand side costs O(meshes) instead of the O(dof^2) of a dense basis
+(MODEL.md 3). The rigid coordinate carries no force, so deflections and Kv do not see it; the driver
+starts every variant without rigid momentum, and in f32 the projector P is re-applied every mesh period.
+
+The sparsity pattern of G, the twist pairs and the mesh kinds are the same for every variant of one
+topology (planetary with N planets and H halves, or pair with H halves); they are compile-time
+constants (:class:`KernelShape`), so the inner loops over meshes, coordinates and RK stages are unrolled
+with ``ti.static`` and the state lives in local vectors. Every number (speed, backlash, helix angle and
+all derived from it, waveform, stiffness, damping, torque, TE, phasing, stagger, step counts) is a
+per-variant parameter in an ndarray, so a kernel compiles once per shape and precision, never per batch
+size.
+
+Mesh stiffness and TE are evaluated once per distinct stage time: RK4's stages 2 and 3 share the
+half-step time, and stage 4 of one step is stage 1 of the next, so two evaluations per step.
+"""
+
+
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import taichi as ti
+
+TWO_PI = 2.0 * math.pi
+SPUR_EPS_BETA = 1e-12        # the same spur switch as engine.stiffness.SPUR_EPS_BETA
+STATUS_OK, STATUS_DIVERGED = 0, 1
+N_STATS = 9                  # per-mesh running reductions, see STAT_*
+(STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
+ STAT_SEP_SUM, STAT_BACK_SUM) = range(N_STATS)
+BIG = 1e300                  # "no sample yet" for running minima and maxima
+# pint columns (per-variant integers)
+PI_STEPS, PI_TRANSIENT, PI_RECORD, PI_SERIES_SLOT, PI_DECIMATE = range(5)
+N_PINT = 5
+
+
+@dataclass(frozen=True)
+class KernelShape:
+    """Compile-time structure shared by all variants of one topology.
+
+    ``g_cols[m]`` lists the coordinates of the nonzeros of G's row m (at most three), ``pairs`` the
+    (i, j) coordinates joined by a twist spring and damper, ``kind_of[m]`` the mesh kind index;
+    ``n_terms`` the number of tooth-pair terms of the trapezoid sum (extra terms add exact zeros),
+    ``harmonics`` and ``subharmonics`` L and Q of the running Fourier sums.
+    """
+
+    n: int
+    g_cols: tuple[tuple[int, ...], ...]
+    pairs: tuple[tuple[int, int], ...]
+    kind_of: tuple[int, ...]
+    n_kinds: int
+    n_terms: int
+    harmonics: int
+    subharmonics: int
+    precision: str = "f64"
+    lyapunov: bool = False
+
+    @property
+    def m(self) -> int:
+        return len(self.g_cols)
+
+    @property
+    def g_offsets(self) -> tuple[int, ...]:
+        out, o = [], 0
+        for cols in self.g_cols:
+            out.append(o)
+            o += len(cols)
+        return tuple(out)
+
+    @property
+    def g_nnz(self) -> int:
+        return sum(len(c) for c in self.g_cols)
+
+
+def param_layout(shape: KernelShape) -> dict[str, tuple[int, int]]:
+    """Offsets and lengths of the per-variant real parameters (one row of ``pr``), all dimensionless.
+
+    minv: 1/m; fext: F_ext / (b_hat w0^2); gval: G nonzeros; kt, ct: twist pairs / w0^2, / w0;
+    km, cm: mean mesh stiffness / w0^2 and mesh damping / w0; delay: gamma_m (mesh periods);
+    wave_*: per kind code (0 TW, 1 SW, 2 constant), eps_alpha, eps_beta, ratio r, phase phi_1;
+    b: half backlash / b_hat; te_a, te_r: e_a / b_hat and e_a omega_m / (b_hat w0); te_phi: phi_e;
+    damp_always: 1 or 0; h: RK4 step in tau; f0: F_0 / (b_hat w0^2); bound_x, bound_d: divergence
+    bounds on |x| and |delta| / b_hat; dstat: static deflections / b_hat (harmonics use delta - static);
+    proj_w, phi: the projector P x = x - phi (proj_w . x); t_per_tau: 1 / w0 (seconds).
+    """
+    n, m, nk = shape.n, shape.m, shape.n_kinds
+    items = [("minv", n), ("fext", n), ("gval", shape.g_nnz), ("kt", len(shape.pairs)),
+             ("ct", len(shape.pairs)), ("km", m), ("cm", m), ("delay", m),
+             ("wave_code", nk), ("wave_ea", nk), ("wave_eb", nk), ("wave_ratio", nk), ("wave_phase", nk),
+             ("b", 1), ("te_a", 1), ("te_r", 1), ("te_phi", 1), ("damp_always", 1), ("h", 1), ("f0", 1),
+             ("bound_x", 1), ("bound_d", 1), ("dstat", m), ("proj_w", n), ("phi", n), ("t_per_tau", 1)]
+    out, o = {}, 0
+    for name, length in items:
+        out[name] = (o, length)
+        o += length
+    out["_size"] = (o, 0)
+    return out
+
+
+@lru_cache(maxsize=None)
+def get_kernel(shape: KernelShape):
+    """The compiled-on-first-call kernel for one shape (cached per process)."""
+    return _build(shape)
+
+
+def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it unrolls
+    n, m, nk = shape.n, shape.m, shape.n_kinds
+    real = ti.f32 if shape.precision == "f32" else ti.f64
+    is_f32 = shape.precision == "f32"
+    LYAP = shape.lyapunov
+    NT = shape.n_terms
+    LH, QH = shape.harmonics, shape.subharmonics
+    g_cols, g_off, pairs, kind_of = shape.g_cols, shape.g_offsets, shape.pairs, shape.kind_of
+    lay = param_layout(shape)
+    O = {k: v[0] for k, v in lay.items()}
+    NP = len(pairs)
+    EXP_SHIFT, EXP_MASK = (23, 0xFF) if is_f32 else (52, 0x7FF)
+    UINT = ti.u32 if is_f32 else ti.u64
+
+    @ti.func
+    def non_finite(val):
+        # Fast-math lets the compiler assume no NaN, so x != x cannot be trusted: test the exponent bits.
+        bits = ti.bit_cast(val, UINT)
+        return ((bits >> EXP_SHIFT) & EXP_MASK) == EXP_MASK
+
+    @ti.func
+    def wave_ratio(u, code, ea, eb, ratio, phase):
+        """k / k_m at mesh position u (mesh periods); engine.stiffness.Waveform, MODEL.md 2 (M1, P15)."""
+        w = u - ti.floor(u)
+        res = ti.cast(1.0, ti.f64)
+        if code == 0:
+            if eb > SPUR_EPS_BETA:
+                s = ti.cast(0.0, ti.f64)
+                for j in ti.static(range(NT)):
+                    wn = w + j
+                    s += ti.max(0.0, ti.min(ti.min(wn, eb), ti.min(ea, ea + eb - wn)))
+                res = s / (ea * eb)
+            else:
+                c = ti.cast(0.0, ti.f64)
+                for j in ti.static(range(NT)):
+                    if w + j < ea:
+                        c += 1.0
+                res = c / ea
+        elif code == 1:
+            res = 1.0 + ratio * ti.cos(TWO_PI * w - phase)
+        return res
+
+    @ti.func
+    def excitation(base, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi):
+        """Stiffness (scaled), TE and its rate of every half-mesh at mesh time ``base`` (periods)."""
+        kv = ti.Vector.zero(real, m)
+        e = ti.Vector.zero(real, m)
+        ed = ti.Vector.zero(real, m)
+        for mi in ti.static(range(m)):
+            kd = ti.static(kind_of[mi])
+            u = base - delay[mi]
+            kv[mi] = ti.cast(km[mi] * wave_ratio(u, wcode[kd], wea[kd], web[kd], wra[kd], wph[kd]), real)
+        if te_a != 0.0:
+            for mi in ti.static(range(m)):
+                arg = TWO_PI * (base - delay[mi]) + te_phi
+                e[mi] = ti.cast(te_a * ti.sin(arg), real)
+                ed[mi] = ti.cast(te_r * ti.cos(arg), real)
+        return kv, e, ed
+
+    @ti.func
+    def forces(x, xd, kv, e, ed, gval, cm, b, damp_always):
+        """delta, its rate and the signed force of every half-mesh (P5-P9), scaled."""
+        delta = ti.Vector.zero(real, m)
+        rate = ti.Vector.zero(real, m)
+        F = ti.Vector.zero(real, m)
+        for mi in ti.static(range(m)):
+            d = -e[mi]
+            r = -ed[mi]
+            for j in ti.static(range(len(g_cols[mi]))):
+                d += gval[g_off[mi] + j] * x[g_cols[mi][j]]
+                r += gval[g_off[mi] + j] * xd[g_cols[mi][j]]
+            hval = d - ti.min(ti.max(d, -b), b)          # the dead zone h(delta) of (P5)
+            damp = ti.select((damp_always != 0) | (ti.abs(d) > b), cm[mi] * r, 0.0)
+            delta[mi] = d
+            rate[mi] = r
+            F[mi] = damp + kv[mi] * hval
+        return delta, rate, F
+
+    @ti.func
+    def accel(x, xd, F, minv, fext, gval, kt, ct):
+        """q'' of (M3), scaled: M diagonal, twist springs as pairs, G^T F from the sparse rows."""
+        acc = fext
+        for p in ti.static(range(NP)):
+            i, j = ti.static(pairs[p][0], pairs[p][1])
+            f = kt[p] * (x[i] - x[j]) + ct[p] * (xd[i] - xd[j])
+            acc[i] -= f
+            acc[j] += f
+        for mi in ti.static(range(m)):
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * F[mi]
+        return acc * minv
+
+    @ti.func
+    def tangent_accel(vx, vxd, delta, kv, minv, gval, kt, ct, cm, b, damp_always):
+        """Variational equations of (M3): dh/ddelta = 1 outside the gap, 0 inside (MODEL.md 5)."""
+        acc = ti.Vector.zero(real, n)
+        for p in ti.static(range(NP)):
+            i, j = ti.static(pairs[p][0], pairs[p][1])
+            f = kt[p] * (vx[i] - vx[j]) + ct[p] * (vxd[i] - vxd[j])
+            acc[i] -= f
+            acc[j] += f
+        for mi in ti.static(range(m)):
+            dd = ti.cast(0.0, real)
+            dr = ti.cast(0.0, real)
+            for j in ti.static(range(len(g_cols[mi]))):
+                dd += gval[g_off[mi] + j] * vx[g_cols[mi][j]]
+                dr += gval[g_off[mi] + j] * vxd[g_cols[mi][j]]
+            outside = ti.abs(delta[mi]) > b
+            dF = ti.select((damp_always != 0) | outside, cm[mi] * dr, 0.0) + ti.select(outside, kv[mi] * dd, 0.0)
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
+        return acc * minv
+
+    @ti.func
+    def load(pr: ti.template(), v, off: ti.template(), length: ti.template()):
+        out = ti.Vector.zero(real, length)
+        for i in ti.static(range(length)):
+            out[i] = ti.cast(pr[v, off + i], real)
+        return out
+
+    @ti.func
+    def load64(pr: ti.template(), v, off: ti.template(), length: ti.template()):
+        out = ti.Vector.zero(ti.f64, length)
+        for i in ti.static(range(length)):
+            out[i] = pr[v, off + i]
+        return out
+
+    @ti.func
+    def project(x, phi, pw):
+        return x - phi * pw.dot(x)
+
+    @ti.func
+    def interval(d0, d1, b):
+        """Shares of a step with |delta| <= b and delta < -b, delta linear in the step (metrics.py)."""
+        dd = d1 - d0
+        back = ti.cast(0.0, ti.f64)
+        under = ti.cast(0.0, ti.f64)
+        if dd == 0.0:
+            back = ti.select(d0 < -b, 1.0, 0.0)
+            under = ti.select(d0 < b, 1.0, 0.0)
+        else:
+            tb = ti.min(ti.max((-b - d0) / dd, 0.0), 1.0)
+            tu = ti.min(ti.max((b - d0) / dd, 0.0), 1.0)
+            back = ti.select(dd > 0.0, tb, 1.0 - tb)
+            under = ti.select(dd > 0.0, tu, 1.0 - tu)
+        return ti.max(under - back, 0.0), back
+
+    @ti.kernel
+    def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
+            init: ti.types.ndarray(dtype=ti.f64, ndim=2), stats: ti.types.ndarray(dtype=ti.f64, ndim=3),
+            harm: ti.types.ndarray(dtype=ti.f64, ndim=5), poinc: ti.types.ndarray(dtype=ti.f64, ndim=4),
+            final: ti.types.ndarray(dtype=ti.f64, ndim=2), status: ti.types.ndarray(dtype=ti.i32, ndim=1),
+            status_tau: ti.types.ndarray(dtype=ti.f64, ndim=1), lyap: ti.types.ndarray(dtype=ti.f64, ndim=1),
+            series: ti.types.ndarray(dtype=ti.f64, ndim=4)):
+        for v in range(pr.shape[0]):
+            minv = load(pr, v, O["minv"], n)
+            fext = load(pr, v, O["fext"], n)
+            gval = load(pr, v, O["gval"], shape.g_nnz)
+            kt = load(pr, v, O["kt"], max(NP, 1))
+            ct = load(pr, v, O["ct"], max(NP, 1))
+            km = load64(pr, v, O["km"], m)
+            cm = load(pr, v, O["cm"], m)
+            delay = load64(pr, v, O["delay"], m)
+            wcode = load64(pr, v, O["wave_code"], nk)
+            wea = load64(pr, v, O["wave_ea"], nk)
+            web = load64(pr, v, O["wave_eb"], nk)
+            wra = load64(pr, v, O["wave_ratio"], nk)
+            wph = load64(pr, v, O["wave_phase"], nk)
+            dstat = load64(pr, v, O["dstat"], m)
+            phi = load(pr, v, O["phi"], n)
+            pw = load(pr, v, O["proj_w"], n)
+            b = ti.cast(pr[v, O["b"]], real)
+            b64 = pr[v, O["b"]]
+            te_a = pr[v, O["te_a"]]
+            te_r = pr[v, O["te_r"]]
+            te_phi = pr[v, O["te_phi"]]
+            damp_always = ti.cast(pr[v, O["damp_always"]], ti.i32)
+            h = ti.cast(pr[v, O["h"]], real)
+            f0 = pr[v, O["f0"]]
+            bound_x = pr[v, O["bound_x"]]
+            bound_d = pr[v, O["bound_d"]]
+            S = pint[v, PI_STEPS]
+            TS = pint[v, PI_TRANSIENT] * S
+            NREC = pint[v, PI_RECORD] * S
+            slot = pint[v, PI_SERIES_SLOT]
+            dec = ti.max(pint[v, PI_DECIMATE], 1)
+            n_series = series.shape[1]
+            inv_S = 1.0 / ti.cast(S, ti.f64)
+
+            x = ti.Vector.zero(real, n)
+            xd = ti.Vector.zero(real, n)
+            for i in ti.static(range(n)):
+                x[i] = ti.cast(init[v, i], real)
+                xd[i] = ti.cast(init[v, n + i], real)
+            vx = ti.Vector.zero(real, n)
+            vxd = ti.Vector.zero(real, n)
+            lsum = ti.cast(0.0, ti.f64)
+            ly0 = (pint[v, PI_TRANSIENT] // 2) * S      # tangent starts mid-transient to align first
+            if ti.static(LYAP):
+                # A fixed, generic start: every coordinate, no rigid content, unit norm.
+                for i in ti.static(range(n)):
+                    vx[i] = ti.cast(1.0 / (i + 1.0), real)
+                vx = project(vx, phi, pw)
+                vx = vx / vx.norm()
+            for mi in ti.static(range(m)):
+                stats[v, mi, STAT_KV_MAX] = -BIG
+                stats[v, mi, STAT_KV_MIN] = BIG
+                stats[v, mi, STAT_KV_SUM] = 0.0
+                stats[v, mi, STAT_KV2_SUM] = 0.0
+                stats[v, mi, STAT_BACK_KV_MIN] = BIG
+                stats[v, mi, STAT_D_MAX] = -BIG
+                stats[v, mi, STAT_D_MIN] = BIG
+                stats[v, mi, STAT_SEP_SUM] = 0.0
+                stats[v, mi, STAT_BACK_SUM] = 0.0
+                for li in range(LH):
+                    for qi in range(QH):
+                        harm[v, mi, li, qi, 0] = 0.0
+                        harm[v, mi, li, qi, 1] = 0.0
+            st = STATUS_OK
+            st_tau = ti.cast(0.0, ti.f64)
+            d_prev = ti.Vector.zero(ti.f64, m)
+
+            # One copy of the stage code in a dynamic loop over the four RK4 stages (and one of the
+            # excitation) keeps the cold compile under 30 s; the meshes and coordinates stay unrolled.
+            k0 = ti.Vector.zero(real, m)
+            e0 = ti.Vector.zero(real, m)
+            ed0 = ti.Vector.zero(real, m)
+            kh, eh, edh = k0, e0, ed0
+            k1, e1, ed1 = k0, e0, ed0
+            kk = 0
+            first = 1
+            while kk < TS + NREC:
+                kf = ti.cast(kk, ti.f64)
+                rk = kk - TS
+                for ev in range(1 - first, 3):
+                    kv_, e_, ed_ = excitation((kf + 0.5 * ev) * inv_S, delay, km, wcode, wea, web, wra, wph,
+                                              te_a, te_r, te_phi)
+                    if ev == 0:
+                        k0, e0, ed0 = kv_, e_, ed_
+                    elif ev == 1:
+                        kh, eh, edh = kv_, e_, ed_
+                    else:
+                        k1, e1, ed1 = kv_, e_, ed_
+                first = 0
+                xs = x
+                xds = xd
+                sum_x = ti.Vector.zero(real, n)
+                sum_v = ti.Vector.zero(real, n)
+                vxs = vx
+                vxds = vxd
+                sum_tx = ti.Vector.zero(real, n)
+                sum_tv = ti.Vector.zero(real, n)
+                for stage in range(4):
+                    ks, es, eds = kh, eh, edh
+                    if stage == 0:
+                        ks, es, eds = k0, e0, ed0
+                    elif stage == 3:
+                        ks, es, eds = k1, e1, ed1
+                    d1, r1, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
+                    if stage == 0 and rk >= 0:
+                        if rk >= 0:
+                            # Reductions over samples at the start of every record step (engine.metrics).
+                            for mi in ti.static(range(m)):
+                                kv = ti.cast(F1[mi], ti.f64) / f0
+                                dm = ti.cast(d1[mi], ti.f64)
+                                stats[v, mi, STAT_KV_MAX] = ti.max(stats[v, mi, STAT_KV_MAX], kv)
+                                stats[v, mi, STAT_KV_MIN] = ti.min(stats[v, mi, STAT_KV_MIN], kv)
+                                stats[v, mi, STAT_KV_SUM] += kv
+                                stats[v, mi, STAT_KV2_SUM] += kv * kv
+                                if dm < -b64:
+                                    stats[v, mi, STAT_BACK_KV_MIN] = ti.min(stats[v, mi, STAT_BACK_KV_MIN], kv)
+                                stats[v, mi, STAT_D_MAX] = ti.max(stats[v, mi, STAT_D_MAX], dm)
+                                stats[v, mi, STAT_D_MIN] = ti.min(stats[v, mi, STAT_D_MIN], dm)
+                                if rk > 0:
+                                    sp, bk = interval(d_prev[mi], dm, b64)
+                                    stats[v, mi, STAT_SEP_SUM] += sp
+                                    stats[v, mi, STAT_BACK_SUM] += bk
+                                d_prev[mi] = dm
+                            # Running single-sided DFT at l f_m / q: base phasor exact per q, powers by product.
+                            for qi in range(QH):
+                                qS = (qi + 1) * S
+                                ang = -TWO_PI * ti.cast(rk % qS, ti.f64) / ti.cast(qS, ti.f64)
+                                zr = ti.cos(ang)
+                                zi = ti.sin(ang)
+                                pr_ = zr
+                                pi_ = zi
+                                for li in range(LH):
+                                    for mi in ti.static(range(m)):
+                                        dev = ti.cast(d1[mi], ti.f64) - dstat[mi]
+                                        harm[v, mi, li, qi, 0] += dev * pr_
+                                        harm[v, mi, li, qi, 1] += dev * pi_
+                                    tmp = pr_ * zr - pi_ * zi
+                                    pi_ = pr_ * zi + pi_ * zr
+                                    pr_ = tmp
+                            if rk > 0 and rk % S == 0:
+                                j = rk // S - 1
+                                for mi in ti.static(range(m)):
+                                    poinc[v, j, mi, 0] = ti.cast(d1[mi], ti.f64)
+                                    poinc[v, j, mi, 1] = ti.cast(r1[mi], ti.f64)
+                            if slot >= 0 and rk % dec == 0 and rk // dec < n_series:
+                                for mi in ti.static(range(m)):
+                                    series[slot, rk // dec, mi, 0] = ti.cast(d1[mi], ti.f64)
+                                    series[slot, rk // dec, mi, 1] = ti.cast(F1[mi], ti.f64) / f0
+                    acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
+                    wgt = ti.cast(ti.select((stage == 0) | (stage == 3), 1.0, 2.0), real)
+                    sum_x += wgt * xds
+                    sum_v += wgt * acc
+                    cnext = ti.cast(ti.select(stage == 2, 1.0, 0.5), real) * h
+                    if ti.static(LYAP):
+                        if kk >= ly0:
+                            tacc = tangent_accel(vxs, vxds, d1, ks, minv, gval, kt, ct, cm, b, damp_always)
+                            sum_tx += wgt * vxds
+                            sum_tv += wgt * tacc
+                            vxs_new = vx + cnext * vxds
+                            vxds = vxd + cnext * tacc
+                            vxs = vxs_new
+                    xs_new = x + cnext * xds
+                    xds = xd + cnext * acc
+                    xs = xs_new
+                x = x + (h / 6.0) * sum_x
+                xd = xd + (h / 6.0) * sum_v
+                if ti.static(LYAP):
+                    if kk >= ly0:
+                        vx = vx + (h / 6.0) * sum_tx
+                        vxd = vxd + (h / 6.0) * sum_tv
+                k0, e0, ed0 = k1, e1, ed1
+                kk += 1
+                if kk % S == 0:
+                    if ti.static(is_f32):
+                        # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (MODEL.md 3).
+                        x = project(x, phi, pw)
+                        xd = project(xd, phi, pw)
+                    bad = 0
+                    for i in ti.static(range(n)):
+                        if non_finite(x[i]) or non_finite(xd[i]) or ti.abs(ti.cast(x[i], ti.f64)) > bound_x:
+                            bad = 1
+                    if bad == 1:
+                        st = STATUS_DIVERGED
+                        st_tau = ti.cast(kk, ti.f64) * ti.cast(h, ti.f64)
+                        kk = TS + NREC + 1          # leave the time loop
+                    if ti.static(LYAP):
+                        if kk > ly0 and kk <= TS + NREC:
+                            vx = project(vx, phi, pw)
+                            vxd = project(vxd, phi, pw)
+                            nrm = ti.sqrt(ti.cast(vx.dot(vx) + vxd.dot(vxd), ti.f64))
+                            if kk > TS:
+                                lsum += ti.log(nrm)
+                            vx = vx / ti.cast(nrm, real)
+                            vxd = vxd / ti.cast(nrm, real)
+            if st == STATUS_OK:
+                dE, rE, FE = forces(x, xd, k0, e0, ed0, gval, cm, b, damp_always)
+                jl = NREC // S - 1
+                for mi in ti.static(range(m)):
+                    dm = ti.cast(dE[mi], ti.f64)
+                    if NREC > 0:
+                        sp, bk = interval(d_prev[mi], dm, b64)
+                        stats[v, mi, STAT_SEP_SUM] += sp
+                        stats[v, mi, STAT_BACK_SUM] += bk
+                        poinc[v, jl, mi, 0] = dm
+                        poinc[v, jl, mi, 1] = ti.cast(rE[mi], ti.f64)
+                    if ti.abs(dm) > bound_d or non_finite(dm):
+                        st = STATUS_DIVERGED
+                        st_tau = ti.cast(TS + NREC, ti.f64) * ti.cast(h, ti.f64)
+                for mi in ti.static(range(m)):
+                    if stats[v, mi, STAT_D_MAX] > bound_d or stats[v, mi, STAT_D_MIN] < -bound_d:
+                        st = STATUS_DIVERGED
+                        st_tau = ti.cast(TS + NREC, ti.f64) * ti.cast(h, ti.f64)
+            for i in ti.static(range(n)):
+                final[v, i] = ti.cast(x[i], ti.f64)
+                final[v, n + i] = ti.cast(xd[i], ti.f64)
+            status[v] = st
+            status_tau[v] = st_tau
+            lyap[v] = lsum
+
+    return run
