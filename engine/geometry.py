@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 from scipy.optimize import brentq
 
@@ -139,7 +140,26 @@ def beta0_deg(gs: GearSet, kind: str) -> float:
     """Self-consistent critical helix angle of one mesh kind: the root of B tan(beta_b(beta)) = g(beta).
 
     Both sides depend on beta (through m_t and alpha_t), which the paper's explicit (P17) ignores.
+    The root does not depend on the set's own helix angle, so it is cached on the tooth geometry.
     """
+    if gs.is_planetary:
+        teeth = (gs.z_sun, gs.z_planet, gs.z_ring)
+    else:
+        teeth = (gs.z_pinion, gs.z_gear)
+    return _beta0_cached(gs.topology, teeth, gs.module_mm, gs.pressure_angle_deg, gs.face_width_mm,
+                         gs.addendum_coef, kind)
+
+
+@lru_cache(maxsize=4096)
+def _beta0_cached(topology, teeth, module_mm, pressure_angle_deg, face_width_mm, addendum_coef, kind):
+    if topology == "planetary":
+        gs = GearSet(topology=topology, z_sun=teeth[0], z_planet=teeth[1], z_ring=teeth[2], module_mm=module_mm,
+                     pressure_angle_deg=pressure_angle_deg, face_width_mm=face_width_mm,
+                     addendum_coef=addendum_coef)
+    else:
+        gs = GearSet(topology=topology, n_planets=None, z_pinion=teeth[0], z_gear=teeth[1], module_mm=module_mm,
+                     pressure_angle_deg=pressure_angle_deg, face_width_mm=face_width_mm,
+                     addendum_coef=addendum_coef)
     B = gs.face_width_mm
 
     def f(beta_deg: float) -> float:
@@ -243,8 +263,12 @@ def check_gearset(gs: GearSet) -> Geometry:
                              f"interference; increase the tooth numbers or reduce addendum_coef)",
                              key="addendum_coef")
     for kind, mesh in geo.meshes.items():
-        label = f"eps_alpha_{kind}" if kind else "eps_alpha"
-        if mesh.eps_alpha < 1.0:
-            raise InputError(f"contact ratio {label} = {mesh.eps_alpha:.4f} is below 1 (the mesh would "
-                             f"lose contact between tooth pairs)", key="addendum_coef")
+        # Helical teeth keep a tooth pair in contact while eps_alpha + eps_beta >= 1 (ISO 6336-1's
+        # total contact ratio); for spur teeth eps_beta = 0 and this is eps_alpha >= 1.
+        sfx = f"_{kind}" if kind else ""
+        total = mesh.eps_alpha + mesh.eps_beta
+        if total < 1.0:
+            what = (f"contact ratio eps_alpha{sfx} = {mesh.eps_alpha:.4f} is below 1" if mesh.eps_beta == 0.0 else
+                    f"total contact ratio eps_alpha{sfx} + eps_beta = {total:.4f} is below 1")
+            raise InputError(f"{what} (the mesh would lose contact between tooth pairs)", key="addendum_coef")
     return geo

@@ -1,0 +1,96 @@
+"""Reading a results directory: ``engine.results.open(DIR)``.
+
+Returns the summary table (pandas), the variant-aligned arrays and the time series as numpy arrays,
+the manifest and the resolved study. An unfinished run is readable too: its done chunks are merged.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass
+class Results:
+    path: Path
+    manifest: dict
+    study: dict
+    summary: object                      # pandas DataFrame, one row per variant, sorted by variant
+    arrays: dict                         # poincare_defl_um (V, P, m), poincare_rate_mm_s, harmonics_um (V, m, L, Q), ...
+    _series: dict = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.manifest.get("complete"))
+
+    def time_series_variants(self) -> list[int]:
+        return sorted({int(k[2:9]) for k in self._series})
+
+    def time_series(self, variant: int) -> dict[str, np.ndarray]:
+        """Decimated series of one recorded variant: t_s (samples,), delta_um, kv, force_n (samples, meshes)."""
+        prefix = f"ts{variant:07d}_"
+        out = {k[len(prefix):]: v for k, v in self._series.items() if k.startswith(prefix)}
+        if not out:
+            raise KeyError(f"variant {variant} has no stored time series")
+        return out
+
+    def mesh_names(self) -> list[str]:
+        cols = [c for c in self.summary.columns if c.startswith("kv_max_") and c[7:] not in ("sp", "rp")]
+        return [c[7:] for c in cols]
+
+    def row(self, variant: int) -> dict:
+        s = self.summary
+        return s[s["variant"] == variant].iloc[0].to_dict()
+
+
+def is_results_dir(path: Path) -> bool:
+    return (path / "manifest.json").exists() and (path / "study.yaml").exists()
+
+
+def open(path: str | Path) -> Results:  # noqa: A001 - the documented name
+    import pandas as pd
+    import yaml
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError("no such results directory", source=str(p))
+    if not is_results_dir(p):
+        raise InputError("not a herringbone results directory (no manifest.json and study.yaml)", source=str(p))
+    manifest = json.loads((p / "manifest.json").read_text())
+    study = yaml.safe_load((p / "study.yaml").read_text())
+    series: dict = {}
+    if (p / "summary.parquet").exists() and manifest.get("complete"):
+        summary = pd.read_parquet(p / "summary.parquet")
+        with np.load(p / "arrays.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        if (p / "time_series.npz").exists():
+            with np.load(p / "time_series.npz", allow_pickle=False) as z:
+                series = {k: z[k] for k in z.files}
+    else:
+        frames, parts = [], {}
+        for pq in sorted((p / "chunks").glob("*.parquet")) if (p / "chunks").exists() else []:
+            frames.append(pd.read_parquet(pq))
+            with np.load(pq.with_suffix(".npz"), allow_pickle=False) as z:
+                for k in z.files:
+                    if k.startswith("ts"):
+                        series[k] = z[k]
+                    else:
+                        parts.setdefault(k, []).append(z[k])
+        summary = (pd.concat(frames, ignore_index=True).sort_values("variant").reset_index(drop=True)
+                   if frames else pd.DataFrame())
+        arrays = {}
+        if parts:
+            order = np.argsort(np.concatenate(parts["variant"]), kind="stable")
+            for k, v in parts.items():
+                try:
+                    arrays[k] = np.concatenate(v)[order]
+                except ValueError:
+                    arrays[k] = v
+    return Results(path=p, manifest=manifest, study=study, summary=summary, arrays=arrays, _series=series)
+
+

@@ -1,0 +1,1 @@
+"""Sinks: what results are turned into (reports, rerun recordings)."""

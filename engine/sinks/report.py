@@ -1,0 +1,316 @@
+"""``herringbone report DIR``: PNG figures and one HTML page from a results directory.
+
+Figures: peak Kv against speed per factor level; TW against SW; the bifurcation diagram (Poincare
+deflections against speed); a map of peak Kv over (helix angle, speed) with the three helix cases
+marked; the Campbell diagram (predicted resonances over the measured response); Sobol indices for a
+sensitivity design. A figure whose factors are absent from the study is skipped with a note.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .. import results as results_mod
+
+MAX_LINES = 12
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _factor_names(res) -> list[str]:
+    return list((res.study.get("factors") or {}).keys())
+
+
+def _kinds(summary) -> list[str]:
+    return [k for k in ("sp", "rp") if f"kv_max_{k}" in summary] or [""]
+
+
+def _col(metric: str, kind: str) -> str:
+    return f"{metric}_{kind}" if kind else metric
+
+
+def _groups(summary, others: list[str]):
+    if not others:
+        yield "all variants", summary
+        return
+    for key, sub in summary.groupby(others, sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        yield ", ".join(f"{k}={_fmt(v)}" for k, v in zip(others, key)), sub
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def fig_kv_speed(res, out: Path, notes: list[str]) -> Path | None:
+    s = res.summary[res.summary["status"] == "ok"]
+    if "speed_rpm" not in _factor_names(res) or s.empty:
+        notes.append("peak Kv against speed: speed_rpm is not a factor of this study")
+        return None
+    plt = _plt()
+    kinds = _kinds(s)
+    others = [f for f in _factor_names(res) if f not in ("speed_rpm", "helix_angle_deg")]
+    if "helix_angle_deg" in _factor_names(res):
+        others = ["helix_angle_level"] + others if "helix_angle_level" in s else ["helix_angle_deg"] + others
+    if "sweep_direction" in s:
+        others.append("sweep_direction")
+    fig, axes = plt.subplots(1, len(kinds), figsize=(6.5 * len(kinds), 4.2), squeeze=False)
+    for a, kind in zip(axes[0], kinds):
+        for n, (label, sub) in enumerate(_groups(s, others)):
+            if n >= MAX_LINES:
+                notes.append(f"peak Kv against speed: only the first {MAX_LINES} factor levels are drawn")
+                break
+            sub = sub.sort_values("speed_rpm")
+            a.plot(sub["speed_rpm"], sub[_col("kv_max", kind)], "-o", ms=2.5, lw=1.1, label=label)
+        a.set_xlabel("input speed (r/min)")
+        a.set_ylabel(f"peak Kv {kind.upper() or 'pair'}")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle("Peak dynamic factor against speed")
+    fig.tight_layout()
+    path = out / "kv_vs_speed.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_tw_sw(res, out: Path, notes: list[str]) -> Path | None:
+    s = res.summary[res.summary["status"] == "ok"]
+    if "waveform" not in _factor_names(res) or "speed_rpm" not in _factor_names(res):
+        notes.append("TW against SW: the study varies neither waveform and speed together")
+        return None
+    plt = _plt()
+    kinds = _kinds(s)
+    fig, axes = plt.subplots(1, len(kinds), figsize=(6.5 * len(kinds), 4.2), squeeze=False)
+    for a, kind in zip(axes[0], kinds):
+        for wf, style in (("trapezoid", "k-"), ("sinusoid", "C3--"), ("constant", "C2:")):
+            sub = s[s["waveform"] == wf]
+            if sub.empty:
+                continue
+            g = sub.groupby("speed_rpm")
+            a.plot(g[_col("kv_max", kind)].mean().index, g[_col("kv_max", kind)].mean().values, style,
+                   label=f"{wf}: peak Kv")
+            a.plot(g[_col("kv_peak_mean", kind)].mean().index, g[_col("kv_peak_mean", kind)].mean().values,
+                   style, alpha=0.45, lw=0.9, label=f"{wf}: mean over meshes of the peak")
+        a.set_xlabel("input speed (r/min)")
+        a.set_ylabel(f"Kv {kind.upper() or 'pair'}")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle("Trapezoid (TW) against sinusoidal (SW) stiffness")
+    fig.tight_layout()
+    path = out / "tw_vs_sw.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_bifurcation(res, out: Path, notes: list[str]) -> Path | None:
+    s = res.summary
+    if "speed_rpm" not in _factor_names(res) or "poincare_defl_um" not in res.arrays:
+        notes.append("bifurcation diagram: speed_rpm is not a factor of this study")
+        return None
+    plt = _plt()
+    P = res.arrays["poincare_defl_um"]
+    var_pos = {int(v): k for k, v in enumerate(res.arrays["variant"])}
+    others = [f for f in _factor_names(res) if f != "speed_rpm"]
+    if "sweep_direction" in s:
+        others.append("sweep_direction")
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for n, (label, sub) in enumerate(_groups(s[s["status"] == "ok"], others)):
+        if n >= 6:
+            notes.append("bifurcation diagram: only the first 6 factor levels are drawn")
+            break
+        xs, ys = [], []
+        for _, r in sub.iterrows():
+            pts = P[var_pos[int(r["variant"])], :, 0]
+            xs.append(np.full(pts.shape, r["speed_rpm"]))
+            ys.append(pts)
+        if xs:
+            ax.plot(np.concatenate(xs), np.concatenate(ys), ".", ms=1.5, label=label)
+    ax.set_xlabel("input speed (r/min)")
+    ax.set_ylabel("deflection of the first mesh at t = n T_m (um)")
+    ax.set_title("Bifurcation diagram (Poincare section against speed)")
+    ax.grid(alpha=0.3)
+    if others:
+        ax.legend(fontsize=7, markerscale=6)
+    fig.tight_layout()
+    path = out / "bifurcation.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_helix_map(res, out: Path, notes: list[str]) -> Path | None:
+    s = res.summary[res.summary["status"] == "ok"]
+    f = _factor_names(res)
+    if not ("helix_angle_deg" in f and "speed_rpm" in f):
+        notes.append("helix-angle map: the study does not vary helix_angle_deg and speed_rpm together")
+        return None
+    plt = _plt()
+    kinds = _kinds(s)
+    fig, axes = plt.subplots(1, len(kinds), figsize=(6.5 * len(kinds), 4.5), squeeze=False)
+    for a, kind in zip(axes[0], kinds):
+        sub = s
+        if "waveform" in f:
+            sub = s[s["waveform"] == "trapezoid"] if (s["waveform"] == "trapezoid").any() else s
+        sc = a.scatter(sub["speed_rpm"], sub["helix_angle_deg"], c=sub[_col("kv_max", kind)], cmap="viridis",
+                       s=28, marker="s")
+        fig.colorbar(sc, ax=a, label=f"peak Kv {kind.upper() or 'pair'}")
+        for k2, ls in (("sp", "--"), ("rp", ":")) if kinds != [""] else (("", "--"),):
+            col = _col("beta0_deg", k2)
+            if col in sub:
+                b0 = float(sub[col].median())
+                a.axhline(b0, color="w", ls=ls, lw=1.2)
+                a.text(sub["speed_rpm"].min(), b0, f" beta0 {k2.upper()} = {b0:.2f} deg (case 2)", color="w",
+                       va="bottom", fontsize=7)
+        case_col = _col("case", kind)
+        if case_col in sub:
+            for c, mk in ((1, "1"), (2, "2"), (3, "3")):
+                hit = sub[sub[case_col] == c]
+                if not hit.empty:
+                    a.text(hit["speed_rpm"].max(), hit["helix_angle_deg"].median(), f" case {mk}", fontsize=8,
+                           ha="left", va="center")
+        a.set_xlabel("input speed (r/min)")
+        a.set_ylabel("helix angle (deg)")
+    fig.suptitle("Peak Kv over helix angle and speed (lines: critical angles beta0)")
+    fig.tight_layout()
+    path = out / "helix_map.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
+    s = res.summary[res.summary["status"] == "ok"]
+    if "speed_rpm" not in _factor_names(res) or s.empty:
+        notes.append("Campbell diagram: speed_rpm is not a factor of this study")
+        return None
+    from ..assembly import assemble
+    from ..gearset import gearset_from_mapping
+    from ..modes import campbell, modal_analysis
+
+    base = dict(res.study.get("base_parameters") or {})
+    gs = gearset_from_mapping(base)
+    model = assemble(gs)
+    modes = modal_analysis(model)
+    camp = campbell(model, modes, harmonics=4)
+    plt = _plt()
+    lo, hi = float(s["speed_rpm"].min()), float(s["speed_rpm"].max())
+    kinds = _kinds(s)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8.5, 7.5), sharex=True, gridspec_kw={"height_ratios": [1.2, 1]})
+    per_rpm = model.omega_m / (2 * np.pi) / gs.speed_rpm
+    n = np.linspace(0, hi * 1.05, 200)
+    f_top = max(m.frequency_hz for m in modes)
+    ymax = max(min(f_top * 1.08, 4 * per_rpm * hi * 1.1), min(m.frequency_hz for m in modes) * 1.3)
+    for l in range(1, 5):
+        a1.plot(n, l * per_rpm * n, color="0.6", lw=0.8)
+        x_end = min(hi * 1.05, ymax / (l * per_rpm))
+        a1.text(x_end, min(l * per_rpm * x_end, ymax), f" {l} f_m", fontsize=7, va="top", clip_on=True)
+    for m in {(c.frequency_hz, c.kind, c.family) for c in camp}:
+        a1.axhline(m[0], color="C0" if m[1] == "rotational" else "C1", lw=0.8, ls="-" if m[2] == "in_phase" else ":")
+    for c in camp:
+        if lo * 0.9 <= c.speed_rpm <= hi * 1.05:
+            a1.plot(c.speed_rpm, c.frequency_hz, "o" if c.excited else "x", color="C3" if c.excited else "0.4", ms=5)
+            a2.axvline(c.speed_rpm, color="C3" if c.excited else "0.7", lw=1.0 if c.excited else 0.7,
+                       ls="-" if c.excited else ":")
+    a1.set_ylabel("frequency (Hz)")
+    a1.set_ylim(0, ymax)
+    a1.set_title("Campbell diagram: o excited by planet phasing, x not (blue rotational, orange planet; "
+                 "dotted twist)", fontsize=9)
+    for kind in kinds:
+        g = s.groupby("speed_rpm")[_col("kv_max", kind)].max()
+        a2.plot(g.index, g.values, "-o", ms=2.5, label=f"peak Kv {kind.upper() or 'pair'} (max over levels)")
+    a2.set_xlabel("input speed (r/min)")
+    a2.set_ylabel("peak Kv")
+    a2.set_xlim(0, hi * 1.1)
+    a2.legend(fontsize=8)
+    a2.grid(alpha=0.3)
+    fig.tight_layout()
+    path = out / "campbell.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_sensitivity(res, out: Path, notes: list[str]) -> Path | None:
+    sens = res.manifest.get("sensitivity")
+    if not sens:
+        return None
+    plt = _plt()
+    outs = list(sens)
+    fig, axes = plt.subplots(1, len(outs), figsize=(5.5 * len(outs), 4), squeeze=False)
+    for a, name in zip(axes[0], outs):
+        facs = [k for k in sens[name] if not k.startswith("_")]
+        x = np.arange(len(facs))
+        for off, key, lab in ((-0.18, "S1", "first order"), (0.18, "ST", "total")):
+            v = np.array([sens[name][f][key] for f in facs])
+            lo = v - np.array([sens[name][f][f"{key}_lo"] for f in facs])
+            hi = np.array([sens[name][f][f"{key}_hi"] for f in facs]) - v
+            a.bar(x + off, v, 0.34, yerr=[np.maximum(lo, 0), np.maximum(hi, 0)], capsize=3, label=lab)
+        a.set_xticks(x, facs, rotation=20, fontsize=8)
+        a.set_title(f"Sobol indices of {name} (95 % bootstrap)", fontsize=9)
+        a.legend(fontsize=8)
+        a.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    path = out / "sensitivity.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(path: Path) -> Path:
+    """Write DIR/report/index.html and its PNGs; return the page's path."""
+    res = results_mod.open(path)
+    out = Path(path) / "report"
+    out.mkdir(exist_ok=True)
+    notes: list[str] = []
+    figs = [f(res, out, notes) for f in (fig_kv_speed, fig_tw_sw, fig_bifurcation, fig_helix_map, fig_campbell,
+                                          fig_sensitivity)]
+    figs = [f for f in figs if f is not None]
+    s = res.summary
+    m = res.manifest
+    counts = m.get("counts", {})
+    cols = [c for c in s.columns if not any(c.endswith(x) for x in ("L", "R")) or c in _factor_names(res)]
+    preview = s[cols].head(40)
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'>",
+        f"<title>herringbone report: {html.escape(m.get('study', ''))}</title>",
+        "<style>body{font-family:sans-serif;margin:2em;max-width:1200px}img{max-width:100%;margin:1em 0}"
+        "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}</style>",
+        "</head><body>",
+        f"<h1>{html.escape(m.get('study', ''))}</h1>",
+        f"<p>{m.get('n_variants')} variants ({counts.get('ok', 0)} ok, {counts.get('diverged', 0)} diverged, "
+        f"{counts.get('failed', 0)} failed); design {html.escape(str(m.get('design')))}, seed {m.get('seed')}; "
+        f"{'complete' if m.get('complete') else 'incomplete'}; compute {m.get('timings', {}).get('compute_s', 0):.1f} s."
+        "</p>",
+    ]
+    for f in figs:
+        parts.append(f"<h2>{html.escape(f.stem.replace('_', ' '))}</h2><img src='{f.name}' alt='{f.stem}'>")
+    if notes:
+        parts.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in dict.fromkeys(notes))
+                     + "</ul>")
+    if m.get("notes"):
+        parts.append("<h2>Run notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in m["notes"]) + "</ul>")
+    if m.get("convergence"):
+        parts.append("<h2>Convergence check</h2><pre>" + html.escape(json.dumps(m["convergence"], indent=1)) + "</pre>")
+    parts.append("<h2>Summary (first rows, per-kind columns)</h2>")
+    parts.append(preview.to_html(index=False, float_format=lambda v: f"{v:.5g}"))
+    parts.append("</body></html>")
+    page = out / "index.html"
+    page.write_text("\n".join(parts), encoding="utf-8")
+    return page
+
+

@@ -1,0 +1,1 @@
+"""Design-of-experiments studies: schema, designs, runner, results store, distributed execution."""

@@ -1,0 +1,180 @@
+"""Designs: from validated factors to the variant table (one row per variant) and its gear sets.
+
+Full factorial (itertools order, last factor fastest), zip, Latin hypercube and scrambled Sobol
+(scipy.stats.qmc), and Saltelli's sampling for Sobol sensitivity indices: matrices A, B and the n d
+matrices AB_i (A with column i from B), n (d + 2) runs in all.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..gearset import GearSet, gearset_from_mapping
+from ..geometry import beta0_deg
+from .schema import Factor, Study
+
+SPECIAL_COLUMNS = ("sample_block", "sample_index", "sweep_direction")
+INTEGER_PARAMS = ("n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "halves", "steps_per_period")
+
+
+def count_variants(study: Study) -> int:
+    """Number of runs: design rows, twice over for a sweep in both directions."""
+    d = study.design
+    f = study.factors
+    if d.kind == "full_factorial":
+        n = math.prod(len(x.levels) for x in f) if f else 1
+        return 2 * n if (study.sweep is not None and study.sweep.direction == "both") else n
+    if d.kind == "zip":
+        return len(f[0].levels) if f else 1
+    if d.kind == "sensitivity":
+        return d.n * (len(f) + 2)
+    return d.n
+
+
+def _from_unit(f: Factor, u: np.ndarray) -> list:
+    if f.levels is not None and (f.low is None or not all(isinstance(v, (int, float)) for v in f.levels)):
+        idx = np.minimum((u * len(f.levels)).astype(int), len(f.levels) - 1)
+        return [f.levels[i] for i in idx]
+    lo, hi = float(f.low), float(f.high)
+    vals = np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo))) if f.log else lo + u * (hi - lo)
+    if f.name in INTEGER_PARAMS:
+        return [int(round(v)) for v in vals]
+    return [float(v) for v in vals]
+
+
+def _unit_sample(kind: str, n: int, d: int, seed: int) -> np.ndarray:
+    from scipy.stats import qmc
+
+    if kind == "lhs":
+        return qmc.LatinHypercube(d=d, seed=seed).random(n)
+    sampler = qmc.Sobol(d=d, scramble=True, seed=seed)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # n need not be a power of two; balance is then approximate
+        return sampler.random(n)
+
+
+def design_table(study: Study) -> list[dict[str, Any]]:
+    """Rows of factor values (as written: numbers, strings, named helix angles), in variant order."""
+    d = study.design
+    f = study.factors
+    names = [x.name for x in f]
+    if not f:
+        return [{}]
+    if d.kind == "full_factorial":
+        rows = [dict(zip(names, combo)) for combo in itertools.product(*(x.levels for x in f))]
+        if study.sweep is None:
+            return rows
+        directions = ("up", "down") if study.sweep.direction == "both" else (study.sweep.direction,)
+        return [{**r, "sweep_direction": dr} for dr in directions for r in rows]
+    if d.kind == "zip":
+        return [dict(zip(names, combo)) for combo in zip(*(x.levels for x in f))]
+    if d.kind in ("lhs", "sobol"):
+        u = _unit_sample(d.kind, d.n, len(f), d.seed)
+        cols = [_from_unit(x, u[:, j]) for j, x in enumerate(f)]
+        return [dict(zip(names, row)) for row in zip(*cols)]
+    # Saltelli: one Sobol sample in 2d dimensions gives A (first d) and B (last d)
+    dim = len(f)
+    u = _unit_sample("sobol", d.n, 2 * dim, d.seed)
+    A, B = u[:, :dim], u[:, dim:]
+    blocks = [("A", A), ("B", B)]
+    for i in range(dim):
+        ABi = A.copy()
+        ABi[:, i] = B[:, i]
+        blocks.append((f"AB{i + 1}", ABi))
+    rows = []
+    for label, mat in blocks:
+        cols = [_from_unit(x, mat[:, j]) for j, x in enumerate(f)]
+        for k, row in enumerate(zip(*cols)):
+            r = dict(zip(names, row))
+            r["sample_block"] = label
+            r["sample_index"] = k
+            rows.append(r)
+    return rows
+
+
+def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet, dict[str, Any]]:
+    """The validated gear set of one design row, and the row's resolved factor columns.
+
+    Named helix angles (``beta0_sp``, ``beta0_rp``) become the variant's own self-consistent critical
+    angle, so a study can sit exactly on case 2 whatever the other factors do to the geometry.
+    """
+    params = dict(study.base)
+    named = {}
+    extra = {}
+    for k, v in row.items():
+        if k in ("sample_block", "sample_index", "sweep_direction"):
+            extra[k] = v
+            continue
+        if k == "steps_per_period":
+            extra[k] = v
+            continue
+        if k == "helix_angle_deg" and isinstance(v, str):
+            named[k] = v
+            continue
+        params[k] = v
+    try:
+        if named:
+            probe = gearset_from_mapping({**params, "helix_angle_deg": 0.0}, check_physics=False)
+            label = named["helix_angle_deg"]
+            kind = {"beta0_sp": "sp", "beta0_rp": "rp", "beta0": ""}[label]
+            if probe.is_planetary and kind == "":
+                raise InputError("use beta0_sp or beta0_rp for a planetary set", key="helix_angle_deg")
+            if not probe.is_planetary and kind != "":
+                raise InputError("use beta0 for a gear pair", key="helix_angle_deg")
+            params["helix_angle_deg"] = beta0_deg(probe, kind)
+        gs = gearset_from_mapping(params)
+    except InputError as exc:
+        values = ", ".join(f"{k}={v}" for k, v in row.items() if k not in SPECIAL_COLUMNS)
+        raise InputError(f"variant {index} ({values}) is not a valid gear set: {exc.problem}",
+                         source=study.path, key=f"factors.{exc.key}" if exc.key in row else "factors") from None
+    cols: dict[str, Any] = {}
+    for k in row:
+        if k in SPECIAL_COLUMNS or k == "steps_per_period":
+            continue
+        cols[k] = getattr(gs, k)
+    if named:
+        cols["helix_angle_level"] = named["helix_angle_deg"]
+    elif "helix_angle_deg" in row:
+        cols["helix_angle_level"] = f"{row['helix_angle_deg']:g}"
+    cols.update(extra)
+    return gs, cols
+
+
+def sobol_indices(y: np.ndarray, n: int, d: int, bootstrap: int, seed: int) -> dict[str, np.ndarray]:
+    """First-order (Saltelli 2010) and total (Jansen) indices with bootstrap 95 % intervals.
+
+    ``y`` is the output in design order: A (n), B (n), AB_1 (n), ..., AB_d (n).
+    """
+    y = np.asarray(y, dtype=float)
+    fA, fB = y[:n], y[n:2 * n]
+    fAB = y[2 * n:].reshape(d, n)
+
+    def estimate(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b, ab = fA[idx], fB[idx], fAB[:, idx]
+        var = np.var(np.concatenate([a, b]))
+        if not var > 0:
+            return np.full(d, np.nan), np.full(d, np.nan)
+        s1 = np.mean(b * (ab - a), axis=1) / var
+        st = 0.5 * np.mean((a - ab) ** 2, axis=1) / var
+        return s1, st
+
+    ok = np.isfinite(fA) & np.isfinite(fB) & np.all(np.isfinite(fAB), axis=0)
+    base = np.flatnonzero(ok)
+    s1, st = estimate(base)
+    rng = np.random.default_rng(seed)
+    boots1 = np.empty((bootstrap, d))
+    bootst = np.empty((bootstrap, d))
+    for k in range(bootstrap):
+        idx = rng.choice(base, size=base.size, replace=True)
+        boots1[k], bootst[k] = estimate(idx)
+    return {"S1": s1, "ST": st,
+            "S1_lo": np.nanpercentile(boots1, 2.5, axis=0), "S1_hi": np.nanpercentile(boots1, 97.5, axis=0),
+            "ST_lo": np.nanpercentile(bootst, 2.5, axis=0), "ST_hi": np.nanpercentile(bootst, 97.5, axis=0),
+            "n_used": np.array([base.size])}

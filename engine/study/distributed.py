@@ -1,0 +1,103 @@
+"""Chunks as tasks on Dask distributed: a scheduler given by address, or a local cluster of N worker
+processes on 127.0.0.1. Workers initialise Taichi once each; results come back to this process, which
+alone writes the results directory, so a distributed run's files equal a local run's bit for bit.
+"""
+
+from __future__ import annotations
+
+import os
+
+from ..errors import InputError
+
+
+class _TaichiSetup:
+    """Worker plugin: one ``ti.init`` per worker process, with its share of the cores."""
+
+    name = "herringbone-taichi"
+
+    def __init__(self, threads: int):
+        self.threads = threads
+
+    def setup(self, worker=None):
+        from ..ensemble import ensure_taichi
+
+        ensure_taichi(self.threads)
+
+
+def _chunk_task(study, variants, init, series_rows):
+    from ..ensemble import ensure_taichi
+    from .execute import run_chunk
+
+    ensure_taichi(int(os.environ.get("HERRINGBONE_THREADS", "0")) or None)
+    return run_chunk(study, list(variants), init, series_rows)
+
+
+def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows, n_coords_of, *,
+                    workers: int | None, scheduler: str | None, manifest: dict) -> bool:
+    """Run the remaining chunks on Dask; return True if stopped by Ctrl-C before the end."""
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise InputError("distributed execution needs dask[distributed]: pip install 'herringbone[dask]'",
+                         source="--workers/--scheduler") from None
+    from .runner import _initial_states, record_chunk
+
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}", source="--scheduler") from None
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    else:
+        n_workers = int(workers)
+        cores = os.cpu_count() or 1
+        threads = max(1, cores // n_workers)
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, env={"HERRINGBONE_THREADS": str(threads)})
+        client = Client(cluster)
+    stopped = False
+    try:
+        cores = os.cpu_count() or 1
+        try:
+            client.register_plugin(_TaichiSetup(max(1, cores // n_workers)))
+        except AttributeError:
+            client.register_worker_plugin(_TaichiSetup(max(1, cores // n_workers)))
+        pending = list(todo)
+        finished = set(done_chunks)
+        in_flight = {}
+        cache: dict = {}
+        ac = as_completed()
+        max_in_flight = 2 * n_workers
+
+        def submit_ready():
+            for plan in list(pending):
+                if len(in_flight) >= max_in_flight or stop.requested:
+                    break
+                if plan.depends is not None and plan.depends not in finished:
+                    continue
+                init = _initial_states(store, plan, cache, n_coords_of)
+                fut = client.submit(_chunk_task, study, plan.variants, init, series_rows, pure=False,
+                                    key=f"chunk-{study.fingerprint()}-{plan.index}")
+                in_flight[fut.key] = plan
+                ac.add(fut)
+                pending.remove(plan)
+
+        submit_ready()
+        while in_flight:
+            fut = next(ac)
+            plan = in_flight.pop(fut.key)
+            out = fut.result()
+            record_chunk(store, manifest, plan, out, progress)
+            finished.add(plan.index)
+            if stop.requested:
+                stopped = True
+                continue
+            submit_ready()
+        if pending:
+            stopped = True
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return stopped

@@ -1,0 +1,108 @@
+"""One chunk of a study: rebuild its variants from the study, integrate them, return rows and arrays.
+
+A chunk is a pure function of (study, variant indices, initial states), so it gives the same bits in
+this process, in a resumed run and on a Dask worker.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..derived import summary_columns
+from ..run_settings import RunSettings
+from .designs import design_table, resolve_row
+from .schema import Study
+
+
+@dataclass
+class ChunkOutput:
+    frame: object                  # pandas DataFrame, one row per variant of the chunk
+    arrays: dict                   # name -> ndarray, first axis the chunk's variants
+    compute_s: float
+
+
+_TABLES: dict[str, tuple] = {}
+
+
+def _table(study: Study) -> tuple:
+    """The study's design rows, built once per process (per study fingerprint)."""
+    key = study.fingerprint()
+    if key not in _TABLES:
+        if len(_TABLES) > 4:
+            _TABLES.clear()
+        _TABLES[key] = tuple(design_table(study))
+    return _TABLES[key]
+
+
+def variant(study: Study, index: int):
+    """(GearSet, factor columns) of one variant."""
+    return resolve_row(study, _table(study)[index], index)
+
+
+def run_settings_for(study: Study, cols: dict) -> RunSettings:
+    s = study.solver
+    o = study.outputs
+    steps = cols.get("steps_per_period", s.steps_per_period)
+    return RunSettings(initial_state=s.initial_state,
+                       transient_periods=s.transient_periods, record_periods=s.record_periods,
+                       steps_per_period=steps, period_tol=s.period_tol, harmonics=o.harmonics,
+                       subharmonics=o.subharmonics, period_max=s.period_max)
+
+
+def run_chunk(study: Study, indices: list[int], initial_states: list | None = None,
+              series_rows: tuple[int, ...] = ()) -> ChunkOutput:
+    """Integrate the variants ``indices`` (global variant numbers) of a study."""
+    import time
+
+    import pandas as pd
+
+    from ..ensemble import run_batch
+
+    t0 = time.perf_counter()
+    gearsets, factor_cols, settings = [], [], []
+    for i in indices:
+        gs, cols = variant(study, i)
+        gearsets.append(gs)
+        factor_cols.append(cols)
+        settings.append(run_settings_for(study, cols))
+    local_series = [k for k, i in enumerate(indices) if i in series_rows]
+    ts = study.outputs.time_series
+    res = run_batch(gearsets, settings, initial_states=initial_states, time_series_rows=local_series,
+                    decimate=ts.decimate, precision=study.solver.precision, lyapunov=study.solver.lyapunov,
+                    memory_budget_mb=study.solver.memory_budget_mb)
+    rows = res.rows()
+    records = []
+    for k, i in enumerate(indices):
+        rec = {"variant": int(i)}
+        rec.update(factor_cols[k])
+        rec.update(summary_columns(res.models[k]))
+        rec.update(rows[k])
+        rec["diverged_at_s"] = float(res.diverged_at_s[k])
+        if initial_states is not None and initial_states[k] is not None:
+            rec["initial_state"] = "previous"
+        records.append(rec)
+    frame = pd.DataFrame.from_records(records)
+    P_keep = study.outputs.poincare_points
+    pd_um, pr = res.poincare_defl_um, res.poincare_rate_mm_s
+    if P_keep is not None and P_keep < pd_um.shape[1]:
+        pd_um, pr = pd_um[:, -P_keep:], pr[:, -P_keep:]
+    arrays = {
+        "variant": np.asarray(indices, dtype=np.int64),
+        "poincare_defl_um": pd_um,
+        "poincare_rate_mm_s": pr,
+        "harmonics_um": res.harmonics_um,
+        "final_q_m": res.final_q_m,
+        "final_qd_m_s": res.final_qd_m_s,
+    }
+    for k in local_series:
+        g = int(indices[k])
+        series = res.series.get(k, {})
+        keep = None
+        if ts.periods is not None:
+            keep = max(1, ts.periods * res.runs[k].steps_per_period // ts.decimate)
+        for name, arr in series.items():
+            arr = np.asarray(arr)
+            arrays[f"ts{g:07d}_{name}"] = arr[-keep:] if keep else arr
+    return ChunkOutput(frame=frame, arrays=arrays, compute_s=time.perf_counter() - t0)

@@ -1,0 +1,555 @@
+"""The study file, schema 1: loading, validation with file:line key-path messages, resolved defaults.
+
+A study names a base gear set (preset, file or inline mapping), overrides (``set``), factors, a design,
+solver settings, an optional speed sweep, outputs and recording. Everything is checked here, before
+anything is computed or written; :class:`Study` is the validated, immutable result.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError, nearest
+from ..gearset import PARAMETER_NAMES, gearset_from_mapping, gearset_mapping
+from ..yamlio import load_yaml_file
+
+SCHEMA_VERSION = 1
+TOP_KEYS = ("schema", "name", "description", "gearset", "set", "factors", "design", "solver", "sweep",
+            "outputs", "record", "confirm_large")
+SOLVER_KEYS = ("method", "steps_per_period", "transient_periods", "record_periods", "precision",
+               "initial_state", "period_tol", "period_max", "lyapunov", "convergence_check",
+               "chunk_variants", "memory_budget_mb")
+OUTPUT_KEYS = ("poincare_points", "harmonics", "subharmonics", "time_series")
+TIME_SERIES_KEYS = ("rows", "decimate", "periods")
+RECORD_KEYS = ("rerun",)
+DESIGNS = ("full_factorial", "zip", "lhs", "sobol", "sensitivity")
+NAMED_HELIX = ("beta0_sp", "beta0_rp", "beta0")
+FACTOR_EXTRA = ("steps_per_period",)        # run settings that may also be varied
+LARGE_DESIGN = 1_000_000                    # variants beyond this need confirm_large: true
+METHODS = ("integrate",)
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One factor: either discrete levels, or a continuous range for sampling designs."""
+
+    name: str
+    levels: tuple[Any, ...] | None = None       # discrete values (numbers, strings, named angles)
+    low: float | None = None                    # continuous range, for lhs / sobol / sensitivity
+    high: float | None = None
+    log: bool = False
+
+    @property
+    def continuous(self) -> bool:
+        return self.levels is None
+
+    def to_json(self) -> Any:
+        if self.levels is not None:
+            return list(self.levels)
+        return {"loguniform" if self.log else "uniform": [self.low, self.high]}
+
+
+@dataclass(frozen=True)
+class Design:
+    kind: str                                   # one of DESIGNS
+    n: int | None = None
+    seed: int | None = None
+    outputs: tuple[str, ...] = ()               # sensitivity: outputs to analyse
+    bootstrap: int = 200
+
+    def to_json(self) -> Any:
+        if self.kind in ("full_factorial", "zip"):
+            return self.kind
+        body: dict = {"n": self.n, "seed": self.seed}
+        if self.kind == "sensitivity":
+            body["outputs"] = list(self.outputs)
+            body["bootstrap"] = self.bootstrap
+        return {self.kind: body}
+
+
+@dataclass(frozen=True)
+class Solver:
+    method: str = "integrate"
+    steps_per_period: int | None = None         # None: from the highest natural frequency
+    transient_periods: int | None = None        # None: MODEL.md 5's default
+    record_periods: int = 48
+    precision: str = "f64"
+    initial_state: str = "static"
+    period_tol: float = 1e-6
+    period_max: int = 8
+    lyapunov: bool = False
+    convergence_check: bool = False
+    chunk_variants: int | None = None           # None: from memory_budget_mb
+    memory_budget_mb: float = 1024.0
+
+
+@dataclass(frozen=True)
+class Sweep:
+    factor: str
+    direction: str                              # up | down | both
+
+
+@dataclass(frozen=True)
+class TimeSeries:
+    rows: tuple[int, ...] = ()
+    decimate: int = 4
+    periods: int | None = None                  # None: the whole record window
+
+
+@dataclass(frozen=True)
+class Outputs:
+    poincare_points: int | None = None          # None: one per record period
+    harmonics: int = 8
+    subharmonics: int = 4
+    time_series: TimeSeries = field(default_factory=TimeSeries)
+
+
+@dataclass(frozen=True)
+class Study:
+    path: str
+    name: str
+    description: str
+    gearset_spec: Any                           # as written (preset name, resolved path, or mapping)
+    base: dict                                  # resolved base parameters (with ``set`` applied)
+    overrides: dict
+    factors: tuple[Factor, ...]
+    design: Design
+    solver: Solver
+    sweep: Sweep | None
+    outputs: Outputs
+    record: dict
+    confirm_large: bool
+
+    def resolved(self) -> dict:
+        """The study as run, every default filled in (written as study.yaml in the results)."""
+        s = self.solver
+        out = {
+            "schema": SCHEMA_VERSION, "name": self.name, "description": self.description,
+            "gearset": self.gearset_spec if not isinstance(self.gearset_spec, dict) else dict(self.gearset_spec),
+            "base_parameters": {k: v for k, v in self.base.items() if v is not None},
+            "set": dict(self.overrides),
+            "factors": {f.name: f.to_json() for f in self.factors},
+            "design": self.design.to_json(),
+            "solver": {"method": s.method, "steps_per_period": s.steps_per_period or "auto",
+                       "transient_periods": s.transient_periods if s.transient_periods is not None else "auto",
+                       "record_periods": s.record_periods, "precision": s.precision,
+                       "initial_state": s.initial_state, "period_tol": s.period_tol, "period_max": s.period_max,
+                       "lyapunov": s.lyapunov, "convergence_check": s.convergence_check,
+                       "chunk_variants": s.chunk_variants or "auto", "memory_budget_mb": s.memory_budget_mb},
+            "sweep": ({"factor": self.sweep.factor, "direction": self.sweep.direction} if self.sweep else None),
+            "outputs": {"poincare_points": self.outputs.poincare_points or "record_periods",
+                        "harmonics": self.outputs.harmonics, "subharmonics": self.outputs.subharmonics,
+                        "time_series": {"rows": list(self.outputs.time_series.rows),
+                                        "decimate": self.outputs.time_series.decimate,
+                                        "periods": self.outputs.time_series.periods or "record_periods"}},
+            "record": dict(self.record),
+            "confirm_large": self.confirm_large,
+        }
+        return out
+
+    def fingerprint(self) -> str:
+        """Hash of everything that changes results: a changed study refuses to resume into old results."""
+        r = self.resolved()
+        r.pop("description", None)
+        r.pop("record", None)
+        blob = json.dumps(r, sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+
+# ------------------------------------------------------------------------------------------ checks
+class _Ctx:
+    def __init__(self, source: str, lines: dict):
+        self.source = source
+        self.lines = lines
+
+    def error(self, key: str | None, problem: str) -> InputError:
+        from ..errors import lookup_line
+
+        return InputError(problem, source=self.source, key=key,
+                          line=lookup_line(self.lines, key) if key else None)
+
+    def mapping(self, value: Any, key: str, allowed: tuple[str, ...] | None = None) -> dict:
+        if not isinstance(value, dict):
+            raise self.error(key, f"expected a mapping, got {_tname(value)}")
+        if allowed is not None:
+            for k in value:
+                if k not in allowed:
+                    hint = nearest(str(k), allowed)
+                    raise self.error(f"{key}.{k}", "unknown key" + (f" (did you mean '{hint}'?)" if hint else "")
+                                     + f"; valid keys: {', '.join(allowed)}")
+        return value
+
+    def integer(self, value: Any, key: str, lo: int | None = None, hi: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                isinstance(value, float) and not value.is_integer()):
+            raise self.error(key, f"expected an integer, got {value!r}")
+        v = int(value)
+        if lo is not None and v < lo:
+            raise self.error(key, f"must be >= {lo}, got {v}")
+        if hi is not None and v > hi:
+            raise self.error(key, f"must be <= {hi}, got {v}")
+        return v
+
+    def number(self, value: Any, key: str, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(key, f"expected a number, got {value!r}")
+        v = float(value)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise self.error(key, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+        if hi is not None and v > hi:
+            raise self.error(key, f"must be <= {hi:g}, got {v:g}")
+        return v
+
+    def choice(self, value: Any, key: str, options: tuple[str, ...]) -> str:
+        if not isinstance(value, str) or value not in options:
+            hint = nearest(str(value), options) if isinstance(value, str) else None
+            raise self.error(key, f"must be one of {', '.join(options)}, got {value!r}"
+                             + (f" (did you mean '{hint}'?)" if hint else ""))
+        return value
+
+
+def _tname(v: Any) -> str:
+    return {dict: "a mapping", list: "a list", str: "a string", int: "an integer", float: "a number",
+            bool: "a boolean", type(None): "nothing"}.get(type(v), type(v).__name__)
+
+
+def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
+    key = f"factors.{name}"
+    if name not in PARAMETER_NAMES and name not in FACTOR_EXTRA:
+        hint = nearest(name, tuple(PARAMETER_NAMES) + FACTOR_EXTRA)
+        raise ctx.error(key, "unknown factor: not a gear-set parameter"
+                        + (f" (did you mean '{hint}'?)" if hint else ""))
+    if name == "topology":
+        raise ctx.error(key, "the topology cannot be a factor (run one study per topology)")
+    if isinstance(spec, list):
+        if not spec:
+            raise ctx.error(key, "empty list of levels")
+        levels = []
+        for i, v in enumerate(spec):
+            if isinstance(v, str) and name == "helix_angle_deg":
+                if v not in NAMED_HELIX:
+                    raise ctx.error(f"{key}[{i}]", f"unknown named helix angle {v!r}; use a number or one "
+                                    f"of {', '.join(NAMED_HELIX)}")
+            elif isinstance(v, (dict, list)):
+                raise ctx.error(f"{key}[{i}]", f"expected a value, got {_tname(v)}")
+            levels.append(v)
+        return Factor(name=name, levels=tuple(levels))
+    if isinstance(spec, dict):
+        if len(spec) != 1:
+            raise ctx.error(key, "expected one of linspace, logspace, range, values, uniform, loguniform")
+        (kind, arg), = spec.items()
+        ops = ("linspace", "logspace", "range", "values", "uniform", "loguniform")
+        if kind not in ops:
+            hint = nearest(str(kind), ops)
+            raise ctx.error(f"{key}.{kind}", "unknown level generator" + (f" (did you mean '{hint}'?)" if hint else "")
+                            + f"; use one of {', '.join(ops)}")
+        k2 = f"{key}.{kind}"
+        if kind == "values":
+            return _factor(ctx, name, arg) if isinstance(arg, list) else _raise(ctx.error(k2, "expected a list"))
+        if not isinstance(arg, list):
+            raise ctx.error(k2, f"expected a list, got {_tname(arg)}")
+        if kind in ("linspace", "logspace"):
+            if len(arg) != 3:
+                raise ctx.error(k2, "expected [first, last, count]")
+            a = ctx.number(arg[0], f"{k2}[0]")
+            b = ctx.number(arg[1], f"{k2}[1]")
+            n = ctx.integer(arg[2], f"{k2}[2]", lo=1)
+            if kind == "logspace":
+                if a <= 0 or b <= 0:
+                    raise ctx.error(k2, "logspace needs positive first and last values")
+                vals = [a * (b / a) ** (i / (n - 1)) if n > 1 else a for i in range(n)]
+            else:
+                vals = [a + (b - a) * i / (n - 1) if n > 1 else a for i in range(n)]
+            return Factor(name=name, levels=tuple(vals), low=min(a, b), high=max(a, b), log=(kind == "logspace"))
+        if kind == "range":
+            if len(arg) != 3:
+                raise ctx.error(k2, "expected [start, stop, step]")
+            a = ctx.number(arg[0], f"{k2}[0]")
+            b = ctx.number(arg[1], f"{k2}[1]")
+            st = ctx.number(arg[2], f"{k2}[2]")
+            if st == 0 or (b - a) / st < 0:
+                raise ctx.error(f"{k2}[2]", "step must be nonzero and point from start to stop")
+            n = int(math.floor((b - a) / st + 1e-9)) + 1
+            if n > 10_000_000:
+                raise ctx.error(k2, f"{n} levels is too many")
+            vals = [a + i * st for i in range(n)]
+            if name in ("n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "halves",
+                        "steps_per_period"):
+                vals = [int(round(v)) for v in vals]
+            return Factor(name=name, levels=tuple(vals), low=min(a, b), high=max(a, b))
+        # uniform / loguniform: continuous, for sampling designs
+        if len(arg) != 2:
+            raise ctx.error(k2, "expected [low, high]")
+        lo = ctx.number(arg[0], f"{k2}[0]")
+        hi = ctx.number(arg[1], f"{k2}[1]")
+        if not hi > lo:
+            raise ctx.error(k2, "high must be greater than low")
+        if kind == "loguniform" and lo <= 0:
+            raise ctx.error(k2, "loguniform needs a positive low value")
+        return Factor(name=name, levels=None, low=lo, high=hi, log=(kind == "loguniform"))
+    if isinstance(spec, (int, float, str)) and not isinstance(spec, bool):
+        return Factor(name=name, levels=(spec,))
+    raise ctx.error(key, f"expected a list of levels or a generator mapping, got {_tname(spec)}")
+
+
+def _raise(exc: Exception):
+    raise exc
+
+
+def _design(ctx: _Ctx, spec: Any, factors: tuple[Factor, ...]) -> Design:
+    if spec is None:
+        spec = "full_factorial"
+    if isinstance(spec, str):
+        if spec not in ("full_factorial", "zip"):
+            if spec in DESIGNS:
+                raise ctx.error("design", f"'{spec}' needs settings, e.g. {{{spec}: {{n: 256, seed: 1}}}}")
+            ctx.choice(spec, "design", DESIGNS)
+        d = Design(kind=spec)
+    else:
+        m = ctx.mapping(spec, "design", DESIGNS)
+        if len(m) != 1:
+            raise ctx.error("design", "expected exactly one design")
+        (kind, body), = m.items()
+        if kind in ("full_factorial", "zip"):
+            d = Design(kind=kind)
+        else:
+            key = f"design.{kind}"
+            allowed = ("n", "seed", "outputs", "bootstrap") if kind == "sensitivity" else ("n", "seed")
+            body = ctx.mapping(body, key, allowed)
+            if "n" not in body:
+                raise ctx.error(key, "missing n (number of samples)")
+            n = ctx.integer(body["n"], f"{key}.n", lo=1)
+            seed = ctx.integer(body.get("seed", 0), f"{key}.seed", lo=0)
+            outputs: tuple[str, ...] = ()
+            boot = 200
+            if kind == "sensitivity":
+                outs = body.get("outputs", ["kv_max_sp", "kv_max_rp"])
+                if not isinstance(outs, list) or not outs or not all(isinstance(o, str) for o in outs):
+                    raise ctx.error(f"{key}.outputs", "expected a non-empty list of result column names")
+                outputs = tuple(outs)
+                boot = ctx.integer(body.get("bootstrap", 200), f"{key}.bootstrap", lo=10, hi=100000)
+            d = Design(kind=kind, n=n, seed=seed, outputs=outputs, bootstrap=boot)
+    if d.kind == "zip":
+        lens = {len(f.levels) for f in factors if f.levels is not None}
+        if any(f.continuous for f in factors):
+            raise ctx.error("design", "zip needs explicit levels for every factor")
+        if len(lens) > 1:
+            detail = ", ".join(f"{f.name}: {len(f.levels)}" for f in factors)
+            raise ctx.error("design", f"zip needs lists of equal length ({detail})")
+    if d.kind == "full_factorial":
+        for f in factors:
+            if f.continuous:
+                raise ctx.error(f"factors.{f.name}", "a continuous range needs a sampling design "
+                                "(lhs, sobol or sensitivity), or give levels (list, linspace, range)")
+    if d.kind in ("lhs", "sobol", "sensitivity"):
+        if not factors:
+            raise ctx.error("design", f"{d.kind} needs at least one factor")
+        for f in factors:
+            if f.levels is not None and f.low is None and not all(isinstance(v, (int, float)) for v in f.levels) \
+                    and f.name == "helix_angle_deg":
+                raise ctx.error(f"factors.{f.name}", "named helix angles are levels: use them with "
+                                "full_factorial or zip")
+    return d
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file; raise InputError (file:line: key: problem) on any fault."""
+    data, lines = load_yaml_file(path)
+    return study_from_mapping(data, source=str(path), lines=lines, base_dir=Path(path).parent)
+
+
+def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None = None,
+                       base_dir: Path | None = None) -> Study:
+    ctx = _Ctx(source, lines or {})
+    if data is None:
+        raise ctx.error(None, "the study file is empty")
+    top = ctx.mapping(data, "study", None)
+    for k in top:
+        if k not in TOP_KEYS:
+            hint = nearest(str(k), TOP_KEYS)
+            raise ctx.error(str(k), "unknown key" + (f" (did you mean '{hint}'?)" if hint else "")
+                            + f"; valid keys: {', '.join(TOP_KEYS)}")
+    if "schema" not in top:
+        raise ctx.error("schema", f"missing; write 'schema: {SCHEMA_VERSION}' at the top")
+    if top["schema"] != SCHEMA_VERSION:
+        raise ctx.error("schema", f"unsupported schema version {top['schema']!r}; this herringbone reads "
+                        f"schema {SCHEMA_VERSION}")
+    name = top.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise ctx.error("name", "missing or empty: give the study a name")
+    description = top.get("description", "") or ""
+    if not isinstance(description, str):
+        raise ctx.error("description", "expected text")
+
+    # --- gear set
+    spec = top.get("gearset")
+    if spec is None:
+        raise ctx.error("gearset", "missing: a preset name, a YAML file or an inline mapping of parameters")
+    if isinstance(spec, str):
+        cand = (base_dir / spec) if base_dir is not None else Path(spec)
+        if spec.endswith((".yaml", ".yml")):
+            if not cand.exists():
+                raise ctx.error("gearset", f"gear-set file not found: {cand}")
+            spec_used: Any = str(cand)
+        else:
+            spec_used = spec
+        try:
+            raw, gsrc, glines = gearset_mapping(spec_used)
+            gearset_from_mapping(raw, source=gsrc, lines=glines)
+        except InputError as exc:
+            if exc.source in (None, "GEARSET"):
+                raise ctx.error("gearset", exc.problem) from None
+            raise
+    elif isinstance(spec, dict):
+        raw = dict(spec)
+        spec_used = dict(spec)
+        try:
+            gearset_from_mapping(raw)
+        except InputError as exc:
+            raise exc.located(source=source, key_prefix="gearset", lines=ctx.lines) from None
+    else:
+        raise ctx.error("gearset", f"expected a preset name, a file or a mapping, got {_tname(spec)}")
+
+    overrides = top.get("set") or {}
+    ctx.mapping(overrides, "set", None)
+    base = dict(raw)
+    for k, v in overrides.items():
+        if k not in PARAMETER_NAMES:
+            hint = nearest(str(k), PARAMETER_NAMES)
+            raise ctx.error(f"set.{k}", "unknown parameter" + (f" (did you mean '{hint}'?)" if hint else ""))
+        base[k] = v
+    try:
+        base_gs = gearset_from_mapping(base)
+    except InputError as exc:
+        raise exc.located(source=source, key_prefix="set", lines=ctx.lines) from None
+    base = base_gs.to_dict()
+
+    # --- factors
+    fspec = top.get("factors") or {}
+    ctx.mapping(fspec, "factors", None)
+    factors = tuple(_factor(ctx, str(n), s) for n, s in fspec.items())
+    for f in factors:
+        if f.name in overrides:
+            raise ctx.error(f"factors.{f.name}", "also fixed under 'set': a parameter is either set or varied")
+
+    design = _design(ctx, top.get("design"), factors)
+
+    # --- solver
+    sv = ctx.mapping(top.get("solver") or {}, "solver", SOLVER_KEYS)
+    kw: dict = {}
+    if "method" in sv:
+        kw["method"] = ctx.choice(sv["method"], "solver.method", METHODS)
+    if "steps_per_period" in sv and sv["steps_per_period"] != "auto":
+        kw["steps_per_period"] = ctx.integer(sv["steps_per_period"], "solver.steps_per_period", lo=8, hi=1_000_000)
+    if "transient_periods" in sv and sv["transient_periods"] != "auto":
+        kw["transient_periods"] = ctx.integer(sv["transient_periods"], "solver.transient_periods", lo=0,
+                                              hi=10_000_000)
+    if "record_periods" in sv:
+        kw["record_periods"] = ctx.integer(sv["record_periods"], "solver.record_periods", lo=1, hi=1_000_000)
+    if "precision" in sv:
+        kw["precision"] = ctx.choice(sv["precision"], "solver.precision", ("f64", "f32"))
+    if "initial_state" in sv:
+        kw["initial_state"] = ctx.choice(sv["initial_state"], "solver.initial_state", ("static", "zero"))
+    if "period_tol" in sv:
+        kw["period_tol"] = ctx.number(sv["period_tol"], "solver.period_tol", lo=0.0, hi=0.5, lo_open=True)
+    if "period_max" in sv:
+        kw["period_max"] = ctx.integer(sv["period_max"], "solver.period_max", lo=1, hi=64)
+    for b in ("lyapunov", "convergence_check"):
+        if b in sv:
+            if not isinstance(sv[b], bool):
+                raise ctx.error(f"solver.{b}", f"expected true or false, got {sv[b]!r}")
+            kw[b] = sv[b]
+    if "chunk_variants" in sv and sv["chunk_variants"] != "auto":
+        kw["chunk_variants"] = ctx.integer(sv["chunk_variants"], "solver.chunk_variants", lo=1, hi=10_000_000)
+    if "memory_budget_mb" in sv:
+        kw["memory_budget_mb"] = ctx.number(sv["memory_budget_mb"], "solver.memory_budget_mb", lo=1.0)
+    solver = Solver(**kw)
+
+    # --- sweep
+    sweep = None
+    sw = top.get("sweep")
+    if sw is not None:
+        if isinstance(sw, str):
+            sw = {"factor": "speed_rpm", "direction": sw}
+        m = ctx.mapping(sw, "sweep", ("factor", "direction"))
+        fac = m.get("factor", "speed_rpm")
+        names = [f.name for f in factors]
+        if fac not in names:
+            raise ctx.error("sweep.factor", f"'{fac}' is not one of the factors ({', '.join(names) or 'none'})")
+        if design.kind != "full_factorial":
+            raise ctx.error("sweep", "a sweep continues along one factor of a full_factorial design")
+        f = factors[names.index(fac)]
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in f.levels):
+            raise ctx.error("sweep.factor", "the swept factor needs numeric levels")
+        direction = ctx.choice(m.get("direction", "up"), "sweep.direction", ("up", "down", "both"))
+        sweep = Sweep(factor=fac, direction=direction)
+
+    # --- outputs
+    om = ctx.mapping(top.get("outputs") or {}, "outputs", OUTPUT_KEYS)
+    okw: dict = {}
+    if "poincare_points" in om:
+        okw["poincare_points"] = ctx.integer(om["poincare_points"], "outputs.poincare_points", lo=1, hi=100000)
+    if "harmonics" in om:
+        okw["harmonics"] = ctx.integer(om["harmonics"], "outputs.harmonics", lo=1, hi=256)
+    if "subharmonics" in om:
+        okw["subharmonics"] = ctx.integer(om["subharmonics"], "outputs.subharmonics", lo=1, hi=12)
+    if "time_series" in om:
+        ts = ctx.mapping(om["time_series"], "outputs.time_series", TIME_SERIES_KEYS)
+        rows = ts.get("rows", [])
+        if not isinstance(rows, list):
+            raise ctx.error("outputs.time_series.rows", "expected a list of row indices")
+        rows_t = tuple(ctx.integer(r, f"outputs.time_series.rows[{i}]", lo=0) for i, r in enumerate(rows))
+        if len(rows_t) > 64:
+            raise ctx.error("outputs.time_series.rows", f"{len(rows_t)} rows: at most 64 variants keep time series")
+        dec = ctx.integer(ts.get("decimate", 4), "outputs.time_series.decimate", lo=1, hi=10000)
+        per = ts.get("periods")
+        per = None if per is None else ctx.integer(per, "outputs.time_series.periods", lo=1)
+        okw["time_series"] = TimeSeries(rows=rows_t, decimate=dec, periods=per)
+    outputs = Outputs(**okw)
+    rec_spec = top.get("record") or {}
+    rec = ctx.mapping(rec_spec, "record", RECORD_KEYS)
+    record = {}
+    if "rerun" in rec:
+        v = rec["rerun"]
+        if v is False or v is None:
+            v = "off"
+        if not isinstance(v, str) or not (v in ("save", "spawn", "off") or v.startswith("connect")):
+            raise ctx.error("record.rerun", f"must be save, spawn, connect=ADDR or off, got {v!r}")
+        record["rerun"] = v
+    confirm = top.get("confirm_large", False)
+    if not isinstance(confirm, bool):
+        raise ctx.error("confirm_large", f"expected true or false, got {confirm!r}")
+    study = Study(path=source, name=name.strip(), description=description, gearset_spec=spec_used, base=base,
+                  overrides=dict(overrides), factors=factors, design=design, solver=solver, sweep=sweep,
+                  outputs=outputs, record=record, confirm_large=confirm)
+    from .designs import count_variants
+
+    n = count_variants(study)
+    if n == 0:
+        raise ctx.error("factors", "the design has no variants")
+    if n > LARGE_DESIGN and not confirm:
+        raise ctx.error("design", f"{n:,} variants; a design beyond {LARGE_DESIGN:,} needs 'confirm_large: true'")
+    for i, r in enumerate(outputs.time_series.rows):
+        if r >= n:
+            raise ctx.error(f"outputs.time_series.rows[{i}]", f"row {r} does not exist (the design has {n} variants)")
+    if design.kind == "sensitivity":
+        for i, o in enumerate(design.outputs):
+            if not _known_output(o, base_gs.is_planetary):
+                raise ctx.error(f"design.sensitivity.outputs[{i}]", f"unknown result column {o!r}")
+    return study
+
+
+def _known_output(name: str, planetary: bool) -> bool:
+    from ..metrics import PER_KIND_METRICS
+
+    kinds = ("sp", "rp") if planetary else ("",)
+    names = {f"{m}_{k}" if k else m for m in PER_KIND_METRICS for k in kinds}
+    return name in names or name.startswith(tuple(f"{m}_" for m in PER_KIND_METRICS))
+
+
