@@ -196,13 +196,25 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--harmonics", type=int, default=4, help="mesh harmonics in the Campbell table")
     sp.set_defaults(func=cmd_modes)
 
-    try:
-        from .study.cli import add_study_commands
-    except ImportError:
-        add_study_commands = None
-    if add_study_commands is not None:
-        add_study_commands(sub)
+    _add_optional_commands(sub)
     return p
+
+
+# Command groups that live beside the modules they drive: studies, recordings, the browser viewer.
+_COMMAND_MODULES = ("engine.study.cli", "engine.sinks.rerun_cli", "viewer.cli")
+
+
+def _add_optional_commands(sub) -> None:
+    import importlib
+
+    for name in _COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name and name.startswith(exc.name):
+                continue        # that part is not installed in this checkout
+            raise
+        mod.add_commands(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

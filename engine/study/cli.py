@@ -59,7 +59,7 @@ def cmd_report(args) -> int:
     return 0
 
 
-def add_study_commands(sub) -> None:
+def add_commands(sub) -> None:
     sp = sub.add_parser("run", help="run a YAML design-of-experiments study")
     sp.add_argument("study", metavar="STUDY.yaml")
     sp.add_argument("--out", help="results directory (default results/<study name>)")
