@@ -177,8 +177,21 @@ def _initial_states(store: ResultsDir, plan: ChunkPlan, cache: dict, n_coords_of
     return out
 
 
+def check_variants(study: Study) -> None:
+    """Resolve every variant (named helix angles, physics of the whole gear set); raise InputError,
+    located at the factor's line, for the first one that is not a valid gear set."""
+    from .execute import variant
+
+    for i in range(count_variants(study)):
+        try:
+            variant(study, i)
+        except InputError as exc:
+            raise exc.located(lines=study.lines) from None
+
+
 def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool, study_text: str) -> tuple[ResultsDir, dict, list[ChunkPlan]]:
     store = ResultsDir(out_dir)
+    check_variants(study)               # every variant a valid gear set, before anything is written
     plans = plan_chunks(study)
     n = count_variants(study)
     if store.exists():

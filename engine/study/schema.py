@@ -124,6 +124,7 @@ class Study:
     outputs: Outputs
     record: dict
     confirm_large: bool
+    lines: dict = field(default_factory=dict, compare=False, hash=False, repr=False)   # key path -> line
 
     def resolved(self) -> dict:
         """The study as run, every default filled in (written as study.yaml in the results)."""
@@ -298,6 +299,32 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
     raise ctx.error(key, f"expected a list of levels or a generator mapping, got {_tname(spec)}")
 
 
+def _check_levels(ctx: _Ctx, f: Factor, spec: Any) -> None:
+    """Type and range of every level on its own (the physics of whole variants is checked before a run)."""
+    from ..gearset import _INT, _coerce
+
+    if f.name == "steps_per_period":
+        vals = list(f.levels) if f.levels is not None else [f.low, f.high]
+        for i, v in enumerate(vals):
+            ctx.integer(v, f"factors.{f.name}" + (f"[{i}]" if isinstance(spec, list) else ""), lo=8, hi=1_000_000)
+        return
+    if f.levels is None or not isinstance(spec, list):
+        # generated levels lie between the endpoints: those decide the range; integers need every level
+        vals = list(f.levels) if (f.levels is not None and f.name in _INT) else \
+            [v for v in (f.low, f.high) if v is not None] or list(f.levels or ())
+        keys = [f"factors.{f.name}"] * len(vals)
+    else:
+        vals = list(f.levels)
+        keys = [f"factors.{f.name}[{i}]" for i in range(len(vals))]
+    for key, v in zip(keys, vals):
+        if f.name == "helix_angle_deg" and isinstance(v, str):
+            continue                       # a named angle, resolved per variant
+        try:
+            _coerce(f.name, v)
+        except InputError as exc:
+            raise ctx.error(key, exc.problem) from None
+
+
 def _raise(exc: Exception):
     raise exc
 
@@ -437,6 +464,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     for f in factors:
         if f.name in overrides:
             raise ctx.error(f"factors.{f.name}", "also fixed under 'set': a parameter is either set or varied")
+        _check_levels(ctx, f, fspec[f.name])
 
     design = _design(ctx, top.get("design"), factors)
 
@@ -527,7 +555,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         raise ctx.error("confirm_large", f"expected true or false, got {confirm!r}")
     study = Study(path=source, name=name.strip(), description=description, gearset_spec=spec_used, base=base,
                   overrides=dict(overrides), factors=factors, design=design, solver=solver, sweep=sweep,
-                  outputs=outputs, record=record, confirm_large=confirm)
+                  outputs=outputs, record=record, confirm_large=confirm, lines=dict(ctx.lines))
     from .designs import count_variants
 
     n = count_variants(study)
