@@ -80,8 +80,17 @@ def cmd_inspect(args) -> int:
     gs = _gearset(args)
     d = derived_quantities(gs)
     if args.json:
+        from .assembly import assemble
+        from .reference import resolve_for
+        from .run_settings import RunSettings
+
         out = dict(d)
-        out["parameters"] = gs.to_dict()
+        # The full resolved parameter set: every gear-set name and the run settings of MODEL.md 7, the
+        # latter with their defaults resolved for this set at its speed (transient, steps per period).
+        run = resolve_for(assemble(gs), RunSettings())
+        out["parameters"] = {**gs.to_dict(), "initial_state": run.initial_state,
+                             "transient_periods": run.transient_periods, "record_periods": run.record_periods,
+                             "steps_per_period": run.steps_per_period, "period_tol": run.period_tol}
         print(json.dumps(_jsonable(out), indent=2))
         return 0
     print(f"gear set: {args.gearset} ({gs.topology}, {'double' if gs.halves == 2 else 'single'}-helical"

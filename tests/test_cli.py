@@ -22,6 +22,8 @@ SECTION7_GEARSET = (
     "damping_ratio_twist", "mesh_damping", "backlash_um", "torque_nm", "speed_rpm", "te_amplitude_um",
     "te_phase_deg", "waveform", "sinusoid_ratio_sp", "sinusoid_ratio_rp", "sinusoid_phase", "stagger",
     "gamma_rs",
+    # run settings
+    "initial_state", "transient_periods", "record_periods", "steps_per_period", "period_tol",
     # pair topology names
     "z_pinion", "z_gear", "inertia_pinion_kgm2", "inertia_gear_kgm2", "k_mean_gn_m",
     "twist_stiffness_pinion_nm_rad", "twist_stiffness_gear_nm_rad",
@@ -56,13 +58,18 @@ def test_inspect_json_has_stable_keys(inspect_paper):
 
 
 def test_inspect_json_parameters_cover_section7(inspect_paper):
-    """inspect --json includes the full resolved parameter set under 'parameters': every gear-set name of
-    MODEL.md section 7 (null where it does not apply to the topology)."""
+    """inspect --json includes the full resolved parameter set under 'parameters': every gear-set and run
+    name of MODEL.md section 7 (null where it does not apply to the topology)."""
     params = inspect_paper["parameters"]
     for name in SECTION7_GEARSET:
         assert name in params, name
     assert params["z_sun"] == 23 and params["z_pinion"] is None
     assert params["helix_angle_deg"] == 16.0
+    # run settings resolved for this set: at least 200 mesh periods of transient, 48 recorded, and steps
+    # per period from the highest natural frequency (MODEL.md 5)
+    assert params["initial_state"] == "static"
+    assert params["record_periods"] == 48 and params["transient_periods"] >= 200
+    assert params["steps_per_period"] >= 64 and params["period_tol"] == 1e-6
 
 
 def test_inspect_json_values(inspect_paper):
