@@ -204,3 +204,18 @@ def test_twist_stiffness_in_translational_units(paper):
     np.testing.assert_allclose(m.K_t[:2, :2], [[kts, -kts], [-kts, kts]], rtol=1e-14)
     np.testing.assert_allclose(m.K_t[2:4, 2:4], [[ktp, -ktp], [-ktp, ktp]], rtol=1e-14)
     assert np.all(assemble(paper.replace(halves=1)).K_t == 0.0)
+
+
+def test_iso_mesh_stiffness_estimate(paper):
+    """k_mean 'iso' is the ISO 6336-1 estimate c_gamma_alpha B, c_gamma_alpha = c' (0.75 eps_alpha + 0.25),
+    converted from the transverse plane to the normal direction of the model: k_n = k_t / cos^2(beta_b)."""
+    gs = paper.replace(k_mean_sp_gn_m="iso", k_mean_rp_gn_m="iso")
+    m = assemble(gs)
+    cb = math.cos(m.geometry.transverse.beta_b)
+    for j in range(m.n_meshes):
+        kind = m.kinds[m.kind_index[j]]
+        ea = m.geometry.meshes[kind].eps_alpha
+        k_t = 14.0 * (0.75 * ea + 0.25) * gs.face_width_mm * 1e6   # N/(mm um) * mm -> N/um -> N/m
+        assert m.k_mean[j] == pytest.approx(k_t / cb ** 2, rel=1e-12)
+    # of the order of the paper's 0.32 / 0.45 GN/m for this 20 mm half
+    assert 0.2e9 < m.k_mean.min() < m.k_mean.max() < 0.6e9

@@ -119,18 +119,25 @@ def _harmonic_response(model, omega):
     return D, z * D
 
 
-def test_linear_planetary_matches_closed_form_harmonic_response():
+@pytest.mark.parametrize("stagger", [0.0, 0.5])
+def test_linear_planetary_matches_closed_form_harmonic_response(stagger):
     """A linear case (constant stiffness, no backlash, TE sinusoid of 1 um) near the planet-mode resonance
     settles to the closed-form harmonic response: the deflection amplitude at f_m of every half-mesh equals
-    |D| of the linear solve, and peak Kv is 1 + |F|/F_0 (to the sampling of the record)."""
+    |D| of the linear solve, and peak Kv is 1 + |F|/F_0 (to the sampling of the record); with the halves
+    staggered by half a period the R-half errors are delayed too and the twist family responds."""
     gs = load_gearset("paper2016", {"waveform": "constant", "backlash_um": 0.0, "te_amplitude_um": 1.0,
-                                    "te_phase_deg": 30.0, "speed_rpm": 11000.0})
+                                    "te_phase_deg": 30.0, "speed_rpm": 11000.0, "stagger": stagger})
     model = assemble(gs)
     S = 64
     r = simulate_reference(model, RunSettings(transient_periods=170, record_periods=12, steps_per_period=S))
     D, F = _harmonic_response(model, model.omega_m)
     amp_um = np.abs(D) / 1e-6
-    assert amp_um.max() > 1.5          # amplified by the nearby resonances
+    if stagger == 0.0:
+        assert amp_um.max() > 1.5      # amplified by the nearby in-phase resonances
+    else:
+        # cos(pi l s) = 0 for l = 1: harmonic 1 drives only the twist family (~15 kHz, far above f_m),
+        # so the in-phase resonances near 3.6 kHz do not amplify the response
+        assert amp_um.max() < 1.1
     np.testing.assert_allclose(r.harmonics_um[:, 0, 0], amp_um, rtol=2e-3)
     # no content at other harmonics or sub-harmonics in a linear response
     assert r.harmonics_um[:, 1:, 0].max() < 2e-3 * amp_um.max()
