@@ -275,3 +275,20 @@ def test_constant_waveform(paper):
     m = assemble(paper.replace(waveform="constant"))
     t = np.linspace(0.0, 3 * m.T_m, 50)
     np.testing.assert_allclose(m.stiffness(t), np.broadcast_to(m.k_mean, (50, m.n_meshes)), rtol=0)
+
+
+@pytest.mark.parametrize("name", ["case1", "case2", "case3", "case1_ea_above_2", "case3_wide"])
+def test_helical_pairs_in_contact_average_total_contact_ratio(name):
+    """The number of tooth pairs with a contact line of non-zero length alternates between floor and ceil of
+    the total contact ratio eps_alpha + eps_beta, and its time mean over a period equals eps_alpha + eps_beta."""
+    ea, eb = ALL[name]
+    n = 200000
+    u = (np.arange(n) + 0.5) / n
+    pairs = pairs_in_contact(u, ea, eb)
+    tot = ea + eb
+    assert set(np.unique(pairs)) <= {math.floor(tot), math.ceil(tot)}
+    assert pairs.mean() == pytest.approx(tot, abs=5.0 / n)
+    # where no pair is added or removed the stiffness is continuous: TW has no jumps for helical teeth
+    k = stiffness_ratio(np.linspace(0, 1, 100001), ea, eb)
+    step = 1.0 / 100000
+    assert np.abs(np.diff(k)).max() <= 2.0 * step * math.ceil(tot) / (ea * eb)
