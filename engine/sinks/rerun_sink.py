@@ -142,7 +142,8 @@ def variant_text(res, row: dict) -> str:
     status = [(k, row.get(k)) for k in ("status", "status_detail", "diverged_at_s", "period", "regime",
                                         "dynamics", "lyapunov_1_s", "steps_per_period", "transient_periods",
                                         "record_periods", "initial_state") if k in row]
-    kv = [(k, row[k]) for k in row if k.startswith(("kv_max", "dpp_um")) and k.count("_") <= 2]
+    stems = ("kv_max", "kv_peak_mean", "kv_mean", "kv_min", "kv_back_max", "dpp_um", "sep_frac", "back_frac")
+    kv = [(st + k, row[st + k]) for st in stems for k in _KIND_SUFFIXES if st + k in row]
     return (f"# variant {int(row['variant'])}\n\n## factors\n\n{_markdown_table(factors)}\n\n"
             f"## status\n\n{_markdown_table(status)}\n\n## peaks\n\n{_markdown_table(kv)}\n")
 

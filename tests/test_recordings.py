@@ -1,0 +1,280 @@
+"""Rerun recordings (issue 5): the .rrd written by ``herringbone run --rerun save`` and rebuilt by
+``herringbone record DIR`` is read back with rerun's own reader (``rerun.chunk.RrdReader``) and checked
+against summary.parquet and the npz arrays: entity paths, timeline lengths, values to the stored precision
+(float64 series stay float64; Points2D positions are float32 by rerun's type), the blueprint, the metadata.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import herringbone_exe
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+TINY = """\
+schema: 1
+name: tiny-recording
+gearset: paper2016
+factors:
+  speed_rpm: {linspace: [4000, 14000, 3]}
+  waveform: [trapezoid, sinusoid]
+design: full_factorial
+solver: {transient_periods: 30, record_periods: 12, steps_per_period: 64}
+outputs: {poincare_points: 12, harmonics: 4, subharmonics: 2, time_series: {rows: [0, 3], decimate: 2}}
+"""
+RECORDED = (0, 3)
+
+
+def run(*args, env=None, check=True):
+    p = subprocess.run([herringbone_exe(), *args], capture_output=True, text=True, timeout=300, env=env)
+    if check:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+@pytest.fixture(scope="module")
+def study_dir(tmp_path_factory):
+    """A 6-variant study run once with ``--rerun save`` (the recording written after the run)."""
+    base = tmp_path_factory.mktemp("rec")
+    study = base / "tiny.yaml"
+    study.write_text(TINY)
+    out = base / "out"
+    p = run("run", str(study), "--out", str(out), "--no-report", "--rerun", "save")
+    assert "recording:" in p.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def res(study_dir):
+    import engine.results
+
+    return engine.results.open(study_dir)
+
+
+def read(path: Path) -> dict:
+    """entity path -> {'static': merged static components, 'rows': record batches of temporal chunks}."""
+    out: dict = defaultdict(lambda: {"static": {}, "batches": []})
+    for chunk in RrdReader(path).store().stream().to_chunks():
+        rb = chunk.to_record_batch()
+        e = out[chunk.entity_path]
+        if chunk.is_static:
+            for name in rb.schema.names:
+                if not name.startswith("rerun."):
+                    e["static"][name] = rb.column(name).to_pylist()[0]
+        else:
+            e["batches"].append(rb)
+    return dict(out)
+
+
+def column(entity: dict, name: str, sort_by: str | None = None):
+    import pyarrow as pa
+
+    table = pa.Table.from_batches(entity["batches"]) if len(entity["batches"]) > 1 else \
+        pa.Table.from_batches(entity["batches"][:1])
+    if sort_by is not None:
+        table = table.sort_by(sort_by)
+    return table.column(name).to_pylist()
+
+
+def nanos(entity: dict, name: str, sort_by: str) -> np.ndarray:
+    """A duration timeline as int64 nanoseconds (to_pylist would round to microseconds)."""
+    import pyarrow as pa
+
+    table = pa.Table.from_batches(entity["batches"]).sort_by(sort_by)
+    return np.asarray(table.column(name).combine_chunks().cast(pa.int64()))
+
+
+@pytest.fixture(scope="module")
+def rec(study_dir):
+    return read(study_dir / "recording.rrd")
+
+
+def test_run_writes_recording_with_blueprint_and_metadata(study_dir, res):
+    path = study_dir / "recording.rrd"
+    assert path.exists() and path.stat().st_size > 0
+    reader = RrdReader(path)
+    (recording,) = reader.recordings()
+    assert recording.application_id == "herringbone"
+    assert len(reader.blueprints()) == 1
+    blueprint_chunks = reader.stream(store=reader.blueprints()[0]).to_chunks()
+    assert any("container" in c.entity_path or "view" in c.entity_path for c in blueprint_chunks)
+    props = read(path)["/__properties/herringbone"]["static"]
+    import engine
+
+    assert props["rerun_sdk"] == [rr.__version__]
+    assert props["herringbone"] == [engine.__version__]
+    assert props["fingerprint"] == [res.manifest["fingerprint"]]
+
+
+def test_entity_paths_are_few_and_documented(rec, res):
+    paths = set(rec)
+    for v in RECORDED:
+        b = f"/variants/v{v:07d}"
+        for leaf in ("delta_um", "kv", "force_n", "stiffness_gn_m", "poincare/points", "poincare/defl_um",
+                     "poincare/rate_mm_s", "phase_portrait", "info"):
+            assert f"{b}/{leaf}" in paths, leaf
+    for p in ("/meta", "/study/status", "/study/poincare", "/study/summary/kv_peak", "/study/summary/period",
+              "/study/levels/waveform_trapezoid/kv_peak", "/study/levels/waveform_sinusoid/bifurcation",
+              "/study/tw_vs_sw/points", "/study/tw_vs_sw/diagonal"):
+        assert p in paths, p
+    assert not any(p.startswith("/variants/") and not any(p.startswith(f"/variants/v{v:07d}/") for v in RECORDED)
+                   for p in paths)
+    assert len(paths) < 60
+    doc = Path(__file__).resolve().parents[1] / "docs" / "recordings.md"
+    if doc.exists():
+        text = doc.read_text()
+        for leaf in ("delta_um", "stiffness_gn_m", "study/levels", "study/tw_vs_sw", "mesh_cycle"):
+            assert leaf in text
+
+
+def test_time_series_match_the_arrays(rec, res):
+    for v in RECORDED:
+        ts = res.time_series(v)
+        t = ts["t_s"]
+        for name in ("delta_um", "kv", "force_n"):
+            e = rec[f"/variants/v{v:07d}/{name}"]
+            times = nanos(e, "time", "time")
+            assert times.size == t.size
+            np.testing.assert_array_equal(times, np.round(t * 1e9).astype(np.int64))
+            vals = np.array(column(e, "Scalars:scalars", "time"), dtype=np.float64)
+            assert vals.shape == ts[name].shape
+            np.testing.assert_array_equal(vals, ts[name])          # float64 kept bit for bit
+            assert e["static"]["SeriesLines:names"] == res.mesh_names()
+
+
+def test_stiffness_and_mesh_cycle_timeline(rec, res, study_dir):
+    from engine.assembly import assemble
+    from engine.study.execute import variant
+    from engine.study.schema import load_study
+
+    study = load_study(study_dir / "study.source.yaml")
+    for v in RECORDED:
+        model = assemble(variant(study, v)[0])
+        t = res.time_series(v)["t_s"]
+        e = rec[f"/variants/v{v:07d}/stiffness_gn_m"]
+        k = np.array(column(e, "Scalars:scalars", "time"))
+        np.testing.assert_allclose(k, model.stiffness(t) / 1e9, rtol=1e-12)
+        cyc = nanos(e, "mesh_cycle", "time")
+        np.testing.assert_array_equal(cyc, np.round(t / model.T_m * 1e9).astype(np.int64))
+        # the record window starts after the transient: mesh cycles from transient_periods on
+        assert abs(cyc[0] / 1e9 - res.row(v)["transient_periods"]) < 1.0
+
+
+def test_poincare_and_phase_portrait(rec, res):
+    pdf, prt = res.arrays["poincare_defl_um"], res.arrays["poincare_rate_mm_s"]
+    V, P, m = pdf.shape
+    e = rec["/study/poincare"]
+    assert column(e, "variant", "variant") == res.summary["variant"].tolist()
+    pts = np.array(column(e, "Points2D:positions", "variant"), dtype=np.float32)
+    assert pts.shape == (V, P, 2)
+    np.testing.assert_array_equal(pts[..., 0], pdf[:, :, 0].astype(np.float32))
+    np.testing.assert_array_equal(pts[..., 1], prt[:, :, 0].astype(np.float32))
+    for v in RECORDED:
+        r = int(np.flatnonzero(res.arrays["variant"] == v)[0])
+        b = f"/variants/v{v:07d}"
+        d = np.array(column(rec[f"{b}/poincare/defl_um"], "Scalars:scalars", "section"))
+        np.testing.assert_array_equal(d, pdf[r])
+        q = np.array(column(rec[f"{b}/poincare/rate_mm_s"], "Scalars:scalars", "section"))
+        np.testing.assert_array_equal(q, prt[r])
+        p2 = np.array(rec[f"{b}/poincare/points"]["static"]["Points2D:positions"], dtype=np.float32)
+        np.testing.assert_array_equal(p2[:, 0], pdf[r, :, 0].astype(np.float32))
+        strip = rec[f"{b}/phase_portrait"]["static"]["LineStrips2D:strips"]
+        assert len(strip) == 1 and len(strip[0]) == res.time_series(v)["t_s"].size
+        np.testing.assert_array_equal(np.array(strip[0])[:, 0], res.time_series(v)["delta_um"][:, 0].astype(np.float32))
+        (info,) = rec[f"{b}/info"]["static"]["TextDocument:text"]
+        assert f"variant {v}" in info and "status" in info and str(res.row(v)["waveform"]) in info
+
+
+def test_study_summaries_match_summary_parquet(rec, res):
+    s = res.summary
+    e = rec["/study/summary/kv_peak"]
+    names = e["static"]["SeriesPoints:names"]
+    assert set(names) >= {"kv_max_sp", "kv_max_rp", "kv_peak_mean_sp", "kv_peak_mean_rp"}
+    vals = np.array(column(e, "Scalars:scalars", "variant"))
+    np.testing.assert_array_equal(vals, s[names].to_numpy(np.float64))
+    assert column(e, "speed_rpm", "variant") == [int(round(x)) for x in s["speed_rpm"]]
+    per = np.array(column(rec["/study/summary/period"], "Scalars:scalars", "variant"))[:, 0]
+    np.testing.assert_array_equal(per, s["period"].to_numpy(np.float64))
+    text = column(rec["/study/status"], "TextLog:text", "variant")
+    assert len(text) == len(s)
+    for line, (_, row) in zip(text, s.iterrows()):
+        assert line[0].startswith(f"v{row['variant']} {row['status']}")
+    # peak Kv against speed and the bifurcation diagram, per waveform level
+    for level in ("trapezoid", "sinusoid"):
+        sub = s[s["waveform"] == level].sort_values("speed_rpm")
+        kv = rec[f"/study/levels/waveform_{level}/kv_peak"]
+        assert column(kv, "speed_rpm", "speed_rpm") == [int(round(x)) for x in sub["speed_rpm"]]
+        np.testing.assert_array_equal(np.array(column(kv, "Scalars:scalars", "speed_rpm")),
+                                      sub[["kv_max_sp", "kv_max_rp"]].to_numpy(np.float64))
+        bif = np.array(column(rec[f"/study/levels/waveform_{level}/bifurcation"], "Scalars:scalars", "speed_rpm"))
+        rows = [int(np.flatnonzero(res.arrays["variant"] == v)[0]) for v in sub["variant"]]
+        np.testing.assert_array_equal(bif, res.arrays["poincare_defl_um"][rows, :, 0])
+    # TW against SW: one point per (speed) pair
+    pts = np.array(rec["/study/tw_vs_sw/points"]["static"]["Points2D:positions"])
+    tw = s[s["waveform"] == "trapezoid"].sort_values("speed_rpm")
+    sw = s[s["waveform"] == "sinusoid"].sort_values("speed_rpm")
+    assert pts.shape == (len(tw), 2)
+    np.testing.assert_array_equal(np.sort(pts[:, 0]), np.sort(tw["kv_max_sp"].to_numpy(np.float32)))
+    np.testing.assert_array_equal(np.sort(pts[:, 1]), np.sort(sw["kv_max_sp"].to_numpy(np.float32)))
+
+
+def test_record_rebuilds_without_rerunning(study_dir, rec, tmp_path):
+    manifest = (study_dir / "manifest.json").read_text()
+    chunk_times = {p: p.stat().st_mtime_ns for p in (study_dir / "chunks").iterdir()}
+    out = tmp_path / "again.rrd"
+    t0 = time.perf_counter()
+    p = run("record", str(study_dir), "--out", str(out))
+    assert time.perf_counter() - t0 < 60
+    assert p.stdout.strip() == str(out)
+    assert (study_dir / "manifest.json").read_text() == manifest
+    assert {p: p.stat().st_mtime_ns for p in (study_dir / "chunks").iterdir()} == chunk_times
+    again = read(out)
+    assert set(again) == set(rec)
+    for path in ("/variants/v0000003/kv", "/study/summary/kv_peak"):
+        assert column(again[path], "Scalars:scalars", "variant" if "study" in path else "time") == \
+            column(rec[path], "Scalars:scalars", "variant" if "study" in path else "time")
+    assert len(RrdReader(out).blueprints()) == 1
+    # the default file in the results directory, and another Poincare mesh
+    run("record", str(study_dir), "--mesh", "rp1L", "--out", str(tmp_path / "rp.rrd"))
+    pts = np.array(column(read(tmp_path / "rp.rrd")["/study/poincare"], "Points2D:positions", "variant"))
+    import engine.results
+
+    r = engine.results.open(study_dir)
+    k = r.mesh_names().index("rp1L")
+    np.testing.assert_array_equal(pts[..., 0], r.arrays["poincare_defl_um"][:, :, k].astype(np.float32))
+
+
+def test_record_rejects_bad_input(study_dir, tmp_path):
+    p = run("record", str(tmp_path / "missing"), check=False)
+    assert p.returncode == 2 and "no such results directory" in p.stderr
+    p = run("record", str(study_dir), "--mesh", "xx9", "--out", str(tmp_path / "x.rrd"), check=False)
+    assert p.returncode == 2 and "unknown mesh" in p.stderr
+    p = run("record", str(study_dir), "--mode", "bogus", check=False)
+    assert p.returncode == 2 and "--mode" in p.stderr
+
+
+def test_open_without_display_says_so(study_dir):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    p = run("open", str(study_dir), env=env, check=False)
+    assert p.returncode == 2
+    assert len(p.stderr.strip().splitlines()) == 1 and "display" in p.stderr
+
+
+def test_in_process_recording_leaves_no_global_state(study_dir, tmp_path):
+    from engine.sinks.rerun_sink import record_results
+
+    before = rr.get_global_data_recording()
+    path = record_results(study_dir, out=tmp_path / "inproc.rrd")
+    assert rr.get_global_data_recording() is before
+    assert Path(path).exists() and not Path(str(path) + ".part").exists()
+    json.dumps({"path": path})
