@@ -36,19 +36,27 @@ def interval_fractions(d0: np.ndarray, d1: np.ndarray, b: float) -> tuple[np.nda
     return np.maximum(sep, 0.0), back
 
 
-def detect_period(defl: np.ndarray, rate: np.ndarray, tol: float, q_max: int) -> int:
-    """Smallest q <= q_max with |P_{n-m} - P_{n-m-q}| <= tol max|P_n| for m = 0..3, else 0.
+def detect_period(defl: np.ndarray, rate: np.ndarray, tol: float, q_max: int,
+                  omega_m: float | None = None) -> int:
+    """Smallest q <= q_max with |P_{n-m} - P_{n-m-q}| <= tol max|P_n| for m = 0..3, else 0 (MODEL.md 5).
 
-    ``defl`` and ``rate`` are the Poincare points (points, meshes): the section state in mesh
-    coordinates, equivalent to the reduced state (y, y'). Deflections and rates are compared each
-    against its own scale so the test does not depend on units.
+    ``defl`` (um) and ``rate`` (mm/s) are the Poincare points (points, meshes): the section state in
+    mesh coordinates, equivalent to the reduced state (y, y'). With ``omega_m`` (rad/s) the rates are
+    brought to lengths (rate / omega_m, um) and one scale, the largest entry of the whole state P_n,
+    serves both, as the specification writes it; a state settled at rest then counts as period 1.
+    Without it, deflections and rates are compared each against its own scale.
     """
     n = defl.shape[0]
+    if omega_m is not None:
+        rate = rate * 1e3 / omega_m
+        blocks = [np.concatenate([defl, rate], axis=1)]
+    else:
+        blocks = [defl, rate]
     for q in range(1, q_max + 1):
         if n < q + 4:
             break
         ok = True
-        for block in (defl, rate):
+        for block in blocks:
             scale = np.abs(block[-1]).max()
             scale = scale if scale > 0.0 else 1.0
             for m in range(4):

@@ -180,7 +180,7 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     idx = S * np.arange(1, P + 1)
     pdefl = delta[idx] / 1e-6
     prate = rate[idx] / 1e-3
-    period = detect_period(pdefl, prate, run.period_tol, run.period_max)
+    period = detect_period(pdefl, prate, run.period_tol, run.period_max, omega_m=model.omega_m)
     row = _row(model, run, per_mesh, period, "ok", "")
     series = {}
     if keep_series:

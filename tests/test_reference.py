@@ -29,9 +29,6 @@ def test_constant_stiffness_settles_to_kv_one():
     assert r.row["regime"] == "no_impact"
 
 
-@pytest.mark.xfail(strict=True, reason="metrics.detect_period normalises the Poincare rates by their own "
-                   "(vanishing) scale, so a converged equilibrium reads as aperiodic (period 0); MODEL.md 5 "
-                   "normalises by max_k |P_n|_k of the whole section state")
 def test_converged_equilibrium_is_period_one():
     """A response that has decayed to the static equilibrium (a fixed point of the Poincare map) is
     period 1 by MODEL.md 5's test max_k |P_n - P_(n-1)|_k <= tol max_k |P_n|_k."""
