@@ -226,6 +226,9 @@ def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool, study_t
     table = pd.DataFrame.from_records([{"variant": i, **{k: (v if not isinstance(v, (list, dict)) else str(v))
                                                           for k, v in r.items()}}
                                        for i, r in enumerate(design_table(study))])
+    for c in table.columns:             # levels mixing numbers and names (helix_angle_deg: [16, beta0_sp])
+        if table[c].dtype == object and table[c].map(type).nunique() > 1:
+            table[c] = table[c].map(lambda v: v if v is None or isinstance(v, str) else str(v))
     write_parquet(out_dir / "variants.parquet", table)
     manifest = new_manifest(study, n, len(plans))
     store.write_manifest(manifest)
