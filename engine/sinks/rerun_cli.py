@@ -34,10 +34,17 @@ def cmd_record(args) -> int:
     mesh = args.mesh
     if mesh is not None and mesh.isdigit():
         mesh = int(mesh)
+    variants = None
+    if args.variants is not None:
+        try:
+            variants = [int(x) for x in args.variants.split(",") if x.strip()]
+        except ValueError:
+            raise InputError(f"expected comma-separated variant numbers, got {args.variants!r}",
+                             source="--variants") from None
     try:
-        path = record_results(d, mode=mode, out=args.out, mesh=0 if mesh is None else mesh)
+        path = record_results(d, mode=mode, out=args.out, mesh=0 if mesh is None else mesh, variants=variants)
     except ValueError as exc:
-        raise InputError(str(exc), source="--mesh") from None
+        raise InputError(str(exc), source="--variants" if "time series" in str(exc) else "--mesh") from None
     print(path)
     return 0
 
@@ -97,6 +104,9 @@ def add_commands(sub) -> None:
     sp.add_argument("--mesh", default=None, metavar="NAME|INDEX",
                     help="half-mesh of the Poincare sections, phase portraits and bifurcation diagram "
                          "(default the first, e.g. sp1L)")
+    sp.add_argument("--variants", default=None, metavar="V,V,...",
+                    help="record the time series of these variants only (default all that have one; "
+                         "--variants '' records the study summaries alone)")
     sp.set_defaults(func=cmd_record)
 
     sp = sub.add_parser("open", help="open the recording of a results directory in the rerun viewer")

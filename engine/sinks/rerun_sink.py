@@ -383,11 +383,13 @@ def has_display() -> bool:
 
 
 def record_results(out_dir, mode: str = "save", *, out: str | Path | None = None, mesh: int | str = 0,
-                   recording_id: str | None = None) -> str | None:
+                   variants: list[int] | None = None, recording_id: str | None = None) -> str | None:
     """Build the recording of a results directory. Returns the .rrd path (the file is always written).
 
     mode: ``save`` (the file only), ``spawn`` (also a viewer started here, where a display exists) or
     ``connect=ADDR`` (also streamed to a running viewer at ADDR, e.g. rerun+http://127.0.0.1:9876/proxy).
+    variants: the variants with stored time series to record in full (default: all of them); every
+    variant is in the study summaries whatever this says.
     """
     import rerun as rr
 
@@ -406,6 +408,11 @@ def record_results(out_dir, mode: str = "save", *, out: str | Path | None = None
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     recorded = res.time_series_variants()
+    if variants is not None:
+        missing = sorted(set(int(v) for v in variants) - set(recorded))
+        if missing:
+            raise ValueError(f"variants {missing} have no stored time series; recorded: {recorded}")
+        recorded = [v for v in recorded if v in set(int(x) for x in variants)]
     mesh_name = names[mesh] if names else str(mesh)
     rid = recording_id or f"{res.manifest.get('fingerprint', 'study')}"
     rec = rr.RecordingStream(APP_ID, recording_id=rid)
