@@ -406,6 +406,16 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
         n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
     ser = np.full((max(len(slots), 1), n_series, m, 2), np.nan)
     kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser)
+    from .kernels.rk4 import param_layout
+
+    lay = param_layout(shape)
+    bad_param = {}
+    for c, v in enumerate(idx):
+        # Fast-math code may read a NaN parameter as an ordinary number (a NaN TE amplitude compares
+        # equal to 0): non-finite inputs are refused here, not left to the kernel.
+        names = [k for k, (o, ln) in lay.items() if ln and not np.all(np.isfinite(pr[c, o:o + ln]))]
+        if names:
+            bad_param[c] = names
 
     (S_MAX, S_MIN, S_SUM, S_SUM2, S_BACK, S_DMAX, S_DMIN, S_SEP, S_BACKF) = C["STAT"]
     for c, v in enumerate(idx):
@@ -415,6 +425,12 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
         P = run.record_periods
         fq[v, :n] = final[c, :n] * L
         fqd[v, :n] = final[c, n:] * L * w
+        if c in bad_param:
+            status[v] = "failed"
+            detail[v] = "non-finite parameter(s): " + ", ".join(bad_param[c])
+            fq[v, :n] = np.nan
+            fqd[v, :n] = np.nan
+            continue
         if st[c] != C["STATUS_OK"]:
             status[v] = "diverged"
             div_t[v] = st_tau[c] / w

@@ -128,8 +128,13 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     @ti.func
     def non_finite(val):
         # Fast-math lets the compiler assume no NaN, so x != x cannot be trusted: test the exponent bits.
-        bits = ti.bit_cast(val, UINT)
+        bits = ti.bit_cast(ti.cast(val, real), UINT)
         return ((bits >> EXP_SHIFT) & EXP_MASK) == EXP_MASK
+
+    @ti.func
+    def non_finite64(val):
+        bits = ti.bit_cast(ti.cast(val, ti.f64), ti.u64)
+        return ((bits >> 52) & 0x7FF) == 0x7FF
 
     @ti.func
     def wave_ratio(u, code, ea, eb, ratio, phase):
@@ -155,7 +160,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
 
     @ti.func
     def excitation(base, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi):
-        """Stiffness (scaled), TE and its rate of every half-mesh at mesh time ``base`` (periods)."""
+        """Stiffness (scaled), TE and its rate of every half-mesh at ``base`` mesh periods after the
+        start of the current period (u = base - gamma_m, MODEL.md 2 and 4)."""
         kv = ti.Vector.zero(real, m)
         e = ti.Vector.zero(real, m)
         ed = ti.Vector.zero(real, m)
@@ -183,7 +189,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 d += gval[g_off[mi] + j] * x[g_cols[mi][j]]
                 r += gval[g_off[mi] + j] * xd[g_cols[mi][j]]
             hval = d - ti.min(ti.max(d, -b), b)          # the dead zone h(delta) of (P5)
-            damp = ti.select((damp_always != 0) | (ti.abs(d) > b), cm[mi] * r, 0.0)
+            damp = ti.select((damp_always != 0) | (ti.abs(d) > b), cm[mi] * r, ti.cast(0.0, real))
             delta[mi] = d
             rate[mi] = r
             F[mi] = damp + kv[mi] * hval
@@ -219,7 +225,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 dd += gval[g_off[mi] + j] * vx[g_cols[mi][j]]
                 dr += gval[g_off[mi] + j] * vxd[g_cols[mi][j]]
             outside = ti.abs(delta[mi]) > b
-            dF = ti.select((damp_always != 0) | outside, cm[mi] * dr, 0.0) + ti.select(outside, kv[mi] * dd, 0.0)
+            dF = (ti.select((damp_always != 0) | outside, cm[mi] * dr, ti.cast(0.0, real))
+                  + ti.select(outside, kv[mi] * dd, ti.cast(0.0, real)))
             for j in ti.static(range(len(g_cols[mi]))):
                 acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
         return acc * minv
@@ -289,6 +296,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             te_phi = pr[v, O["te_phi"]]
             damp_always = ti.cast(pr[v, O["damp_always"]], ti.i32)
             h = ti.cast(pr[v, O["h"]], real)
+            h6 = h / ti.cast(6.0, real)
             f0 = pr[v, O["f0"]]
             bound_x = pr[v, O["bound_x"]]
             bound_d = pr[v, O["bound_d"]]
@@ -343,10 +351,12 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             kk = 0
             first = 1
             while kk < TS + NREC:
-                kf = ti.cast(kk, ti.f64)
                 rk = kk - TS
                 for ev in range(1 - first, 3):
-                    kv_, e_, ed_ = excitation((kf + 0.5 * ev) * inv_S, delay, km, wcode, wea, web, wra, wph,
+                    # Only the position within the current mesh period matters (k and e have period
+                    # T_m): kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so
+                    # a spur jump there is always taken from the right and u keeps full precision.
+                    kv_, e_, ed_ = excitation((ti.cast(kk % S, ti.f64) + 0.5 * ev) * inv_S, delay, km, wcode, wea, web, wra, wph,
                                               te_a, te_r, te_phi)
                     if ev == 0:
                         k0, e0, ed0 = kv_, e_, ed_
@@ -430,12 +440,12 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     xs_new = x + cnext * xds
                     xds = xd + cnext * acc
                     xs = xs_new
-                x = x + (h / 6.0) * sum_x
-                xd = xd + (h / 6.0) * sum_v
+                x = x + h6 * sum_x
+                xd = xd + h6 * sum_v
                 if ti.static(LYAP):
                     if kk >= ly0:
-                        vx = vx + (h / 6.0) * sum_tx
-                        vxd = vxd + (h / 6.0) * sum_tv
+                        vx = vx + h6 * sum_tx
+                        vxd = vxd + h6 * sum_tv
                 k0, e0, ed0 = k1, e1, ed1
                 kk += 1
                 if kk % S == 0:
@@ -471,7 +481,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         stats[v, mi, STAT_BACK_SUM] += bk
                         poinc[v, jl, mi, 0] = dm
                         poinc[v, jl, mi, 1] = ti.cast(rE[mi], ti.f64)
-                    if ti.abs(dm) > bound_d or non_finite(dm):
+                    if ti.abs(dm) > bound_d or non_finite64(dm):
                         st = STATUS_DIVERGED
                         st_tau = ti.cast(TS + NREC, ti.f64) * ti.cast(h, ti.f64)
                 for mi in ti.static(range(m)):

@@ -1,0 +1,275 @@
+"""The Taichi ensemble integrator (issue 3) against the physics it integrates and the reference oracle.
+
+Each test states the physical or numerical fact it checks. Runs are kept short (tens of mesh periods)
+where the fact does not need a settled response, so that the numpy reference stays at a few thousand
+RK4 steps per variant.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from engine.assembly import Model, assemble
+from engine.ensemble import convergence_check, run_batch
+from engine.gearset import load_gearset
+from engine.geometry import beta0_deg
+from engine.kernels.rk4 import get_kernel
+from engine.modes import modal_analysis
+from engine.reference import simulate_reference
+from engine.run_settings import RunSettings
+from engine.simulate import simulate
+
+SHORT = RunSettings(transient_periods=40, record_periods=12, steps_per_period=64)
+
+
+class GridTimedModel(Model):
+    """The reference model with its mesh clock snapped to the exact RK4 stage grid k T_m / (2 S).
+
+    The reference computes a stage time as t = (k h + c h) / omega_0, which lands a rounding error
+    away from the period start; where a spur mesh's stiffness jumps exactly there, it then takes the
+    jump from either side at random. The kernel evaluates u = (r + c) / S - gamma exactly (always from
+    the right). Snapping makes the oracle evaluate the same instants, so the comparison tests the
+    integrator and not the rounding of the clock. Away from a jump, snapping changes u by < 1e-15.
+    """
+
+    grid = 128
+
+    def mesh_phase(self, t):
+        x = np.asarray(t, dtype=float) / self.T_m * self.grid
+        r = np.round(x)
+        x = np.where(np.abs(x - r) < 1e-6, r, x)
+        return (x / self.grid)[..., None] - self.delays
+
+
+def grid_timed(model: Model, steps_per_period: int) -> Model:
+    snapped = GridTimedModel(**{f.name: getattr(model, f.name) for f in dataclasses.fields(model)})
+    snapped.__dict__["grid"] = 2 * steps_per_period
+    return snapped
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_gearset("paper2016")
+
+
+@pytest.fixture(scope="module")
+def coverage(paper):
+    """Variants covering TW and SW, the three helix cases, spur, zero and large backlash, contact loss,
+    back-side contact, and the double-helical pair topology in the same batch."""
+    b0 = beta0_deg(paper, "sp")
+    pair = load_gearset("pair_helical", {"backlash_um": 10.0, "te_amplitude_um": 5.0})
+    variants = {
+        "tw_case1": paper,
+        "sw": paper.replace(waveform="sinusoid"),
+        "case2": paper.replace(helix_angle_deg=b0),
+        "case3": paper.replace(helix_angle_deg=60.0),
+        "spur": paper.replace(helix_angle_deg=0.0),
+        "spur_loss": paper.replace(helix_angle_deg=0.0, torque_nm=150.0, speed_rpm=11000.0),
+        "backlash0": paper.replace(backlash_um=0.0),
+        "backlash_large": paper.replace(backlash_um=200.0, te_amplitude_um=20.0, speed_rpm=11600.0),
+        "contact_loss": paper.replace(torque_nm=150.0, speed_rpm=11600.0),
+        "back_side": paper.replace(torque_nm=100.0, te_amplitude_um=15.0, speed_rpm=11600.0),
+        "pair_impacts": pair,
+    }
+    res = run_batch(list(variants.values()), SHORT)
+    return variants, res
+
+
+def test_coverage_set_spans_cases_and_regimes(coverage):
+    """The agreement set really contains helix cases 1, 2 and 3, a spur set, and all three contact
+    regimes (no_impact, single_sided, double_sided) as the kernel classifies them."""
+    variants, res = coverage
+    rows = dict(zip(variants, res.rows()))
+    cases = {assemble(gs).geometry.meshes["sp"].case for k, gs in variants.items() if k != "pair_impacts"}
+    assert cases == {1, 2, 3}
+    assert variants["spur"].helix_angle_deg == 0.0
+    assert {r["regime"] for r in rows.values()} == {"no_impact", "single_sided", "double_sided"}
+    assert rows["back_side"]["regime"] == "double_sided" and rows["contact_loss"]["regime"] == "single_sided"
+
+
+def test_peak_kv_matches_reference_rk4_at_equal_steps(coverage):
+    """Same equations, same RK4 steps: every mesh's peak Kv agrees with the numpy oracle to 1e-6
+    relative, and the other reductions (min, mean, rms, back-side peak, peak-to-peak deflection,
+    contact fractions, harmonics, Poincare points, regime) agree too. (The period is not compared: after a
+    40-period transient some variants sit at the 1e-6 threshold of the periodicity test itself.)"""
+    variants, res = coverage
+    for v, (name, gs) in enumerate(variants.items()):
+        model = assemble(gs)
+        ref = simulate_reference(grid_timed(model, 64), SHORT)
+        m = model.n_meshes
+        a, b = res.per_mesh["kv_max"][v, :m], ref.per_mesh["kv_max"]
+        assert np.max(np.abs(a - b) / np.abs(b)) < 1e-6, name
+        for key in ("kv_min", "kv_mean", "kv_rms", "kv_back_max", "sep_frac", "back_frac"):
+            np.testing.assert_allclose(res.per_mesh[key][v, :m], ref.per_mesh[key], rtol=1e-6, atol=1e-6,
+                                       err_msg=f"{name} {key}")
+        np.testing.assert_allclose(res.per_mesh["dpp_um"][v, :m], ref.per_mesh["dpp_um"], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(res.harmonics_um[v, :m], ref.harmonics_um, rtol=1e-6, atol=1e-6)
+        scale = np.abs(ref.poincare_defl_um).max()
+        np.testing.assert_allclose(res.poincare_defl_um[v, :12, :m], ref.poincare_defl_um, atol=1e-6 * scale)
+        assert res.rows()[v]["regime"] == ref.row["regime"], name
+
+
+def test_peak_kv_matches_dop853_at_default_steps(paper):
+    """With the default steps per period (from the highest natural frequency), fixed-step RK4 is
+    within 0.5 % of scipy's DOP853 at rtol 1e-10 in peak Kv: the default step is converged. Checked
+    on the TW set, the SW set and a set losing contact near resonance."""
+    st = RunSettings(transient_periods=30, record_periods=12)
+    variants = [paper, paper.replace(waveform="sinusoid"), paper.replace(torque_nm=300.0, speed_rpm=11600.0)]
+    res = run_batch(variants, st)
+    for v, gs in enumerate(variants):
+        ref = simulate_reference(gs, st, method="dop853", rtol=1e-10, atol=1e-12)
+        m = res.models[v].n_meshes
+        rel = np.abs(res.per_mesh["kv_max"][v, :m] - ref.per_mesh["kv_max"]) / ref.per_mesh["kv_max"]
+        assert rel.max() < 5e-3, (v, rel.max())
+
+
+def test_constant_stiffness_settles_to_kv_one(paper):
+    """Constant mesh stiffness, no TE, load high enough to keep contact: started from rest (every
+    mesh in the gap), the damped set settles to its static state, where every half-mesh carries
+    F_0, so Kv = 1 at every instant of the record window (max and min within 1e-6)."""
+    gs = paper.replace(waveform="constant")
+    for g in (gs, load_gearset("pair_helical", {"waveform": "constant", "backlash_um": 5.0})):
+        res = run_batch([g], RunSettings(initial_state="zero", record_periods=12, steps_per_period=64))
+        assert res.status[0] == "ok"
+        assert res.rows()[0]["regime"] == "no_impact"
+        np.testing.assert_allclose(res.per_mesh["kv_max"][0], 1.0, atol=1e-6)
+        np.testing.assert_allclose(res.per_mesh["kv_min"][0], 1.0, atol=1e-6)
+
+
+def test_mean_kv_is_one_in_periodic_steady_state(paper):
+    """In a bounded periodic steady state the time mean of the summed mesh forces of each kind equals
+    the static load, so kv_mean per kind is 1 within 1e-3 (TW, SW, a staggered apex, and the pair)."""
+    variants = [paper, paper.replace(waveform="sinusoid"), paper.replace(stagger=0.5, speed_rpm=9000.0),
+                load_gearset("pair_helical")]
+    res = run_batch(variants, RunSettings(record_periods=12))
+    for v, row in enumerate(res.rows()):
+        assert row["period"] > 0, v
+        for kind in res.models[v].kinds:
+            key = f"kv_mean_{kind}" if kind else "kv_mean"
+            assert abs(row[key] - 1.0) < 1e-3, (v, key, row[key])
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return np.array_equal(a, b, equal_nan=True)
+
+
+def test_diverging_and_nan_variants_are_flagged_and_isolated(paper):
+    """A variant with negative mesh damping (an energy source: its response grows without bound) and one
+    started from a NaN state are flagged 'diverged' with the time it happened, one with a NaN parameter
+    is refused as 'failed'; the variants around them give bit-identical results to a run without them."""
+    good = [assemble(paper), assemble(paper.replace(speed_rpm=8000.0, waveform="sinusoid"))]
+    unstable = dataclasses.replace(good[0], c_mesh=-20.0 * good[0].c_mesh)
+    nan_te = dataclasses.replace(good[1], te_amplitude_m=float("nan"))
+    nan_start = (np.full(good[0].n_coords, np.nan), np.zeros(good[0].n_coords))
+    st = RunSettings(transient_periods=60, record_periods=12, steps_per_period=64)
+    with_bad = run_batch([good[0], unstable, nan_te, good[0], good[1]], st,
+                         initial_states=[None, None, None, nan_start, None])
+    clean = run_batch(good, st)
+    assert list(with_bad.status) == ["ok", "diverged", "failed", "diverged", "ok"]
+    assert 0.0 < with_bad.diverged_at_s[1] <= (60 + 12) * good[0].T_m
+    assert with_bad.diverged_at_s[3] <= good[0].T_m * 1.0000001          # caught in the first period
+    assert "diverged at t =" in with_bad.rows()[1]["status_detail"]
+    assert "te_a" in with_bad.rows()[2]["status_detail"]
+    assert np.isnan(with_bad.per_mesh["kv_max"][1]).all() and np.isnan(with_bad.per_mesh["kv_max"][2]).all()
+    for i, j in ((0, 0), (4, 1)):
+        for k in with_bad.per_mesh:
+            assert _same(with_bad.per_mesh[k][i], clean.per_mesh[k][j]), k
+        assert _same(with_bad.harmonics_um[i], clean.harmonics_um[j])
+        assert _same(with_bad.poincare_defl_um[i], clean.poincare_defl_um[j])
+        assert _same(with_bad.final_q_m[i], clean.final_q_m[j])
+
+
+def test_results_do_not_depend_on_batch_size_or_chunking(paper):
+    """Each variant is integrated by one thread from its own parameters: one batch, chunks of one
+    variant (a tiny memory budget), and a reversed order give bit-identical results, and the kernel
+    is compiled once for all batch sizes."""
+    variants = [paper.replace(speed_rpm=s, backlash_um=b) for s, b in ((5000.0, 0.0), (9000.0, 10.0),
+                                                                       (11600.0, 20.0), (7000.0, 5.0))]
+    st = RunSettings(transient_periods=20, record_periods=12, steps_per_period=64)
+    whole = run_batch(variants, st)
+    misses = get_kernel.cache_info().misses
+    chunked = run_batch(variants, st, memory_budget_mb=1e-6)
+    reverse = run_batch(variants[::-1], st)
+    assert get_kernel.cache_info().misses == misses
+    for k in whole.per_mesh:
+        assert _same(whole.per_mesh[k], chunked.per_mesh[k])
+        assert _same(whole.per_mesh[k], reverse.per_mesh[k][::-1])
+    assert _same(whole.harmonics_um, chunked.harmonics_um)
+    assert _same(whole.poincare_rate_mm_s, reverse.poincare_rate_mm_s[::-1])
+    assert _same(whole.final_qd_m_s, chunked.final_qd_m_s)
+
+
+def test_lyapunov_exponent_of_linear_set_is_slowest_modal_decay(paper):
+    """With constant stiffness and no contact loss the set is linear and time-invariant, so the largest
+    Lyapunov exponent is the real part of its least-damped eigenvalue, -min(zeta_j omega_j); the
+    tangent integration finds it within 5 %. A TW set in periodic steady state has a negative exponent
+    and is classified periodic."""
+    lin = paper.replace(waveform="constant")
+    res = run_batch([lin, paper], RunSettings(record_periods=48, steps_per_period=64), lyapunov=True)
+    modes = modal_analysis(res.models[0])
+    slowest = min(m.damping_ratio * 2.0 * math.pi * m.frequency_hz for m in modes)
+    assert res.lyapunov_1_s[0] == pytest.approx(-slowest, rel=0.05)
+    assert res.lyapunov_1_s[1] < 0.0
+    assert res.dynamics()[1] == "periodic"
+    assert "lyapunov_1_s" in res.rows()[1]
+
+
+def test_f32_agrees_with_f64(paper):
+    """Single precision (with the rigid-mode projection every mesh period) reproduces the f64 peak Kv
+    to 1e-4 relative on a settled TW response."""
+    st = RunSettings(transient_periods=100, record_periods=12, steps_per_period=64)
+    r64 = run_batch([paper], st)
+    r32 = run_batch([paper], st, precision="f32")
+    np.testing.assert_allclose(r32.per_mesh["kv_max"][0], r64.per_mesh["kv_max"][0], rtol=1e-4)
+    np.testing.assert_allclose(r32.per_mesh["kv_mean"][0], r64.per_mesh["kv_mean"][0], rtol=1e-4)
+
+
+def test_time_series_and_previous_state(paper):
+    """The decimated series of a chosen row reproduces the on-the-fly peak Kv (every step kept), and a
+    run continued from a neighbour's end state (initial_state: previous) equals the longer run."""
+    st = RunSettings(transient_periods=20, record_periods=12, steps_per_period=64)
+    a = run_batch([paper, paper.replace(speed_rpm=7000.0)], st, time_series_rows=[1])
+    ser = a.series[1]
+    assert 0 not in a.series and ser["kv"].shape == (12 * 64, 12)
+    np.testing.assert_array_equal(ser["kv"].max(axis=0), a.per_mesh["kv_max"][1])
+    np.testing.assert_allclose(ser["force_n"], ser["kv"] * a.models[1].F0)
+    cont = run_batch([paper], RunSettings(initial_state="previous", transient_periods=0, record_periods=12,
+                                          steps_per_period=64), initial_states=[a.final_state(0)])
+    longer = run_batch([paper], RunSettings(transient_periods=32, record_periods=12, steps_per_period=64))
+    np.testing.assert_allclose(cont.per_mesh["kv_max"][0], longer.per_mesh["kv_max"][0], rtol=1e-9)
+
+
+def test_convergence_check_halving_the_step(paper):
+    """Halving the default step changes the peak Kv of the paper's set by far less than 0.5 %."""
+    table = convergence_check([paper], RunSettings(transient_periods=30, record_periods=12))
+    assert table.loc[0, "steps_refined"] == 2 * table.loc[0, "steps_per_period"]
+    assert table.loc[0, "rel_change"] < 1e-3
+
+
+def test_simulate_returns_model_section7_table(paper):
+    """simulate() on a table of parameter columns returns one row per variant with the MODEL.md 7
+    columns: parameters, derived geometry, per-mesh and per-kind metrics, period, regime, dynamics,
+    status; an impossible gear set is a 'failed' row with its reason, not an exception."""
+    base = paper.to_dict()
+    table = {k: [base[k]] * 3 for k in base}
+    table["speed_rpm"] = [6000.0, 9000.0, 6000.0]
+    table["z_ring"] = [109, 109, 110]                      # not concentric: fails
+    table["transient_periods"] = [20, 20, 20]
+    table["record_periods"] = [12, 12, 12]
+    table["steps_per_period"] = [64, 64, 64]
+    df = simulate(table, outputs=["harmonics"])
+    assert list(df["status"]) == ["ok", "ok", "failed"]
+    assert "z_ring" in df.loc[2, "status_detail"]
+    for col in ("kv_max_sp1L", "kv_max_rp3R", "kv_max_sp", "kv_peak_mean_rp", "dpp_um_sp", "eps_alpha_sp",
+                "case_sp", "beta0_deg_sp", "beta0_paper_deg_rp", "sw_phase_deg_sp", "mesh_frequency_hz",
+                "period", "regime", "dynamics", "speed_rpm", "harm_um_sp1L_l1q1", "status_detail"):
+        assert col in df.columns, col
+    assert df.loc[0, "kv_max_sp"] == pytest.approx(df.loc[0, [f"kv_max_sp{i}{s}" for i in (1, 2, 3)
+                                                              for s in "LR"]].max())
+    same = simulate([paper], solver={"settings": {"transient_periods": 20, "record_periods": 12,
+                                                   "steps_per_period": 64}})
+    assert same.loc[0, "kv_max_sp"] == df.loc[0, "kv_max_sp"]
