@@ -1,0 +1,312 @@
+"""Taichi kernel for batched shooting: the orbit over q mesh periods with its variational equations.
+
+For every variant (one parallel loop over variants, the time loop inside, as :mod:`engine.kernels.rk4`)
+the kernel integrates (M3) in the dimensionless physical coordinates of (P12) with fixed-step RK4,
+**the same steps, stage times and excitation evaluation as the ensemble kernel**, so its discrete
+period map is the brute-force integrator's discrete period map, and alongside it a set of tangent
+vectors (the variational equations, MODEL.md 5):
+
+    M v'' + C_t v' + K_t v + G^T dF = 0,   dF_m = c_m (G v')_m + k_m(t) h'(delta_m) (G v)_m,
+
+with h' = 1 outside the gap (|delta| > b) and 0 inside; with ``mesh_damping: always`` the damping term
+is linear, so the vector field is continuous in the state and piecewise linear in delta: no saltation
+terms. Every RK4 stage of a tangent uses the stage state of the orbit (its contact mask and stiffness),
+so the tangents are exactly the derivative of the discrete RK4 map wherever it is differentiable.
+
+The driver (:mod:`engine.shooting`) starts the tangents on the reduced basis (columns of
+diag(Phi, Phi): 2(n-1) of them, in physical coordinates with no rigid content) and maps the results
+back with diag(Phi^T M, Phi^T M): the monodromy in the reduced basis. The rigid coordinate never gets a
+force (G phi = 0, K_t phi = C_t phi = 0), so the physical tangents keep Phi^T M phi = 0 in exact
+arithmetic and the reduced monodromy is exact.
+
+The tangents live in an ndarray (V, 2(n-1), 2n) and are advanced in a dynamic loop over vectors within
+each step, with the orbit's per-stage masks and stiffness held in locals: one copy of the tangent code,
+so the cold compile stays near that of the ensemble kernel. The parameter row is exactly
+:func:`engine.kernels.rk4.param_layout` (the ensemble's packing is reused).
+
+Per-mesh reductions over the q periods, samples at the start of every step as :mod:`engine.metrics`:
+Kv max and min, deflection max and min.
+"""
+
+
+import math
+from functools import lru_cache
+
+import taichi as ti
+
+from .rk4 import SPUR_EPS_BETA, KernelShape, param_layout
+
+TWO_PI = 2.0 * math.pi
+STATUS_OK, STATUS_DIVERGED = 0, 1
+# pint columns
+SP_STEPS, SP_PERIODS, SP_TANGENTS = range(3)
+N_SPINT = 3
+N_SSTATS = 4
+(SS_KV_MAX, SS_KV_MIN, SS_D_MAX, SS_D_MIN) = range(N_SSTATS)
+BIG = 1e300
+
+
+@lru_cache(maxsize=None)
+def get_shooting_kernel(shape: KernelShape):
+    """The compiled-on-first-call shooting kernel for one topology shape (cached per process)."""
+    return _build(shape)
+
+
+def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it unrolls
+    n, m, nk = shape.n, shape.m, shape.n_kinds
+    real = ti.f64
+    NT = shape.n_terms
+    g_cols, g_off, pairs, kind_of = shape.g_cols, shape.g_offsets, shape.pairs, shape.kind_of
+    lay = param_layout(shape)
+    O = {k: v[0] for k, v in lay.items()}
+    NP = len(pairs)
+
+    @ti.func
+    def non_finite(val):
+        bits = ti.bit_cast(val, ti.u64)
+        return ((bits >> 52) & 0x7FF) == 0x7FF
+
+    @ti.func
+    def wave_ratio(u, code, ea, eb, ratio, phase):
+        """k / k_m at mesh position u (mesh periods): engine.stiffness, MODEL.md 2 (M1, P15)."""
+        w = u - ti.floor(u)
+        res = ti.cast(1.0, ti.f64)
+        if code == 0:
+            if eb > SPUR_EPS_BETA:
+                s = ti.cast(0.0, ti.f64)
+                for j in ti.static(range(NT)):
+                    wn = w + j
+                    s += ti.max(0.0, ti.min(ti.min(wn, eb), ti.min(ea, ea + eb - wn)))
+                res = s / (ea * eb)
+            else:
+                c = ti.cast(0.0, ti.f64)
+                for j in ti.static(range(NT)):
+                    if w + j < ea:
+                        c += 1.0
+                res = c / ea
+        elif code == 1:
+            res = 1.0 + ratio * ti.cos(TWO_PI * w - phase)
+        return res
+
+    @ti.func
+    def excitation(base, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi):
+        kv = ti.Vector.zero(real, m)
+        e = ti.Vector.zero(real, m)
+        ed = ti.Vector.zero(real, m)
+        for mi in ti.static(range(m)):
+            kd = ti.static(kind_of[mi])
+            u = base - delay[mi]
+            kv[mi] = km[mi] * wave_ratio(u, wcode[kd], wea[kd], web[kd], wra[kd], wph[kd])
+        if te_a != 0.0:
+            for mi in ti.static(range(m)):
+                arg = TWO_PI * (base - delay[mi]) + te_phi
+                e[mi] = te_a * ti.sin(arg)
+                ed[mi] = te_r * ti.cos(arg)
+        return kv, e, ed
+
+    @ti.func
+    def forces(x, xd, kv, e, ed, gval, cm, b, damp_always):
+        delta = ti.Vector.zero(real, m)
+        F = ti.Vector.zero(real, m)
+        outside = ti.Vector.zero(real, m)
+        for mi in ti.static(range(m)):
+            d = -e[mi]
+            r = -ed[mi]
+            for j in ti.static(range(len(g_cols[mi]))):
+                d += gval[g_off[mi] + j] * x[g_cols[mi][j]]
+                r += gval[g_off[mi] + j] * xd[g_cols[mi][j]]
+            hval = d - ti.min(ti.max(d, -b), b)          # the dead zone h(delta) of (P5)
+            damp = ti.select((damp_always != 0) | (ti.abs(d) > b), cm[mi] * r, 0.0)
+            delta[mi] = d
+            F[mi] = damp + kv[mi] * hval
+            outside[mi] = ti.select(ti.abs(d) > b, 1.0, 0.0)
+        return delta, F, outside
+
+    @ti.func
+    def accel(x, xd, F, minv, fext, gval, kt, ct):
+        acc = fext
+        for p in ti.static(range(NP)):
+            i, j = ti.static(pairs[p][0], pairs[p][1])
+            f = kt[p] * (x[i] - x[j]) + ct[p] * (xd[i] - xd[j])
+            acc[i] -= f
+            acc[j] += f
+        for mi in ti.static(range(m)):
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * F[mi]
+        return acc * minv
+
+    @ti.func
+    def tangent_accel(vx, vxd, outside, kv, minv, gval, kt, ct, cm, damp_always):
+        """Variational equations: h' = 1 outside the gap, 0 inside (MODEL.md 5)."""
+        acc = ti.Vector.zero(real, n)
+        for p in ti.static(range(NP)):
+            i, j = ti.static(pairs[p][0], pairs[p][1])
+            f = kt[p] * (vx[i] - vx[j]) + ct[p] * (vxd[i] - vxd[j])
+            acc[i] -= f
+            acc[j] += f
+        for mi in ti.static(range(m)):
+            dd = ti.cast(0.0, real)
+            dr = ti.cast(0.0, real)
+            for j in ti.static(range(len(g_cols[mi]))):
+                dd += gval[g_off[mi] + j] * vx[g_cols[mi][j]]
+                dr += gval[g_off[mi] + j] * vxd[g_cols[mi][j]]
+            dmp = ti.select((damp_always != 0) | (outside[mi] > 0.5), cm[mi] * dr, 0.0)
+            dF = dmp + outside[mi] * kv[mi] * dd
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
+        return acc * minv
+
+    @ti.func
+    def load(pr: ti.template(), v, off: ti.template(), length: ti.template()):
+        out = ti.Vector.zero(real, length)
+        for i in ti.static(range(length)):
+            out[i] = pr[v, off + i]
+        return out
+
+    @ti.kernel
+    def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
+            init: ti.types.ndarray(dtype=ti.f64, ndim=2), tan: ti.types.ndarray(dtype=ti.f64, ndim=3),
+            final: ti.types.ndarray(dtype=ti.f64, ndim=2), stats: ti.types.ndarray(dtype=ti.f64, ndim=3),
+            status: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+        for v in range(pr.shape[0]):
+            minv = load(pr, v, O["minv"], n)
+            fext = load(pr, v, O["fext"], n)
+            gval = load(pr, v, O["gval"], shape.g_nnz)
+            kt = load(pr, v, O["kt"], max(NP, 1))
+            ct = load(pr, v, O["ct"], max(NP, 1))
+            km = load(pr, v, O["km"], m)
+            cm = load(pr, v, O["cm"], m)
+            delay = load(pr, v, O["delay"], m)
+            wcode = load(pr, v, O["wave_code"], nk)
+            wea = load(pr, v, O["wave_ea"], nk)
+            web = load(pr, v, O["wave_eb"], nk)
+            wra = load(pr, v, O["wave_ratio"], nk)
+            wph = load(pr, v, O["wave_phase"], nk)
+            b = pr[v, O["b"]]
+            te_a = pr[v, O["te_a"]]
+            te_r = pr[v, O["te_r"]]
+            te_phi = pr[v, O["te_phi"]]
+            damp_always = ti.cast(pr[v, O["damp_always"]], ti.i32)
+            h = pr[v, O["h"]]
+            f0 = pr[v, O["f0"]]
+            bound_x = pr[v, O["bound_x"]]
+            S = pint[v, SP_STEPS]
+            NSTEP = pint[v, SP_PERIODS] * S
+            NTAN = pint[v, SP_TANGENTS]
+            inv_S = 1.0 / ti.cast(S, ti.f64)
+
+            x = ti.Vector.zero(real, n)
+            xd = ti.Vector.zero(real, n)
+            for i in ti.static(range(n)):
+                x[i] = init[v, i]
+                xd[i] = init[v, n + i]
+            for mi in ti.static(range(m)):
+                stats[v, mi, SS_KV_MAX] = -BIG
+                stats[v, mi, SS_KV_MIN] = BIG
+                stats[v, mi, SS_D_MAX] = -BIG
+                stats[v, mi, SS_D_MIN] = BIG
+            st = STATUS_OK
+            k0 = ti.Vector.zero(real, m)
+            e0 = ti.Vector.zero(real, m)
+            ed0 = ti.Vector.zero(real, m)
+            kh, eh, edh = k0, e0, ed0
+            k1, e1, ed1 = k0, e0, ed0
+            o0 = ti.Vector.zero(real, m)
+            o1 = ti.Vector.zero(real, m)
+            o2 = ti.Vector.zero(real, m)
+            o3 = ti.Vector.zero(real, m)
+            kk = 0
+            first = 1
+            while kk < NSTEP:
+                for ev in range(1 - first, 3):
+                    kv_, e_, ed_ = excitation((ti.cast(kk % S, ti.f64) + 0.5 * ev) * inv_S, delay, km, wcode, wea,
+                                              web, wra, wph, te_a, te_r, te_phi)
+                    if ev == 0:
+                        k0, e0, ed0 = kv_, e_, ed_
+                    elif ev == 1:
+                        kh, eh, edh = kv_, e_, ed_
+                    else:
+                        k1, e1, ed1 = kv_, e_, ed_
+                first = 0
+                xs = x
+                xds = xd
+                sum_x = ti.Vector.zero(real, n)
+                sum_v = ti.Vector.zero(real, n)
+                for stage in range(4):
+                    ks, es, eds = kh, eh, edh
+                    if stage == 0:
+                        ks, es, eds = k0, e0, ed0
+                    elif stage == 3:
+                        ks, es, eds = k1, e1, ed1
+                    d1, F1, out1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
+                    if stage == 0:
+                        o0 = out1
+                        for mi in ti.static(range(m)):
+                            kvv = F1[mi] / f0
+                            stats[v, mi, SS_KV_MAX] = ti.max(stats[v, mi, SS_KV_MAX], kvv)
+                            stats[v, mi, SS_KV_MIN] = ti.min(stats[v, mi, SS_KV_MIN], kvv)
+                            stats[v, mi, SS_D_MAX] = ti.max(stats[v, mi, SS_D_MAX], d1[mi])
+                            stats[v, mi, SS_D_MIN] = ti.min(stats[v, mi, SS_D_MIN], d1[mi])
+                    elif stage == 1:
+                        o1 = out1
+                    elif stage == 2:
+                        o2 = out1
+                    else:
+                        o3 = out1
+                    acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
+                    wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
+                    sum_x += wgt * xds
+                    sum_v += wgt * acc
+                    cnext = ti.select(stage == 2, 1.0, 0.5) * h
+                    xs_new = x + cnext * xds
+                    xds = xd + cnext * acc
+                    xs = xs_new
+                x = x + (h / 6.0) * sum_x
+                xd = xd + (h / 6.0) * sum_v
+                # Tangent vectors: the same RK4 step, each stage with the orbit's stage mask and stiffness.
+                for jt in range(NTAN):
+                    vx = ti.Vector([tan[v, jt, i] for i in ti.static(range(n))], dt=real)
+                    vxd = ti.Vector([tan[v, jt, n + i] for i in ti.static(range(n))], dt=real)
+                    vxs = vx
+                    vxds = vxd
+                    sum_tx = ti.Vector.zero(real, n)
+                    sum_tv = ti.Vector.zero(real, n)
+                    for stage in range(4):
+                        ks = kh
+                        os = o1
+                        if stage == 0:
+                            ks = k0
+                            os = o0
+                        elif stage == 2:
+                            os = o2
+                        elif stage == 3:
+                            ks = k1
+                            os = o3
+                        tacc = tangent_accel(vxs, vxds, os, ks, minv, gval, kt, ct, cm, damp_always)
+                        wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
+                        sum_tx += wgt * vxds
+                        sum_tv += wgt * tacc
+                        cnext = ti.select(stage == 2, 1.0, 0.5) * h
+                        vxs = vx + cnext * vxds
+                        vxds = vxd + cnext * tacc
+                    nvx = vx + (h / 6.0) * sum_tx
+                    nvxd = vxd + (h / 6.0) * sum_tv
+                    for i in ti.static(range(n)):
+                        tan[v, jt, i] = nvx[i]
+                        tan[v, jt, n + i] = nvxd[i]
+                k0, e0, ed0 = k1, e1, ed1
+                kk += 1
+                if kk % S == 0:
+                    bad = 0
+                    for i in ti.static(range(n)):
+                        if non_finite(x[i]) or non_finite(xd[i]) or ti.abs(x[i]) > bound_x:
+                            bad = 1
+                    if bad == 1:
+                        st = STATUS_DIVERGED
+                        kk = NSTEP + 1
+            for i in ti.static(range(n)):
+                final[v, i] = x[i]
+                final[v, n + i] = xd[i]
+            status[v] = st
+
+    return run
