@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     ap.add_argument("--record", type=int, default=8, help="record mesh periods (the map uses 24)")
     ap.add_argument("--steps", type=int, default=64, help="RK4 steps per mesh period")
     ap.add_argument("--series", type=int, default=8, help="variants with time series (recorded in full)")
-    ap.add_argument("--repeat", type=int, default=1, help="repetitions of each run (the minimum is kept)")
+    ap.add_argument("--repeat", type=int, default=3, help="repetitions of each run (the minimum is kept)")
     ap.add_argument("--keep", metavar="DIR", help="work in DIR instead of a temporary directory")
     a = ap.parse_args(argv)
 

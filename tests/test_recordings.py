@@ -278,3 +278,49 @@ def test_in_process_recording_leaves_no_global_state(study_dir, tmp_path):
     assert rr.get_global_data_recording() is before
     assert Path(path).exists() and not Path(str(path) + ".part").exists()
     json.dumps({"path": path})
+
+
+def test_record_subset_of_variants(study_dir, tmp_path):
+    from engine.sinks.rerun_sink import record_results
+
+    only = read(Path(record_results(study_dir, out=tmp_path / "v3.rrd", variants=[3])))
+    assert any(p.startswith("/variants/v0000003/") for p in only)
+    assert not any(p.startswith("/variants/v0000000/") for p in only)
+    bare = read(Path(record_results(study_dir, out=tmp_path / "none.rrd", variants=[])))
+    assert not any(p.startswith("/variants/") for p in bare) and "/study/poincare" in bare
+    with pytest.raises(ValueError, match="no stored time series"):
+        record_results(study_dir, out=tmp_path / "bad.rrd", variants=[2])
+
+
+def test_connect_streams_to_a_running_grpc_server(study_dir, tmp_path):
+    """``--mode connect=ADDR`` against the wheel's own viewer binary serving gRPC on 127.0.0.1 (no GUI)."""
+    import socket
+    import signal
+
+    from engine.sinks.rerun_cli import viewer_binary
+
+    exe = viewer_binary()
+    if exe is None:
+        pytest.skip("no rerun binary in the rerun-sdk wheel")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = subprocess.Popen([exe, "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 20
+        while time.time() < deadline:
+            with socket.socket() as c:
+                if c.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.2)
+        p = run("record", str(study_dir), "--mode", f"connect=127.0.0.1:{port}", "--out", str(tmp_path / "c.rrd"))
+        assert "could not stream" not in p.stderr
+        assert (tmp_path / "c.rrd").exists()
+    finally:
+        os.kill(server.pid, signal.SIGTERM)
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.kill(server.pid, signal.SIGKILL)
+            server.wait()

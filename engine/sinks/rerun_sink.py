@@ -415,33 +415,59 @@ def record_results(out_dir, mode: str = "save", *, out: str | Path | None = None
         recorded = [v for v in recorded if v in set(int(x) for x in variants)]
     mesh_name = names[mesh] if names else str(mesh)
     rid = recording_id or f"{res.manifest.get('fingerprint', 'study')}"
-    rec = rr.RecordingStream(APP_ID, recording_id=rid)
-    # The blueprint needs facts of the content (axis, level groups): compute them without logging first.
-    facts = _facts(res)
-    bp = blueprint(res, facts, recorded, mesh_name)
-    sinks = [rr.FileSink(str(tmp))]
+    # The blueprint needs facts of the content (axis, level groups): computed without logging.
+    bp = blueprint(res, _facts(res), recorded, mesh_name)
+    live_url = None
     if mode == "spawn":
         if has_display():
-            rr.spawn(port=9876, connect=False, recording=rec)
-            sinks.append(rr.GrpcSink())
+            live_url = "rerun+http://127.0.0.1:9876/proxy"
         else:
             print("herringbone: no display for a rerun viewer; wrote the recording file only", file=sys.stderr)
     elif mode.startswith("connect"):
         addr = mode.partition("=")[2] or None
-        sinks.append(rr.GrpcSink(addr) if addr else rr.GrpcSink())
+        if addr and "://" not in addr:
+            addr = f"rerun+http://{addr}/proxy"
+        live_url = addr or "rerun+http://127.0.0.1:9876/proxy"
     elif mode != "save":
         raise ValueError(f"mode must be save, spawn or connect=ADDR, got {mode!r}")
-    rec.set_sinks(*sinks, default_blueprint=bp)
+
+    # The file first, on a stream of its own: a viewer that is slow or absent never holds it up.
+    rec = rr.RecordingStream(APP_ID, recording_id=rid)
+    rec.save(tmp, default_blueprint=bp)
     try:
-        log_meta(rec, res)
-        log_study(rec, res, mesh)
-        for v in recorded:
-            log_variant(rec, res, v, mesh)
+        _log_all(rec, res, recorded, mesh)
         rec.flush()
     finally:
         rec.disconnect()
     os.replace(tmp, path)
+    if live_url is not None:
+        _live(rid, live_url, bp, res, recorded, mesh, spawn=(mode == "spawn"))
     return str(path)
+
+
+def _log_all(rec, res, recorded: list[int], mesh: int) -> None:
+    log_meta(rec, res)
+    log_study(rec, res, mesh)
+    for v in recorded:
+        log_variant(rec, res, v, mesh)
+
+
+def _live(rid: str, url: str, bp, res, recorded: list[int], mesh: int, *, spawn: bool,
+          timeout_s: float = 15.0) -> None:
+    """The same content streamed to a viewer (spawned here, or already running at url)."""
+    import rerun as rr
+
+    rec = rr.RecordingStream(APP_ID, recording_id=rid)
+    try:
+        if spawn:
+            rr.spawn(port=9876, connect=False, recording=rec)
+        rec.set_sinks(rr.GrpcSink(url), default_blueprint=bp)
+        _log_all(rec, res, recorded, mesh)
+        rec.flush(timeout_sec=timeout_s)
+    except (RuntimeError, OSError) as exc:
+        print(f"herringbone: could not stream the recording to {url}: {exc}", file=sys.stderr)
+    finally:
+        rec.disconnect()
 
 
 def _facts(res) -> dict:
