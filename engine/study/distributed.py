@@ -6,11 +6,18 @@ alone writes the results directory, so a distributed run's files equal a local r
 from __future__ import annotations
 
 import os
+import threading
 
 from ..errors import InputError
 
 
-class _TaichiSetup:
+try:                                        # distributed refuses duck-typed plugins (TypeError)
+    from distributed.diagnostics.plugin import WorkerPlugin as _WorkerPlugin
+except ImportError:                         # no Dask: local runs never use this module's plugin
+    _WorkerPlugin = object
+
+
+class _TaichiSetup(_WorkerPlugin):
     """Worker plugin: one ``ti.init`` per worker process, with its share of the cores."""
 
     name = "herringbone-taichi"
@@ -21,15 +28,36 @@ class _TaichiSetup:
     def setup(self, worker=None):
         from ..ensemble import ensure_taichi
 
-        ensure_taichi(self.threads)
+        _on_taichi_thread(ensure_taichi, self.threads)
 
 
-def _chunk_task(study, variants, init, series_rows):
+_TI_EXECUTOR = None
+_TI_EXECUTOR_LOCK = threading.Lock()
+
+
+def _on_taichi_thread(fn, *args):
+    """Run ``fn`` on this process's one Taichi thread. Taichi's LLVM context belongs to the thread that
+    called ``ti.init`` (a kernel compiled on another thread fails an assertion), while a Dask worker runs
+    plugins on its event loop and tasks on executor threads: every Taichi call goes through one thread."""
+    global _TI_EXECUTOR
+    with _TI_EXECUTOR_LOCK:
+        if _TI_EXECUTOR is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _TI_EXECUTOR = ThreadPoolExecutor(max_workers=1, thread_name_prefix="herringbone-taichi")
+    return _TI_EXECUTOR.submit(fn, *args).result()
+
+
+def _run_chunk_here(study, variants, init, series_rows):
     from ..ensemble import ensure_taichi
     from .execute import run_chunk
 
     ensure_taichi(int(os.environ.get("HERRINGBONE_THREADS", "0")) or None)
     return run_chunk(study, list(variants), init, series_rows)
+
+
+def _chunk_task(study, variants, init, series_rows):
+    return _on_taichi_thread(_run_chunk_here, study, variants, init, series_rows)
 
 
 def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows, n_coords_of, *,
