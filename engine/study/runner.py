@@ -25,6 +25,7 @@ from .schema import Study
 from .store import ResultsDir, new_manifest, write_npz, write_parquet, atomic_write_text
 
 DEFAULT_CHUNK = 1024
+_OWN_FILES = {"study.yaml", "study.source.yaml", "variants.parquet", "manifest.json", "chunks"}
 EXIT_INTERRUPTED = 130
 
 
@@ -210,8 +211,10 @@ def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool, study_t
                              f"or --restart to start over", source=study.path)
         else:
             return store, manifest, plans
-    elif (out_dir.exists() and any(out_dir.iterdir())
-          and not (out_dir / "chunks").exists()):
+    elif out_dir.exists() and any(p.name not in _OWN_FILES and not p.name.startswith(".")
+                                  for p in out_dir.iterdir()):
+        # A directory holding only our own files without a manifest is a start that died before its
+        # first write of the manifest: it is safe to begin again there.
         raise InputError(f"{out_dir} exists and is not a herringbone results directory; choose another --out",
                          source=study.path)
     out_dir.mkdir(parents=True, exist_ok=True)
