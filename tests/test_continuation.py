@@ -149,3 +149,46 @@ def test_natural_parameter_jumps_across_the_fold(light):
     j = int(np.argmax(np.diff(amp)))
     assert 10700.0 < sp[j] <= 10901.0 < sp[j + 1] and amp[j + 1] - amp[j] > 2.0
     assert not res.folds(0)
+
+
+def _study(method: str, **solver):
+    base = {"schema": 1, "name": f"orbits-{method}", "gearset": "paper2016", "set": {"torque_nm": 400},
+            "factors": {"speed_rpm": {"linspace": [9000, 12000, 4]}},
+            "sweep": {"factor": "speed_rpm", "direction": "up"}, "solver": {"method": method, **solver}}
+    return base
+
+
+def test_studies_with_shooting_and_continuation(tmp_path):
+    """`solver: {method: shooting}` and `{method: continuation}` run through the study runner: the summary
+    has MODEL.md 7's orbit columns per variant, continuation also writes branches.parquet and
+    special_points.parquet (with the fold pair), a continuation without a speed sweep is refused at
+    load, and the default method's resolved study (its fingerprint) is unchanged by the new keys."""
+    import io
+
+    import pandas as pd
+
+    from engine.errors import InputError
+    from engine.study.runner import run_study
+    from engine.study.schema import study_from_mapping
+
+    cols = ["orbit_converged", "floquet_max_abs", "floquet_max_arg_deg", "stable", "bifurcation",
+            "orbit_amplitude_um", "kv_max_sp", "kv_max_rp"]
+    sh = study_from_mapping(_study("shooting", period_q=1))
+    assert run_study(sh, tmp_path / "sh", stream=io.StringIO()) == 0
+    s = pd.read_parquet(tmp_path / "sh" / "summary.parquet")
+    assert set(cols) <= set(s.columns) and s["orbit_converged"].all() and len(s) == 4
+    co = study_from_mapping(_study("continuation", continuation_step_rpm=150))
+    assert run_study(co, tmp_path / "co", stream=io.StringIO()) == 0
+    s = pd.read_parquet(tmp_path / "co" / "summary.parquet")
+    assert set(cols + ["n_orbits"]) <= set(s.columns)
+    assert s.loc[s["speed_rpm"] == 10000.0, "n_orbits"].iloc[0] == 3      # between the folds
+    br = pd.read_parquet(tmp_path / "co" / "branches.parquet")
+    assert {"speed_rpm", "stable", "n_unstable", "bifurcation", "floquet_max_abs"} <= set(br.columns)
+    spts = pd.read_parquet(tmp_path / "co" / "special_points.parquet")
+    assert (spts["type"] == "fold").sum() == 2
+    bad = _study("continuation")
+    bad.pop("sweep")
+    with pytest.raises(InputError, match="sweep"):
+        study_from_mapping(bad)
+    plain = _study("integrate")
+    assert "period_q" not in study_from_mapping(plain).resolved()["solver"]
