@@ -106,7 +106,7 @@ def level_groups(res, axis: str | None) -> list[tuple[str, np.ndarray]]:
     """(label, row indices) per combination of the factors other than the sweep axis."""
     s = res.summary
     others = ["helix_angle_level" if f == "helix_angle_deg" and "helix_angle_level" in s.columns else f
-              for f in _factor_names(res) if f != axis]
+              for f in _factor_names(res) if f != axis] + ["sweep_direction"]
     others = [f for f in others if f in s.columns and s[f].nunique() > 1]
     if not others:
         return [("all", np.arange(len(s)))]
@@ -178,6 +178,12 @@ def _gearset_of(res, v: int):
     row.pop("variant", None)
     row = {k: (val.item() if isinstance(val, np.generic) else val) for k, val in row.items()
            if not (isinstance(val, float) and math.isnan(val))}
+    for k, val in row.items():          # a column mixing numbers and named levels is stored as text
+        if isinstance(val, str):
+            try:
+                row[k] = float(val)
+            except ValueError:
+                pass
     gs, _ = resolve_row(_Base, row, v)
     return gs
 
@@ -268,7 +274,7 @@ def log_study(rec, res, mesh: int) -> dict:
 
     tw_sw = False
     if "waveform" in s.columns and kv_col and {"trapezoid", "sinusoid"} <= set(s["waveform"].unique()):
-        others = [f for f in _factor_names(res) if f != "waveform" and f in s.columns]
+        others = [f for f in _factor_names(res) + ["sweep_direction"] if f != "waveform" and f in s.columns]
         tw = s[s["waveform"] == "trapezoid"]
         sw = s[s["waveform"] == "sinusoid"]
         pair = tw.merge(sw, on=others, suffixes=("_tw", "_sw")) if others else None
