@@ -357,7 +357,8 @@ def blueprint(res, facts: dict, recorded: list[int], mesh_name: str):
         study_views.append(rrb.TimeSeriesView(origin="study/levels", contents=["$origin/*/kv_peak"],
                                               name=f"peak Kv against {facts['axis']} per level"))
         study_views.append(rrb.TimeSeriesView(origin="study/levels", contents=["$origin/*/bifurcation"],
-                                              name=f"bifurcation: {mesh_name} deflection (um) at t = n T_m"))
+                                              name=f"bifurcation: {mesh_name} deflection (um) at t = n T_m",
+                                              plot_legend=rrb.PlotLegend(visible=False)))
     if facts["tw_sw"]:
         study_views.append(rrb.Spatial2DView(origin="study/tw_vs_sw", name="peak Kv: SW against TW"))
     study_views.append(rrb.Spatial2DView(origin="study/poincare", name=f"Poincare section per variant ({mesh_name})"))
