@@ -6,7 +6,7 @@ this process, in a resumed run and on a Dask worker.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -21,6 +21,7 @@ class ChunkOutput:
     frame: object                  # pandas DataFrame, one row per variant of the chunk
     arrays: dict                   # name -> ndarray, first axis the chunk's variants
     compute_s: float
+    tables: dict = field(default_factory=dict)   # name -> DataFrame (continuation: branches, special_points)
 
 
 _TABLES: dict[str, tuple] = {}
@@ -59,6 +60,11 @@ def run_chunk(study: Study, indices: list[int], initial_states: list | None = No
     import pandas as pd
 
     from ..ensemble import run_batch
+
+    if study.solver.method in ("shooting", "continuation"):
+        from ..continuation import run_orbit_chunk
+
+        return run_orbit_chunk(study, list(indices), initial_states)
 
     t0 = time.perf_counter()
     gearsets, factor_cols, settings = [], [], []

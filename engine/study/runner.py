@@ -58,6 +58,8 @@ def plan_chunks(study: Study) -> list[ChunkPlan]:
     if study.sweep is None:
         return [ChunkPlan(index=k, variants=tuple(range(s, min(s + size, n))))
                 for k, s in enumerate(range(0, n, size))]
+    if study.solver.method == "continuation":
+        return _plan_branch_chunks(study, size)
     rows = design_table(study)
     fac = study.sweep.factor
     branches: dict[tuple, list[int]] = {}
@@ -84,6 +86,27 @@ def plan_chunks(study: Study) -> list[ChunkPlan]:
             plans.append(ChunkPlan(index=idx, variants=variants, predecessors=preds,
                                    depends=prev_index.get(g) if level > 0 else None))
             prev_index[g] = idx
+    return plans
+
+
+def _plan_branch_chunks(study: Study, size: int) -> list[ChunkPlan]:
+    """Continuation: each chunk holds whole branches (all speed levels of some combinations of the other
+    factors), computed in one go; no chunk depends on another."""
+    rows = design_table(study)
+    fac = study.sweep.factor
+    branches: dict[tuple, list[int]] = {}
+    for i, r in enumerate(rows):
+        key = tuple((k, str(v)) for k, v in r.items() if k != fac)
+        branches.setdefault(key, []).append(i)
+    plans: list[ChunkPlan] = []
+    cur: list[int] = []
+    for members in branches.values():
+        if cur and len(cur) + len(members) > size:
+            plans.append(ChunkPlan(index=len(plans), variants=tuple(cur)))
+            cur = []
+        cur.extend(members)
+    if cur:
+        plans.append(ChunkPlan(index=len(plans), variants=tuple(cur)))
     return plans
 
 
@@ -291,6 +314,9 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
 
 
 def record_chunk(store: ResultsDir, manifest: dict, plan: ChunkPlan, out: ChunkOutput, progress: Progress) -> None:
+    for name, table in getattr(out, "tables", {}).items():       # continuation: branch tables
+        store.chunks.mkdir(parents=True, exist_ok=True)
+        write_parquet(store.chunks / f"{name}_{plan.index:06d}.parquet", table)
     store.write_chunk(plan.index, out.frame, out.arrays)
     manifest["chunks_done"] = manifest.get("chunks_done", 0) + 1
     manifest["timings"]["compute_s"] = manifest["timings"].get("compute_s", 0.0) + out.compute_s
@@ -326,6 +352,12 @@ def finalize(study: Study, store: ResultsDir, manifest: dict, plans: list[ChunkP
     if series:
         write_npz(store.path / "time_series.npz", series)
     write_parquet(store.path / "summary.parquet", summary)
+    if study.solver.method == "continuation":
+        for name in ("branches", "special_points"):
+            parts = [pd.read_parquet(p) for p in sorted(store.chunks.glob(f"{name}_*.parquet"))]
+            parts = [p for p in parts if len(p)]
+            table = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+            write_parquet(store.path / f"{name}.parquet", table)
     counts = summary["status"].value_counts().to_dict()
     manifest["counts"] = {"ok": int(counts.get("ok", 0)), "diverged": int(counts.get("diverged", 0)),
                           "failed": int(counts.get("failed", 0))}

@@ -23,7 +23,7 @@ TOP_KEYS = ("schema", "name", "description", "gearset", "set", "factors", "desig
             "outputs", "record", "confirm_large")
 SOLVER_KEYS = ("method", "steps_per_period", "transient_periods", "record_periods", "precision",
                "initial_state", "period_tol", "period_max", "lyapunov", "convergence_check",
-               "chunk_variants", "memory_budget_mb")
+               "chunk_variants", "memory_budget_mb", "period_q", "continuation_step_rpm")
 OUTPUT_KEYS = ("poincare_points", "harmonics", "subharmonics", "time_series")
 TIME_SERIES_KEYS = ("rows", "decimate", "periods")
 RECORD_KEYS = ("rerun",)
@@ -31,7 +31,7 @@ DESIGNS = ("full_factorial", "zip", "lhs", "sobol", "sensitivity")
 NAMED_HELIX = ("beta0_sp", "beta0_rp", "beta0")
 FACTOR_EXTRA = ("steps_per_period",)        # run settings that may also be varied
 LARGE_DESIGN = 1_000_000                    # variants beyond this need confirm_large: true
-METHODS = ("integrate",)
+METHODS = ("integrate", "shooting", "continuation")   # shooting, continuation: engine.continuation
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,8 @@ class Solver:
     convergence_check: bool = False
     chunk_variants: int | None = None           # None: from memory_budget_mb
     memory_budget_mb: float = 1024.0
+    period_q: int = 1                           # shooting / continuation: orbits of q mesh periods (1..4)
+    continuation_step_rpm: float = 100.0        # continuation: first step in speed
 
 
 @dataclass(frozen=True)
@@ -141,7 +143,9 @@ class Study:
                        "record_periods": s.record_periods, "precision": s.precision,
                        "initial_state": s.initial_state, "period_tol": s.period_tol, "period_max": s.period_max,
                        "lyapunov": s.lyapunov, "convergence_check": s.convergence_check,
-                       "chunk_variants": s.chunk_variants or "auto", "memory_budget_mb": s.memory_budget_mb},
+                       "chunk_variants": s.chunk_variants or "auto", "memory_budget_mb": s.memory_budget_mb,
+                       **({"period_q": s.period_q, "continuation_step_rpm": s.continuation_step_rpm}
+                          if s.method != "integrate" else {})},
             "sweep": ({"factor": self.sweep.factor, "direction": self.sweep.direction} if self.sweep else None),
             "outputs": {"poincare_points": self.outputs.poincare_points or "record_periods",
                         "harmonics": self.outputs.harmonics, "subharmonics": self.outputs.subharmonics,
@@ -497,6 +501,11 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         kw["chunk_variants"] = ctx.integer(sv["chunk_variants"], "solver.chunk_variants", lo=1, hi=10_000_000)
     if "memory_budget_mb" in sv:
         kw["memory_budget_mb"] = ctx.number(sv["memory_budget_mb"], "solver.memory_budget_mb", lo=1.0)
+    if "period_q" in sv:
+        kw["period_q"] = ctx.integer(sv["period_q"], "solver.period_q", lo=1, hi=4)
+    if "continuation_step_rpm" in sv:
+        kw["continuation_step_rpm"] = ctx.number(sv["continuation_step_rpm"], "solver.continuation_step_rpm",
+                                                 lo=0.0, lo_open=True)
     solver = Solver(**kw)
 
     # --- sweep
@@ -517,6 +526,9 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
             raise ctx.error("sweep.factor", "the swept factor needs numeric levels")
         direction = ctx.choice(m.get("direction", "up"), "sweep.direction", ("up", "down", "both"))
         sweep = Sweep(factor=fac, direction=direction)
+    if solver.method == "continuation" and (sweep is None or sweep.factor != "speed_rpm"):
+        raise ctx.error("solver.method", "continuation follows branches in speed: it needs a sweep over "
+                        "speed_rpm ('sweep: {factor: speed_rpm}')")
 
     # --- outputs
     om = ctx.mapping(top.get("outputs") or {}, "outputs", OUTPUT_KEYS)
