@@ -369,7 +369,7 @@ def resume_study() -> dict:
     """16 variants in 8 chunks of about a second each."""
     return study_dict("resume", {"speed_rpm": [5000, 6000, 7000, 8000, 9000, 10000, 11000, 12000],
                                  "backlash_um": [0, 10]},
-                      solver={"chunk_variants": 2, "transient_periods": 15000, "record_periods": 24},
+                      solver={"chunk_variants": 2, "transient_periods": 10000, "record_periods": 24},
                       outputs={"time_series": {"rows": [3, 12], "decimate": 8}})
 
 
