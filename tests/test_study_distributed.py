@@ -125,11 +125,29 @@ def test_scheduler_and_two_workers_give_the_local_bits(dask_cluster, local_runs,
     proc = cli("run", p, "--out", out, "--scheduler", address, "--no-report", timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert_results_identical(local, out)
-    # both workers took part (each logs its Taichi start)
+    # the chunks ran on the workers (each keeps the design table of the studies it ran); the four
+    # independent chunks of the plain study are spread over both
     from distributed import Client
 
-    with Client(address, timeout="10s") as c:
-        assert len(c.scheduler_info()["workers"]) == 2
+    fp = __import__("engine.study.schema", fromlist=["load_study"]).load_study(p).fingerprint()
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])     # the workers cannot import this file
+    try:
+        with Client(address, timeout="10s") as c:
+            ran = c.run(_ran_study, fp)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert len(ran) == 2
+    assert any(ran.values())
+    if which == "plain":
+        assert all(ran.values()), ran
+
+
+def _ran_study(fingerprint: str) -> bool:
+    from engine.study import execute
+
+    return fingerprint in execute._TABLES
 
 
 def test_local_cluster_workers_2_gives_the_local_bits(local_runs, tmp_path):
