@@ -335,6 +335,10 @@ def shoot(items: Sequence[GearSet | Model] | ShootingBatch, period: int = 1, *, 
         else:
             u0 = batch.to_reduced(z)
     u, conv, iters, res, mono, stats, detail = newton(batch, u0, int(period), tol=tol, max_iter=max_iter)
+    for v, mdl in enumerate(batch.models):
+        if not mdl.damping_always and conv[v]:
+            detail[v] = ("mesh_damping contact: the monodromy has no saltation terms (the force jumps at "
+                         "|delta| = b), multipliers are approximate")
     fl = floquet(np.where(np.isfinite(mono), mono, 0.0))
     kvmax, kvmin, dpp = _metrics(batch, stats, batch.models)
     return ShootingResult(batch=batch, period=int(period), u=u, converged=conv, iterations=iters, residual=res,
