@@ -28,6 +28,20 @@ from viewer.teeth import build
 
 def _world(body, k, angle, centre):
     pts = body.vertices[body.section_rows[k], :2]
+    return _place(pts, angle, centre)
+
+
+def _world_at(body, z, angle, centre):
+    """The drawn section at axial position z: between two drawn sections, linear in the vertices."""
+    zs = body.section_z
+    k = int(np.clip(np.searchsorted(zs, z) - 1, 0, len(zs) - 2))
+    w = (z - zs[k]) / (zs[k + 1] - zs[k])
+    assert -1e-9 <= w <= 1 + 1e-9, (z, zs)
+    pts = (1 - w) * body.vertices[body.section_rows[k], :2] + w * body.vertices[body.section_rows[k + 1], :2]
+    return _place(pts, angle, centre)
+
+
+def _place(pts, angle, centre):
     c, s = math.cos(angle), math.sin(angle)
     return np.stack([c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1]], axis=1) + centre
 
@@ -73,9 +87,9 @@ def drawn_contacts(drawing, kin, pose, kind, i, side, tol=None):
     """Tooth pairs of mesh (kind, planet i, side) in contact, read from the drawn sections.
 
     tol: how far the mate's drawn flank may pass from the contact point; the drawn flanks are
-    polylines (14 points per involute), whose chords stray up to ~0.004 m_n from the true involute.
+    polylines (10 points per involute), whose chords stray up to ~0.006 m_n from the true involute.
     """
-    tol = 5e-3 * kin.model.gearset.module_mm if tol is None else tol
+    tol = 1e-2 * kin.model.gearset.module_mm if tol is None else tol
     if kind == "sp":
         drv, drv_ang, drv_c, drv_fl = drawing.sun[side], pose.sun[side], np.zeros(2), "ccw_flank"
         mate, mate_ang, mate_c, mate_fl = (drawing.planet[side], pose.planet[side][i], pose.centres[i],
@@ -89,7 +103,7 @@ def drawn_contacts(drawing, kin, pose, kind, i, side, tol=None):
     touching = set()
     for k in range(len(drv.section_z)):
         pd = _world(drv, k, drv_ang, drv_c)
-        pm = _world(mate, k, mate_ang, mate_c)
+        pm = _world_at(mate, drv.section_z[k], mate_ang, mate_c)
         fd = pd[getattr(drv.outline, drv_fl)]
         fm = pm[getattr(mate.outline, mate_fl)]
         xd = _crossings(fd, A, d)
@@ -232,10 +246,11 @@ def test_no_interpenetration_in_transverse_sections(case):
         for side in drawing.sides:
             sun_body, pl_body, ring_body = drawing.sun[side], drawing.planet[side], drawing.ring[side]
             for k in (0, len(sun_body.section_z) // 2, len(sun_body.section_z) - 1):
+                z = sun_body.section_z[k]
                 sun = _world(sun_body, k, pose.sun[side], np.zeros(2))
-                bore = _world(ring_body, k, pose.ring, np.zeros(2))
+                bore = _world_at(ring_body, z, pose.ring, np.zeros(2))
                 for i in range(kin.N):
-                    pl = _world(pl_body, k, pose.planet[side][i], pose.centres[i])
+                    pl = _world_at(pl_body, z, pose.planet[side][i], pose.centres[i])
                     near_s = pl[np.linalg.norm(pl, axis=1) < kin.f["sun"].r_a + 1.0]
                     assert len(_inside_beyond(near_s, sun, tol)) == 0, (case, side, k, i, "planet in sun")
                     near_p = sun[np.linalg.norm(sun - pose.centres[i], axis=1) < kin.f["planet"].r_a + 1.0]

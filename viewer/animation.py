@@ -41,6 +41,7 @@ _VIRIDIS = np.array([
 SEPARATED_RGB = (255, 0, 255)     # |delta| <= b: teeth apart (magenta, outside viridis)
 BACKSIDE_RGB = (230, 20, 20)      # delta < -b: back-side contact (red, outside viridis)
 KV_RANGE = (0.0, 2.0)             # colormap range of Kv = F / F_0
+MARKER_PROTRUSION_MM = 8.0        # markers stand out of both end faces of their half by this much
 
 
 def viridis(s: np.ndarray) -> np.ndarray:
@@ -220,7 +221,7 @@ class Kinematics:
                     z0, z1 = half_z_range(s, self.B, self.gap, self.halves)
                     centres.append([mid[0], mid[1], 0.5 * (z0 + z1)])
                     angles.append(math.atan2(d[1], d[0]))
-                    sizes.append([self.g[kind], 1.2 * self.model.gearset.module_mm, self.B + 6.0])
+                    sizes.append([self.g[kind], 2.5 * self.model.gearset.module_mm, self.B + 2.0 * MARKER_PROTRUSION_MM])
         return np.array(centres), np.array(angles), np.array(sizes)
 
 

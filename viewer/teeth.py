@@ -117,7 +117,7 @@ def _arc(r: float, a0: float, a1: float, n: int) -> np.ndarray:
     return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
 
 
-def outline(form: ToothForm, n_flank: int = 14, n_arc: int = 4) -> Outline:
+def outline(form: ToothForm, n_flank: int = 10, n_arc: int = 3) -> Outline:
     """The toothed boundary of one section (external: tooth outline; internal: the ring's bore)."""
     radii = form.flank_radii(n_flank)
     half = form.half_angle(radii)
@@ -305,7 +305,7 @@ class GearSetDrawing:
 HANDS = {"sun": 1.0, "planet": -1.0, "ring": -1.0}   # mates of an external mesh have opposite hands
 
 
-def build(gs: GearSet, geo: Geometry, *, n_flank: int = 14, n_sections: int | None = None) -> GearSetDrawing:
+def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | None = None) -> GearSetDrawing:
     """Build the sun, planet, ring (per helix half) and the carrier from the parameters."""
     if not gs.is_planetary:
         from engine.errors import InputError
@@ -316,22 +316,25 @@ def build(gs: GearSet, geo: Geometry, *, n_flank: int = 14, n_sections: int | No
     B, gap = geo.face_width, (gs.gap_mm if gs.halves == 2 else 0.0)
     sides = ("L", "R") if gs.halves == 2 else ("L",)
     forms = {n: tooth_form(geo, n) for n in ("sun", "planet", "ring")}
-    if n_sections is None:
-        # enough sections that the twist between two is under a degree on the sun
-        twist = B * tb / forms["sun"].r_b
-        n_sections = int(min(24, max(2, math.ceil(math.degrees(twist) / 1.0) + 1)))
+
+    def sections(form: ToothForm) -> int:
+        """Enough sections that a section turns by under a degree from the next one."""
+        if n_sections is not None:
+            return n_sections
+        twist = B * tb / form.r_b
+        return int(min(24, max(2, math.ceil(math.degrees(twist) / 1.0) + 1)))
     sense = {"sun": 1.0, "planet": -1.0, "ring": -1.0}  # sense of rotation relative to the carrier
     stagger_offset = {n: -gs.stagger * sense[n] * 2.0 * math.pi / forms[n].z for n in forms}
     bodies: dict[str, dict[str, Body]] = {"sun": {}, "planet": {}, "ring": {}}
     m_n = gs.module_mm
     for name, form in forms.items():
-        ol = outline(form, n_flank=n_flank)
+        ol = outline(form, n_flank=n_flank, n_arc=3)
         for side in sides:
             z0, z1 = half_z_range(side, B, gap, gs.halves)
             # |z| grows outwards on both halves, so one formula in |z| gives the halves opposite hands
             twist = (lambda z, h=HANDS[name], rb=form.r_b: section_twist(z, h, tb, rb, gap))
             off = stagger_offset[name] if side == "R" else 0.0
-            bodies[name][side] = helix_half(f"{name}_{side}", ol, z0, z1, twist, off, n_sections,
+            bodies[name][side] = helix_half(f"{name}_{side}", ol, z0, z1, twist, off, sections(form),
                                             internal=form.internal,
                                             rim_radius=form.r_f + 2.5 * m_n if form.internal else None,
                                             side=side)
