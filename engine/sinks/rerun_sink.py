@@ -244,6 +244,7 @@ def log_study(rec, res, mesh: int) -> dict:
     if pdf is not None and pdf.ndim == 3 and pdf.shape[0] == V:
         P = pdf.shape[1]
         xy = np.stack([pdf[:, :, mesh], prt[:, :, mesh]], axis=-1).reshape(V * P, 2)
+        rec.log("study/poincare", rr.Points2D.from_fields(radii=rr.Radius.ui_points(3.0)), static=True)
         rec.send_columns("study/poincare", indexes=indexes,
                          columns=rr.Points2D.columns(positions=xy).partition([P] * V))
 
@@ -281,7 +282,7 @@ def log_study(rec, res, mesh: int) -> dict:
         if pair is not None and len(pair):
             x = pair[f"{kv_col}_tw"].to_numpy(np.float64)
             y = pair[f"{kv_col}_sw"].to_numpy(np.float64)
-            rec.log("study/tw_vs_sw/points", rr.Points2D(np.stack([x, y], axis=1), radii=0.004,
+            rec.log("study/tw_vs_sw/points", rr.Points2D(np.stack([x, y], axis=1), radii=rr.Radius.ui_points(4.0),
                                                          labels=[f"v{a}/v{b}" for a, b in
                                                                  zip(pair["variant_tw"], pair["variant_sw"])]),
                     static=True)
@@ -332,7 +333,7 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
     P = pdf.shape[0]
     sec = [rr.TimeColumn("section", sequence=np.arange(P, dtype=np.int64))]
     rec.log(f"{base}/poincare/points", rr.Points2D(np.stack([pdf[:, mesh], prt[:, mesh]], axis=1),
-                                                   radii=0.05, colors=[[220, 60, 30]]), static=True)
+                                                   radii=rr.Radius.ui_points(4.0), colors=[[220, 60, 30]]), static=True)
     rec.send_columns(f"{base}/poincare/defl_um", indexes=sec, columns=rr.Scalars.columns(scalars=pdf))
     rec.send_columns(f"{base}/poincare/rate_mm_s", indexes=sec, columns=rr.Scalars.columns(scalars=prt))
 
@@ -341,7 +342,7 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
         d = np.asarray(ts["delta_um"], dtype=np.float64)[:, mesh]
         rate_mm_s = np.gradient(d, t) * 1e-3
         rec.log(f"{base}/phase_portrait", rr.LineStrips2D([np.stack([d, rate_mm_s], axis=1)],
-                                                          colors=[[60, 120, 200]], radii=0.01), static=True)
+                                                          colors=[[60, 120, 200]], radii=rr.Radius.ui_points(1.0)), static=True)
     rec.log(f"{base}/info", rr.TextDocument(variant_text(res, row) + f"\nmesh period T_m = {T_m:.6e} s; "
                                             f"Poincare and phase portrait of mesh {names[mesh]}\n",
                                             media_type=rr.MediaType.MARKDOWN), static=True)
@@ -349,38 +350,49 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
 
 
 # ---------------------------------------------------------------------------------- the blueprint
+def _series_view(**kw):
+    """A time-series view showing the whole x range of its data (not a window around the time cursor)."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    whole = rr.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+    return rrb.TimeSeriesView(axis_x=rrb.TimeAxis(view_range=whole), **kw)
+
+
 def blueprint(res, facts: dict, recorded: list[int], mesh_name: str):
     import rerun.blueprint as rrb
 
     study_views = []
     if facts["groups"]:
-        study_views.append(rrb.TimeSeriesView(origin="study/levels", contents=["$origin/*/kv_peak"],
+        study_views.append(_series_view(origin="study/levels",
+                                              contents=[f"/{g}/kv_peak" for g in facts["groups"]],
                                               name=f"peak Kv against {facts['axis']} per level"))
-        study_views.append(rrb.TimeSeriesView(origin="study/levels", contents=["$origin/*/bifurcation"],
+        study_views.append(_series_view(origin="study/levels",
+                                              contents=[f"/{g}/bifurcation" for g in facts["groups"]],
                                               name=f"bifurcation: {mesh_name} deflection (um) at t = n T_m",
                                               plot_legend=rrb.PlotLegend(visible=False)))
     if facts["tw_sw"]:
         study_views.append(rrb.Spatial2DView(origin="study/tw_vs_sw", name="peak Kv: SW against TW"))
     study_views.append(rrb.Spatial2DView(origin="study/poincare", name=f"Poincare section per variant ({mesh_name})"))
     for p in facts["summary"]:
-        study_views.append(rrb.TimeSeriesView(origin=p, name=p.rsplit("/", 1)[-1]))
+        study_views.append(_series_view(origin=p, name=p.rsplit("/", 1)[-1]))
     study_views.append(rrb.TextLogView(origin="study/status", name="status"))
     study_views.append(rrb.TextDocumentView(origin="meta", name="recording"))
     tabs = [rrb.Grid(*study_views, name="study")]
     for v in recorded[:MAX_BLUEPRINT_VARIANTS]:
         b = variant_path(v)
         tabs.append(rrb.Horizontal(
-            rrb.Vertical(rrb.TimeSeriesView(origin=f"{b}/delta_um", name="deflection (um)"),
-                         rrb.TimeSeriesView(origin=f"{b}/kv", name="Kv = F/F0"),
-                         rrb.TimeSeriesView(origin=f"{b}/force_n", name="mesh force (N)"),
-                         rrb.TimeSeriesView(origin=f"{b}/stiffness_gn_m", name="mesh stiffness (GN/m)")),
+            rrb.Vertical(_series_view(origin=f"{b}/delta_um", name="deflection (um)"),
+                         _series_view(origin=f"{b}/kv", name="Kv = F/F0"),
+                         _series_view(origin=f"{b}/force_n", name="mesh force (N)"),
+                         _series_view(origin=f"{b}/stiffness_gn_m", name="mesh stiffness (GN/m)")),
             rrb.Vertical(rrb.Spatial2DView(origin=f"{b}/poincare", contents=["$origin/points"],
                                            name=f"Poincare {mesh_name} (um, mm/s)"),
                          rrb.Spatial2DView(origin=f"{b}/phase_portrait", name=f"phase portrait {mesh_name}"),
                          rrb.TextDocumentView(origin=f"{b}/info", name="parameters and status")),
             column_shares=[3, 2], name=f"v{v}"))
     timeline = facts.get("axis_timeline") or "variant"
-    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), rrb.TimePanel(timeline=timeline),
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), rrb.TimePanel(timeline=timeline, play_state="paused"),
                          collapse_panels=False)
 
 
