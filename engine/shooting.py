@@ -16,7 +16,7 @@ u = [Phi^T M x, Phi^T M x']. Linear solves on the host: ``numpy.linalg.solve`` o
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -204,7 +204,6 @@ class ShootingResult:
     kv_max: np.ndarray               # (V, m) per mesh, over the orbit (samples at step starts)
     kv_min: np.ndarray
     dpp_um: np.ndarray               # (V, m) deflection peak-to-peak
-    speeds_rpm: np.ndarray = field(default=None)
 
     def __len__(self):
         return len(self.u)
@@ -213,8 +212,7 @@ class ShootingResult:
         """Result columns per variant (MODEL.md 7): orbit_converged, floquet_max_abs, ... per kind."""
         out = []
         for v in range(len(self)):
-            mdl = self.batch.models[v] if self.speeds_rpm is None else None
-            mdl = mdl or self.batch.models[v]
+            mdl = self.batch.models[v]
             row = orbit_row(mdl, self.kv_max[v], self.kv_min[v], self.dpp_um[v])
             ok = bool(self.converged[v])
             row.update({"orbit_converged": ok, "orbit_period": self.period,
