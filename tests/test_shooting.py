@@ -26,11 +26,13 @@ def light(paper):
 
 def test_stable_orbits_match_long_brute_force_integration(light):
     """Stable period-1 orbits found by shooting have the peak Kv (every mesh) of a long brute-force run
-    of the ensemble at equal steps, within 1e-6, and shooting converges from the static start."""
+    of the ensemble at equal steps, within 1e-6; shooting converges from the static start, and no
+    multiplier of these hyperbolic orbits is within 1e-6 of +1 (the rigid mode really is removed)."""
     gss = [light.replace(speed_rpm=s) for s in (9000.0, 10000.0, 12500.0)]
     res = shoot(gss, 1, warmup_periods=20)
     assert res.converged.all(), res.status_detail
     assert res.floquet.stable.all()
+    assert (res.floquet.trivial_gap > 1e-6).all()           # no multiplier at +1: the rigid mode is gone
     brute = run_batch(gss, RunSettings(transient_periods=1500, record_periods=12),
                       steps_per_period=list(res.batch.S))
     assert (brute.status == "ok").all() and (brute.period == 1).all()
