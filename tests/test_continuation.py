@@ -134,6 +134,17 @@ def test_period_doubled_upper_branch_and_switch(branch, sweeps):
     assert down[10400.0]["period"] == 2 and down[10000.0]["period"] == 2
 
 
+def test_bifurcation_diagram_is_written(branch, tmp_path):
+    """The bifurcation diagram of a branch table is written as a PNG."""
+    from engine.continuation import bifurcation_diagram
+
+    _, res = branch
+    tb = res.table()
+    path = tmp_path / "diagram.png"
+    bifurcation_diagram([tb[tb["branch"] == 0]], path)
+    assert path.stat().st_size > 10_000 and path.read_bytes()[:4] == b"\x89PNG"
+
+
 def test_natural_parameter_jumps_across_the_fold(light):
     """Natural-parameter continuation (fixed speed per step, secant predictor) cannot follow the branch
     round the fold: its speeds only increase, it jumps from the lower branch onto the upper one between
