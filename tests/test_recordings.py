@@ -324,3 +324,40 @@ def test_connect_streams_to_a_running_grpc_server(study_dir, tmp_path):
         except subprocess.TimeoutExpired:
             os.kill(server.pid, signal.SIGKILL)
             server.wait()
+
+
+HELIX_SWEEP = """\
+schema: 1
+name: tiny-helix-levels
+gearset: paper2016
+set: {torque_nm: 800}
+factors:
+  speed_rpm: {linspace: [4000, 12000, 2]}
+  helix_angle_deg: [16, beta0_sp]
+design: full_factorial
+solver: {transient_periods: 10, record_periods: 4, steps_per_period: 64}
+outputs: {poincare_points: 4, time_series: {rows: [1]}}
+"""
+
+
+def test_named_helix_levels_rebuild_the_variant_gear_set(tmp_path):
+    """variants.parquet stores a column mixing numbers and named levels as text: the stiffness of a
+    beta0_sp variant is rebuilt from it (the level groups are named after the levels)."""
+    from engine.assembly import assemble
+    import engine.results
+    from engine.study.execute import variant
+    from engine.study.schema import load_study
+
+    study = tmp_path / "helix.yaml"
+    study.write_text(HELIX_SWEEP)
+    out = tmp_path / "out"
+    run("run", str(study), "--out", str(out), "--no-report")
+    run("record", str(out))
+    rec = read(out / "recording.rrd")
+    assert {"/study/levels/helix_angle_level_16/kv_peak",
+            "/study/levels/helix_angle_level_beta0_sp/bifurcation"} <= set(rec)
+    res = engine.results.open(out)
+    model = assemble(variant(load_study(study), 1)[0])
+    t = res.time_series(1)["t_s"]
+    k = np.array(column(rec["/variants/v0000001/stiffness_gn_m"], "Scalars:scalars", "time"))
+    np.testing.assert_allclose(k, model.stiffness(t) / 1e9, rtol=1e-12)
