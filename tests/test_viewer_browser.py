@@ -173,7 +173,7 @@ def test_page_loads_and_gears_are_drawn_where_they_are(session):
         ang = pose.psi[i] + 0.5 * math.pi
         p = (c + 0.55 * f["planet"].r_f * np.array([math.cos(ang), math.sin(ang)])) * 1e-3
         r, g, b = _patch(img, _project(client, np.array([[p[0], p[1], top]]))[0])
-        assert b > r + 40, ("planet not blue", i, r, g, b)
+        assert b > r + 25 and b > g, ("planet not blue", i, r, g, b)
     # ring rim: grey; background corner: white
     rim = 0.5 * (f["ring"].r_f + f["ring"].r_f + 2.5 * app.data.gearset.module_mm) * 1e-3
     for ang in (0.3, 2.0, 4.0):

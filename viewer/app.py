@@ -192,6 +192,9 @@ class ViewerApp:
         self.last_colors: np.ndarray | None = None
         self.last_kv: np.ndarray | None = None
         self.last_delta: np.ndarray | None = None
+        # no shadows (SwiftShader and small GPUs), a softer environment so the colours read true
+        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.server.scene.configure_environment_map(environment_intensity=0.5)
         self.server.initial_camera.position = (0.0, -0.42, 0.55)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
