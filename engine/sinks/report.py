@@ -271,14 +271,46 @@ def fig_sensitivity(res, out: Path, notes: list[str]) -> Path | None:
     return path
 
 
+def fig_branches(res, out: Path, notes: list[str]) -> Path | None:
+    """Continuation branches (stable solid, unstable dashed, special points marked), if the study has them."""
+    p = Path(res.path) / "branches.parquet"
+    if not p.exists():
+        return None
+    import pandas as pd
+
+    from ..continuation import bifurcation_diagram
+
+    tb = pd.read_parquet(p)
+    sp = Path(res.path) / "special_points.parquet"
+    specials = pd.read_parquet(sp) if sp.exists() else pd.DataFrame()
+    kinds = _kinds(res.summary)
+    y = _col("kv_max", kinds[-1])
+    tables, labels = [], []
+    for b, sub in tb.groupby("branch", sort=True):
+        sub = sub.assign(special=False)
+        if not specials.empty and "branch" in specials:
+            extra = specials[specials["branch"] == b].assign(special=True)
+            if "bifurcation" not in extra and "type" in extra:
+                extra = extra.assign(bifurcation=extra["type"])
+            elif "type" in extra:
+                extra = extra.assign(bifurcation=extra["type"].where(extra["type"].notna(), extra["bifurcation"]))
+            sub = pd.concat([sub, extra], ignore_index=True)
+        tables.append(sub)
+        labels.append(f"branch {b}")
+    path = out / "branches.png"
+    bifurcation_diagram(tables, path, y=y if y in tb else tb.columns[0], labels=labels,
+                        title="Continuation in speed: stable solid, unstable dashed")
+    return path
+
+
 def write_report(path: Path) -> Path:
     """Write DIR/report/index.html and its PNGs; return the page's path."""
     res = results_mod.open(path)
     out = Path(path) / "report"
     out.mkdir(exist_ok=True)
     notes: list[str] = []
-    figs = [f(res, out, notes) for f in (fig_kv_speed, fig_tw_sw, fig_bifurcation, fig_helix_map, fig_campbell,
-                                          fig_sensitivity)]
+    figs = [f(res, out, notes) for f in (fig_kv_speed, fig_tw_sw, fig_bifurcation, fig_branches, fig_helix_map,
+                                          fig_campbell, fig_sensitivity)]
     figs = [f for f in figs if f is not None]
     s = res.summary
     m = res.manifest
