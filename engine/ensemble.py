@@ -56,7 +56,7 @@ def ensure_taichi(threads: int | None = None) -> None:
         import taichi as ti
 
         kw = dict(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, fast_math=True,
-                  make_cpu_multithreading_loop=False, cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
+                  cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
                   offline_cache=True, log_level=ti.WARN)
         if threads:
             kw["cpu_max_num_threads"] = int(threads)
@@ -92,6 +92,7 @@ class BatchResult:
     period: np.ndarray
     lyapunov_1_s: np.ndarray
     series: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)     # seconds: 'prepare' (assembly, modes), 'kernel'
 
     def __len__(self) -> int:
         return len(self.models)
@@ -295,6 +296,10 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
                               STAT_KV2_SUM, STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_SEP_SUM, STATUS_OK,
                               get_kernel)
 
+    import time
+
+    t_prep = time.perf_counter()
+    timings = {"prepare": 0.0, "kernel": 0.0}
     models = [it if isinstance(it, Model) else assemble(it) for it in items]
     V = len(models)
     if isinstance(settings, RunSettings) or settings is None:
@@ -344,11 +349,12 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
         P_g = max(runs[v].record_periods for v in members)
         per_var = bytes_per_variant(shape, P_g)
         chunk = max(1, int(memory_budget_mb * 1e6 // per_var))
+        timings["prepare"] += time.perf_counter() - t_prep
         for c0 in range(0, len(members), chunk):
             idx = members[c0:c0 + chunk]
             _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g,
                        per_mesh, pdefl, prate, harm_out, fq, fqd, status, detail, div_t, lyap, series,
-                       consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
+                       timings=timings, consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
                                    PI_SERIES_SLOT=PI_SERIES_SLOT, PI_STEPS=PI_STEPS, PI_TRANSIENT=PI_TRANSIENT,
                                    STATUS_OK=STATUS_OK, STAT=(STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM,
                                                               STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX,
@@ -361,7 +367,7 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     return BatchResult(models=models, runs=runs, mesh_names=[m.mesh_names for m in models], per_mesh=per_mesh,
                        poincare_defl_um=pdefl, poincare_rate_mm_s=prate, harmonics_um=harm_out, final_q_m=fq,
                        final_qd_m_s=fqd, status=status, status_detail=detail, diverged_at_s=div_t,
-                       period=period, lyapunov_1_s=lyap, series=series)
+                       period=period, lyapunov_1_s=lyap, series=series, timings=timings)
 
 
 def _with_steps(run: ResolvedRun, steps: int) -> ResolvedRun:
@@ -371,7 +377,9 @@ def _with_steps(run: ResolvedRun, steps: int) -> ResolvedRun:
 
 
 def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, per_mesh, pdefl, prate, harm_out,
-               fq, fqd, status, detail, div_t, lyap, series, consts):
+               fq, fqd, status, detail, div_t, lyap, series, timings, consts):
+    import time
+
     C = consts
     Vc = len(idx)
     m, n = shape.m, shape.n
@@ -395,7 +403,7 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     pr = np.ascontiguousarray(np.array(rows_pr))
     init = np.ascontiguousarray(np.array(rows_init))
     stats = np.zeros((Vc, m, C["N_STATS"]))
-    harm = np.zeros((Vc, m, LH, QH, 2))
+    harm = np.zeros((Vc, LH * QH * m * 2))   # flattened (L, Q, meshes, re/im), see the kernel
     poinc = np.full((Vc, max(P_g, 1), m, 2), np.nan)
     final = np.zeros((Vc, 2 * n))
     st = np.zeros(Vc, dtype=np.int32)
@@ -405,7 +413,9 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     if slots:
         n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
     ser = np.full((max(len(slots), 1), n_series, m, 2), np.nan)
+    t0 = time.perf_counter()
     kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser)
+    timings["kernel"] += time.perf_counter() - t0
     from .kernels.rk4 import param_layout
 
     lay = param_layout(shape)
@@ -446,7 +456,8 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
         per_mesh["dpp_um"][v, :m] = (s[:, S_DMAX] - s[:, S_DMIN]) * L / UM
         per_mesh["sep_frac"][v, :m] = s[:, S_SEP] / nrec
         per_mesh["back_frac"][v, :m] = s[:, S_BACKF] / nrec
-        cplx = (harm[c, ..., 0] + 1j * harm[c, ..., 1]) / nrec
+        hc = harm[c].reshape(LH, QH, m, 2)
+        cplx = (hc[..., 0] + 1j * hc[..., 1]).transpose(2, 0, 1) / nrec
         harm_out[v, :m, :LH, :QH] = 2.0 * np.abs(cplx) * L / UM
         pdefl[v, :P, :m] = poinc[c, :P, :, 0] * L / UM
         prate[v, :P, :m] = poinc[c, :P, :, 1] * L * w / 1e-3

@@ -268,7 +268,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
             init: ti.types.ndarray(dtype=ti.f64, ndim=2), stats: ti.types.ndarray(dtype=ti.f64, ndim=3),
-            harm: ti.types.ndarray(dtype=ti.f64, ndim=5), poinc: ti.types.ndarray(dtype=ti.f64, ndim=4),
+            harm: ti.types.ndarray(dtype=ti.f64, ndim=2), poinc: ti.types.ndarray(dtype=ti.f64, ndim=4),
             final: ti.types.ndarray(dtype=ti.f64, ndim=2), status: ti.types.ndarray(dtype=ti.i32, ndim=1),
             status_tau: ti.types.ndarray(dtype=ti.f64, ndim=1), lyap: ti.types.ndarray(dtype=ti.f64, ndim=1),
             series: ti.types.ndarray(dtype=ti.f64, ndim=4)):
@@ -323,6 +323,11 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     vx[i] = ti.cast(1.0 / (i + 1.0), real)
                 vx = project(vx, phi, pw)
                 vx = vx / vx.norm()
+            # Running Fourier sums, flattened to (variant, ((l Q + q) m + mesh) 2 + re/im): a 2-D index
+            # keeps the address arithmetic short after every store (the compiler reloads the strides
+            # of an ndarray after each store to it, as it cannot rule out aliasing).
+            for j in range(LH * QH * m * 2):
+                harm[v, j] = 0.0
             for mi in ti.static(range(m)):
                 stats[v, mi, STAT_KV_MAX] = -BIG
                 stats[v, mi, STAT_KV_MIN] = BIG
@@ -333,10 +338,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 stats[v, mi, STAT_D_MIN] = BIG
                 stats[v, mi, STAT_SEP_SUM] = 0.0
                 stats[v, mi, STAT_BACK_SUM] = 0.0
-                for li in range(LH):
-                    for qi in range(QH):
-                        harm[v, mi, li, qi, 0] = 0.0
-                        harm[v, mi, li, qi, 1] = 0.0
             st = STATUS_OK
             st_tau = ti.cast(0.0, ti.f64)
             d_prev = ti.Vector.zero(ti.f64, m)
@@ -400,6 +401,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     stats[v, mi, STAT_BACK_SUM] += bk
                                 d_prev[mi] = dm
                             # Running single-sided DFT at l f_m / q: base phasor exact per q, powers by product.
+                            devs = ti.Vector.zero(ti.f64, m)
+                            for mi in ti.static(range(m)):
+                                devs[mi] = ti.cast(d1[mi], ti.f64) - dstat[mi]
                             for qi in range(QH):
                                 qS = (qi + 1) * S
                                 ang = -TWO_PI * ti.cast(rk % qS, ti.f64) / ti.cast(qS, ti.f64)
@@ -408,10 +412,11 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 pr_ = zr
                                 pi_ = zi
                                 for li in range(LH):
+                                    row = (li * QH + qi) * (2 * m)
                                     for mi in ti.static(range(m)):
-                                        dev = ti.cast(d1[mi], ti.f64) - dstat[mi]
-                                        harm[v, mi, li, qi, 0] += dev * pr_
-                                        harm[v, mi, li, qi, 1] += dev * pi_
+                                        dev = devs[mi]
+                                        harm[v, row + 2 * mi] += dev * pr_
+                                        harm[v, row + 2 * mi + 1] += dev * pi_
                                     tmp = pr_ * zr - pi_ * zi
                                     pi_ = pr_ * zi + pi_ * zr
                                     pr_ = tmp

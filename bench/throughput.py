@@ -1,0 +1,619 @@
+"""Throughput of the Taichi ensemble against the peers a user would otherwise write (issue 3).
+
+Every implementation integrates the same variants of the paper's set (speed and backlash varied) with
+the same fixed RK4 steps (S per mesh period, T transient + P record periods) and the same on-the-fly
+reductions (per-mesh Kv max/min/sum/sum of squares, deflection max/min, contact fractions, harmonic
+sums at l f_m / q, Poincare points); scipy samples the same instants through its dense output.
+
+Peers:
+  numba-dense   @njit(parallel=True), prange over variants, the dense reduced-basis equations
+                q = Phi y (what one writes from the paper), inline='always' helpers, k(t) once per
+                distinct stage time.
+  numba-sparse  the same, on the engine's own formulation: physical coordinates, diagonal M, sparse G.
+  numpy         vectorised across variants, sparse formulation.
+  scipy         solve_ivp (DOP853, rtol 1e-8) in a loop, the reference right-hand side.
+
+Usage: python bench/throughput.py [--quick] [--variants 256 1024 ...]
+The last line of --quick is: taichi_vs_numba=R taichi_vs_numpy=R taichi_vs_scipy=R fma_fraction=F
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+L_HARM, Q_SUB = 8, 4
+
+
+# ------------------------------------------------------------------------------------------ variants
+def make_variants(V: int, S: int, T: int, P: int):
+    from engine.assembly import assemble
+    from engine.ensemble import kernel_shape_of, pack_variant, resolve_for
+    from engine.gearset import load_gearset
+    from engine.run_settings import RunSettings
+
+    base = load_gearset("paper2016")
+    st = RunSettings(transient_periods=T, record_periods=P, steps_per_period=S)
+    rng = np.random.default_rng(1)
+    speeds = np.linspace(4000.0, 12000.0, V)
+    backl = rng.uniform(0.0, 20.0, V)
+    models = [assemble(base.replace(speed_rpm=float(s), backlash_um=float(b))) for s, b in zip(speeds, backl)]
+    shape = kernel_shape_of(models[0], n_terms=4, harmonics=L_HARM, subharmonics=Q_SUB, precision="f64",
+                            lyapunov=False)
+    run = resolve_for(models[0], st)
+    rows = [pack_variant(m, run, shape) for m in models]
+    pr = np.ascontiguousarray(np.array([r[0] for r in rows]))
+    z0 = np.ascontiguousarray(np.array([r[1] for r in rows]))
+    return models, st, shape, pr, z0
+
+
+def dense_blocks(models, shape, pr, z0):
+    """Reduced basis in the scaled variables: x = Phi y, Phi^T M Phi = I (MODEL.md 3)."""
+    from engine.kernels.rk4 import param_layout
+
+    lay = param_layout(shape)
+    V, n, m = len(models), shape.n, shape.m
+    r = n - 1
+    GP = np.empty((V, m, r))
+    KR = np.empty((V, r, r))
+    CR = np.empty((V, r, r))
+    FR = np.empty((V, r))
+    Y0 = np.empty((V, 2 * r))
+    for v, mdl in enumerate(models):
+        w = mdl.omega_ref
+        Phi = mdl.basis
+        GP[v] = mdl.G @ Phi
+        KR[v] = Phi.T @ (mdl.K_t / w ** 2) @ Phi
+        CR[v] = Phi.T @ (mdl.C_t / w) @ Phi
+        o, ln = lay["fext"]
+        FR[v] = Phi.T @ pr[v, o:o + ln]
+        Y0[v, :r] = Phi.T @ (mdl.mass * z0[v, :n])
+        Y0[v, r:] = Phi.T @ (mdl.mass * z0[v, n:])
+    return GP, KR, CR, FR, Y0
+
+
+# ------------------------------------------------------------------------------------------ numba peers
+def build_numba(shape):
+    import numba as nb
+    from engine.kernels.rk4 import param_layout
+
+    lay = param_layout(shape)
+    n, m = shape.n, shape.m
+    cols = np.zeros((m, 3), dtype=np.int64)
+    nnz = np.zeros(m, dtype=np.int64)
+    goff = np.array(shape.g_offsets, dtype=np.int64)
+    for i, c in enumerate(shape.g_cols):
+        cols[i, :len(c)] = c
+        nnz[i] = len(c)
+    pairs = np.array(shape.pairs, dtype=np.int64).reshape(-1, 2)
+    kind = np.array(shape.kind_of, dtype=np.int64)
+    O = {k: v[0] for k, v in lay.items()}
+    NT = shape.n_terms
+    o_minv, o_fext, o_gval, o_kt, o_ct = O["minv"], O["fext"], O["gval"], O["kt"], O["ct"]
+    o_km, o_cm, o_delay, o_code, o_ea, o_eb = O["km"], O["cm"], O["delay"], O["wave_code"], O["wave_ea"], O["wave_eb"]
+    o_b, o_h, o_f0, o_dstat = O["b"], O["h"], O["f0"], O["dstat"]
+    npairs = pairs.shape[0]
+    TWO_PI = 2.0 * math.pi
+
+    @nb.njit(inline="always", fastmath=True)
+    def stiff(p, base, kout):
+        # TW only (the benchmark's variants): sum of the tooth-pair trapezoids (M1, P15)
+        for mi in range(m):
+            k = kind[mi]
+            ea, eb = p[o_ea + k], p[o_eb + k]
+            u = base - p[o_delay + mi]
+            w = u - np.floor(u)
+            s = 0.0
+            for j in range(NT):
+                wn = w + j
+                s += max(0.0, min(min(wn, eb), min(ea, ea + eb - wn)))
+            kout[mi] = p[o_km + mi] * s / (ea * eb)
+
+    @nb.njit(inline="always", fastmath=True)
+    def forces_sparse(p, x, xd, kv, b, d, r, F):
+        for mi in range(m):
+            dd = 0.0
+            rr = 0.0
+            o = goff[mi]
+            for j in range(nnz[mi]):
+                g = p[o_gval + o + j]
+                dd += g * x[cols[mi, j]]
+                rr += g * xd[cols[mi, j]]
+            hv = dd - min(max(dd, -b), b)
+            d[mi] = dd
+            r[mi] = rr
+            F[mi] = p[o_cm + mi] * rr + kv[mi] * hv
+
+    @nb.njit(inline="always", fastmath=True)
+    def accel_sparse(p, x, xd, F, acc):
+        for i in range(n):
+            acc[i] = p[o_fext + i]
+        for q in range(npairs):
+            i, j = pairs[q, 0], pairs[q, 1]
+            f = p[o_kt + q] * (x[i] - x[j]) + p[o_ct + q] * (xd[i] - xd[j])
+            acc[i] -= f
+            acc[j] += f
+        for mi in range(m):
+            o = goff[mi]
+            for j in range(nnz[mi]):
+                acc[cols[mi, j]] -= p[o_gval + o + j] * F[mi]
+        for i in range(n):
+            acc[i] *= p[o_minv + i]
+
+    @nb.njit(inline="always", fastmath=True)
+    def reduce(v, rk, S, d, F, f0, b, dstat, dprev, stats, harm, poinc, r):
+        for mi in range(m):
+            kv = F[mi] / f0
+            stats[v, mi, 0] = max(stats[v, mi, 0], kv)
+            stats[v, mi, 1] = min(stats[v, mi, 1], kv)
+            stats[v, mi, 2] += kv
+            stats[v, mi, 3] += kv * kv
+            stats[v, mi, 5] = max(stats[v, mi, 5], d[mi])
+            stats[v, mi, 6] = min(stats[v, mi, 6], d[mi])
+            if rk > 0:
+                d0, d1 = dprev[mi], d[mi]
+                dd = d1 - d0
+                if dd == 0.0:
+                    bk = 1.0 if d0 < -b else 0.0
+                    un = 1.0 if d0 < b else 0.0
+                else:
+                    tb = min(max((-b - d0) / dd, 0.0), 1.0)
+                    tu = min(max((b - d0) / dd, 0.0), 1.0)
+                    bk = tb if dd > 0.0 else 1.0 - tb
+                    un = tu if dd > 0.0 else 1.0 - tu
+                stats[v, mi, 7] += max(un - bk, 0.0)
+                stats[v, mi, 8] += bk
+            dprev[mi] = d[mi]
+        for qi in range(Q_SUB):
+            qS = (qi + 1) * S
+            ang = -TWO_PI * (rk % qS) / qS
+            zr, zi = math.cos(ang), math.sin(ang)
+            pr_, pi_ = zr, zi
+            for li in range(L_HARM):
+                for mi in range(m):
+                    dev = d[mi] - dstat[mi]
+                    harm[v, mi, li, qi, 0] += dev * pr_
+                    harm[v, mi, li, qi, 1] += dev * pi_
+                pr_, pi_ = pr_ * zr - pi_ * zi, pr_ * zi + pi_ * zr
+        if rk > 0 and rk % S == 0:
+            for mi in range(m):
+                poinc[v, rk // S - 1, mi, 0] = d[mi]
+                poinc[v, rk // S - 1, mi, 1] = r[mi]
+
+    @nb.njit(parallel=True, fastmath=True)
+    def run_sparse(pr, z0, S, T, P, stats, harm, poinc):
+        V = pr.shape[0]
+        for v in nb.prange(V):
+            p = pr[v]
+            b, h, f0 = p[o_b], p[o_h], p[o_f0]
+            dstat = p[o_dstat:o_dstat + m]
+            x = z0[v, :n].copy()
+            xd = z0[v, n:].copy()
+            xs = np.empty(n); xds = np.empty(n); acc = np.empty(n); sx = np.empty(n); sv = np.empty(n)
+            k0 = np.empty(m); kh = np.empty(m); k1 = np.empty(m)
+            d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
+            for mi in range(m):
+                stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
+            stiff(p, 0.0, k0)
+            TS = T * S
+            for kk in range(TS + P * S):
+                rr_ = kk % S
+                stiff(p, (rr_ + 0.5) / S, kh)
+                stiff(p, (rr_ + 1.0) / S, k1)
+                for i in range(n):
+                    xs[i] = x[i]; xds[i] = xd[i]; sx[i] = 0.0; sv[i] = 0.0
+                for stage in range(4):
+                    kv = k0 if stage == 0 else (k1 if stage == 3 else kh)
+                    forces_sparse(p, xs, xds, kv, b, d, r, F)
+                    if stage == 0 and kk >= TS:
+                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, harm, poinc, r)
+                    accel_sparse(p, xs, xds, F, acc)
+                    wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
+                    c = h if stage == 2 else 0.5 * h
+                    for i in range(n):
+                        sx[i] += wgt * xds[i]
+                        sv[i] += wgt * acc[i]
+                        xs[i] = x[i] + c * xds[i]
+                        xds[i] = xd[i] + c * acc[i]
+                for i in range(n):
+                    x[i] += h / 6.0 * sx[i]
+                    xd[i] += h / 6.0 * sv[i]
+                for mi in range(m):
+                    k0[mi] = k1[mi]
+            forces_sparse(p, x, xd, k0, b, d, r, F)
+            for mi in range(m):
+                poinc[v, P - 1, mi, 0] = d[mi]
+                poinc[v, P - 1, mi, 1] = r[mi]
+
+    r_dim = n - 1
+
+    @nb.njit(inline="always", fastmath=True)
+    def dense_rhs(GP, KR, CR, FR, p, y, yd, kv, b, d, r, F, acc):
+        for mi in range(m):
+            dd = 0.0
+            rr = 0.0
+            for j in range(r_dim):
+                dd += GP[mi, j] * y[j]
+                rr += GP[mi, j] * yd[j]
+            hv = dd - min(max(dd, -b), b)
+            d[mi] = dd
+            r[mi] = rr
+            F[mi] = p[o_cm + mi] * rr + kv[mi] * hv
+        for i in range(r_dim):
+            a = FR[i]
+            for j in range(r_dim):
+                a -= KR[i, j] * y[j] + CR[i, j] * yd[j]
+            for mi in range(m):
+                a -= GP[mi, i] * F[mi]
+            acc[i] = a
+
+    @nb.njit(parallel=True, fastmath=True)
+    def run_dense(pr, GPa, KRa, CRa, FRa, y0, S, T, P, stats, harm, poinc):
+        V = pr.shape[0]
+        for v in nb.prange(V):
+            p = pr[v]
+            GP, KR, CR, FR = GPa[v], KRa[v], CRa[v], FRa[v]
+            b, h, f0 = p[o_b], p[o_h], p[o_f0]
+            dstat = p[o_dstat:o_dstat + m]
+            y = y0[v, :r_dim].copy()
+            yd = y0[v, r_dim:].copy()
+            ys = np.empty(r_dim); yds = np.empty(r_dim); acc = np.empty(r_dim); sx = np.empty(r_dim); sv = np.empty(r_dim)
+            k0 = np.empty(m); kh = np.empty(m); k1 = np.empty(m)
+            d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
+            for mi in range(m):
+                stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
+            stiff(p, 0.0, k0)
+            TS = T * S
+            for kk in range(TS + P * S):
+                rr_ = kk % S
+                stiff(p, (rr_ + 0.5) / S, kh)
+                stiff(p, (rr_ + 1.0) / S, k1)
+                for i in range(r_dim):
+                    ys[i] = y[i]; yds[i] = yd[i]; sx[i] = 0.0; sv[i] = 0.0
+                for stage in range(4):
+                    kv = k0 if stage == 0 else (k1 if stage == 3 else kh)
+                    dense_rhs(GP, KR, CR, FR, p, ys, yds, kv, b, d, r, F, acc)
+                    if stage == 0 and kk >= TS:
+                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, harm, poinc, r)
+                    wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
+                    c = h if stage == 2 else 0.5 * h
+                    for i in range(r_dim):
+                        sx[i] += wgt * yds[i]
+                        sv[i] += wgt * acc[i]
+                        ys[i] = y[i] + c * yds[i]
+                        yds[i] = yd[i] + c * acc[i]
+                for i in range(r_dim):
+                    y[i] += h / 6.0 * sx[i]
+                    yd[i] += h / 6.0 * sv[i]
+                for mi in range(m):
+                    k0[mi] = k1[mi]
+            dense_rhs(GP, KR, CR, FR, p, y, yd, k0, b, d, r, F, acc)
+            for mi in range(m):
+                poinc[v, P - 1, mi, 0] = d[mi]
+                poinc[v, P - 1, mi, 1] = r[mi]
+
+    return run_sparse, run_dense
+
+
+def out_arrays(V, m, P):
+    return np.zeros((V, m, 9)), np.zeros((V, m, L_HARM, Q_SUB, 2)), np.zeros((V, P, m, 2))
+
+
+# ------------------------------------------------------------------------------------------ numpy peer
+def run_numpy(shape, pr, z0, S, T, P):
+    from engine.kernels.rk4 import param_layout
+
+    lay = param_layout(shape)
+    g = lambda k: pr[:, lay[k][0]:lay[k][0] + lay[k][1]]   # noqa: E731
+    n, m = shape.n, shape.m
+    V = pr.shape[0]
+    cols = np.zeros((m, 3), dtype=np.int64)
+    gv = np.zeros((V, m, 3))
+    for i, c in enumerate(shape.g_cols):
+        cols[i, :len(c)] = c
+        gv[:, i, :len(c)] = g("gval")[:, shape.g_offsets[i]:shape.g_offsets[i] + len(c)]
+    pairs = np.array(shape.pairs)
+    minv, fext, kt, ct, km, cm, delay = g("minv"), g("fext"), g("kt"), g("ct"), g("km"), g("cm"), g("delay")
+    kind = np.array(shape.kind_of)
+    ea, eb = g("wave_ea")[:, kind], g("wave_eb")[:, kind]
+    b, h, f0, dstat = g("b"), g("h")[:, 0:1], g("f0"), g("dstat")
+    x, xd = z0[:, :n].copy(), z0[:, n:].copy()
+    scat = np.zeros((m * 3, n))
+    for i in range(m):
+        for j in range(3):
+            scat[i * 3 + j, cols[i, j]] = 1.0
+
+    def stiff(base):
+        u = base - delay
+        w = u - np.floor(u)
+        s = np.zeros_like(w)
+        for j in range(shape.n_terms):
+            wn = w + j
+            s += np.maximum(0.0, np.minimum(np.minimum(wn, eb), np.minimum(ea, ea + eb - wn)))
+        return km * s / (ea * eb)
+
+    def rhs(x, xd, kv):
+        d = np.einsum("vmj,vmj->vm", gv, x[:, cols])
+        r = np.einsum("vmj,vmj->vm", gv, xd[:, cols])
+        F = cm * r + kv * (d - np.clip(d, -b, b))
+        acc = fext.copy()
+        f = kt * (x[:, pairs[:, 0]] - x[:, pairs[:, 1]]) + ct * (xd[:, pairs[:, 0]] - xd[:, pairs[:, 1]])
+        acc[:, pairs[:, 0]] -= f
+        acc[:, pairs[:, 1]] += f
+        acc -= (gv * F[:, :, None]).reshape(V, -1) @ scat
+        return d, r, F, acc * minv
+
+    stats = np.zeros((V, m, 9))
+    stats[:, :, 0] = stats[:, :, 5] = -1e300
+    stats[:, :, 1] = stats[:, :, 6] = 1e300
+    harm = np.zeros((V, m, L_HARM, Q_SUB), dtype=complex)
+    poinc = np.zeros((V, P, m, 2))
+    dprev = None
+    k0 = stiff(0.0)
+    TS = T * S
+    lq = np.array([[(l + 1) / (q + 1) for q in range(Q_SUB)] for l in range(L_HARM)])
+    for kk in range(TS + P * S):
+        rr_ = kk % S
+        kh, k1 = stiff((rr_ + 0.5) / S), stiff((rr_ + 1.0) / S)
+        d, r, F, a1 = rhs(x, xd, k0)
+        if kk >= TS:
+            rk = kk - TS
+            kv = F / f0
+            stats[:, :, 0] = np.maximum(stats[:, :, 0], kv)
+            stats[:, :, 1] = np.minimum(stats[:, :, 1], kv)
+            stats[:, :, 2] += kv
+            stats[:, :, 3] += kv * kv
+            stats[:, :, 5] = np.maximum(stats[:, :, 5], d)
+            stats[:, :, 6] = np.minimum(stats[:, :, 6], d)
+            if dprev is not None:
+                from engine.metrics import interval_fractions
+                sp, bk = interval_fractions(dprev, d, b)   # b per variant broadcasts as (V, 1)
+                stats[:, :, 7] += sp
+                stats[:, :, 8] += bk
+            dprev = d
+            ph = np.exp(-2j * np.pi * lq * rk / S)
+            harm += (d - dstat)[:, :, None, None] * ph
+            if rk > 0 and rk % S == 0:
+                poinc[:, rk // S - 1, :, 0], poinc[:, rk // S - 1, :, 1] = d, r
+        x2, xd2 = x + 0.5 * h * xd, xd + 0.5 * h * a1
+        _, _, _, a2 = rhs(x2, xd2, kh)
+        x3, xd3 = x + 0.5 * h * xd2, xd + 0.5 * h * a2
+        _, _, _, a3 = rhs(x3, xd3, kh)
+        x4, xd4 = x + h * xd3, xd + h * a3
+        _, _, _, a4 = rhs(x4, xd4, k1)
+        x = x + h / 6.0 * (xd + 2 * xd2 + 2 * xd3 + xd4)
+        xd = xd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        k0 = k1
+    return stats
+
+
+# ------------------------------------------------------------------------------------------ FMA peak
+FMA_PROBE = r"""
+import time, numpy as np, numba as nb
+@nb.njit(parallel=True, fastmath=True)
+def chains(n_iter, out):
+    for t in nb.prange(out.shape[0]):
+        a0 = 1.0 + t * 1e-9; a1 = a0 + 1e-9; a2 = a0 + 2e-9; a3 = a0 + 3e-9; a4 = a0 + 4e-9
+        a5 = a0 + 5e-9; a6 = a0 + 6e-9; a7 = a0 + 7e-9; a8 = a0 + 8e-9; a9 = a0 + 9e-9
+        m = 0.9999999; c = 1e-7
+        for i in range(n_iter):
+            a0 = a0 * m + c; a1 = a1 * m + c; a2 = a2 * m + c; a3 = a3 * m + c; a4 = a4 * m + c
+            a5 = a5 * m + c; a6 = a6 * m + c; a7 = a7 * m + c; a8 = a8 * m + c; a9 = a9 * m + c
+        out[t] = a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7 + a8 + a9
+out = np.zeros(64)
+chains(10, out)
+n_iter = 2_000_000
+best = 1e9
+import os
+for _ in range(3):
+    c0 = os.times(); chains(n_iter, out); c1 = os.times()
+    best = min(best, (c1.user - c0.user) + (c1.system - c0.system))
+print(2.0 * 10 * n_iter * out.shape[0] / best * os.cpu_count())
+"""
+
+
+def fma_peak_flops() -> float:
+    """Scalar f64 FMA rate of this machine on all cores: 10 independent FMA chains per thread (enough
+    to cover the FMA latency on two ports), vectorisers off so the chains stay scalar."""
+    env = dict(os.environ, NUMBA_SLP_VECTORIZE="0", NUMBA_LOOP_VECTORIZE="0")
+    out = subprocess.run([sys.executable, "-c", FMA_PROBE], capture_output=True, text=True, env=env, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------------------------------ FLOP counts
+def flops_sparse(shape, T, P) -> float:
+    """Arithmetic FLOPs (add, sub, mul; FMA = 2) of one RK4 step of the sparse physical formulation."""
+    nnz = sum(len(c) for c in shape.g_cols)
+    n, m = shape.n, shape.m
+    rhs = 6 * nnz + 4 * m + 7 * len(shape.pairs) + n          # delta, rate, G^T F; h, F; twist; M^-1
+    stages = 4 * rhs + 4 * 8 * n + 4 * n                       # + stage states and weighted sums, update
+    stiff = 2 * m * (4 * shape.n_terms + 5)                    # two evaluations per step
+    return stages + stiff + P / (T + P) * reduction_flops(m)
+
+
+def flops_dense(shape, T, P) -> float:
+    r, m = shape.n - 1, shape.m
+    rhs = 4 * m * r + 4 * m + 4 * r * r + 2 * m * r + r        # G Phi y, y'; F; K, C; (G Phi)^T F
+    stages = 4 * rhs + 4 * 8 * r + 4 * r
+    stiff = 2 * m * (4 * shape.n_terms + 5)
+    return stages + stiff + P / (T + P) * reduction_flops(m)
+
+
+def reduction_flops(m) -> float:
+    return m * (8 + 12 + L_HARM * Q_SUB * 5) + Q_SUB * L_HARM * 6
+
+
+# ------------------------------------------------------------------------------------------ driver
+def taichi_first_call(cache_dir) -> float:
+    """Seconds of the first kernel call (compile or cache load + a tiny run) in a fresh process."""
+    env = dict(os.environ)
+    if cache_dir:
+        env["TI_OFFLINE_CACHE_FILE_PATH"] = cache_dir
+    out = subprocess.run([sys.executable, "-c", PROBE % str(ROOT)], capture_output=True, text=True, env=env,
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+PROBE = ("import time,sys; sys.path.insert(0, %r)\n"
+         "from engine.gearset import load_gearset; from engine.run_settings import RunSettings\n"
+         "from engine.ensemble import run_batch\n"
+         "gs = load_gearset('paper2016'); st = RunSettings(transient_periods=0, record_periods=12, steps_per_period=8)\n"
+         "r = run_batch([gs], st); print(r.timings['kernel'])\n")
+
+
+def taichi_compile_times() -> tuple[float, float]:
+    """(cold, cached) seconds of the first kernel call in a fresh process with an empty / warm cache."""
+    with tempfile.TemporaryDirectory() as tmp:
+        return taichi_first_call(tmp), taichi_first_call(tmp)
+
+
+def timed(fn, repeats: int = 2):
+    """(best wall s, CPU s of that repeat summed over the process's threads, last result)."""
+    best = (1e99, 1e99, None)
+    for _ in range(repeats):
+        c0, t0 = os.times(), time.perf_counter()
+        out = fn()
+        wall, c1 = time.perf_counter() - t0, os.times()
+        cpu = (c1.user - c0.user) + (c1.system - c0.system)
+        if wall < best[0]:
+            best = (wall, cpu, out)
+    return best
+
+
+def rel_agreement(kv_a, kv_b) -> float:
+    return float(np.max(np.abs(kv_a - kv_b) / np.abs(kv_b)))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="one variant count, short runs (< 2 minutes)")
+    ap.add_argument("--variants", type=int, nargs="*", default=None)
+    ap.add_argument("--steps", type=int, default=64, help="RK4 steps per mesh period")
+    ap.add_argument("--transient", type=int, default=None)
+    ap.add_argument("--record", type=int, default=12)
+    args = ap.parse_args(argv)
+    S, P = args.steps, args.record
+    T = args.transient if args.transient is not None else (20 if args.quick else 40)
+    counts = args.variants or ([256] if args.quick else [256, 1024, 4096, 16384])
+    numpy_max = 256 if args.quick else 4096
+    T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
+    ncores = os.cpu_count() or 1
+
+    from engine.ensemble import ensure_taichi, run_batch
+    from engine.kernels.rk4 import N_PINT, N_STATS, get_kernel
+    from engine.run_settings import RunSettings
+
+    ensure_taichi()
+    steps = (T + P) * S
+    rows = []
+    load0 = os.getloadavg()[0]
+    print(f"# machine: nproc={ncores}, {cpu_model()}; S={S} steps/period, T={T}, P={P}, "
+          f"L={L_HARM}, Q={Q_SUB}; load average at start {load0:.1f}", flush=True)
+    peak = fma_peak_flops()
+    print(f"# scalar f64 FMA peak (all cores, per CPU-second x cores): {peak / 1e9:.2f} GFLOP/s", flush=True)
+    if args.quick:
+        cold = float("nan")
+        cached = taichi_first_call(None)
+        print(f"# taichi first call with the offline cache warm: {cached:.1f} s (cold: run without --quick)")
+    else:
+        cold, cached = taichi_compile_times()
+        print(f"# taichi compile (first call, fresh process): cold {cold:.1f} s, cached {cached:.1f} s", flush=True)
+
+    models, st, shape, pr, z0 = make_variants(8, S, T, P)
+    t0 = time.perf_counter()
+    run_sparse, run_dense = build_numba(shape)
+    run_sparse(pr, z0, S, 1, P, *out_arrays(8, shape.m, P))
+    t_nb_sparse = time.perf_counter() - t0
+    GP, KR, CR, FR, Y0 = dense_blocks(models, shape, pr, z0)
+    t0 = time.perf_counter()
+    run_dense(pr, GP, KR, CR, FR, Y0, S, 1, P, *out_arrays(8, shape.m, P))
+    t_nb_dense = time.perf_counter() - t0
+    fl_sparse, fl_dense = flops_sparse(shape, T, P), flops_dense(shape, T, P)
+    print(f"# FLOPs per RK4 step: sparse physical {fl_sparse:.0f}, dense reduced {fl_dense:.0f}", flush=True)
+
+    ratio, fma_fraction = {}, float("nan")
+    for V in counts:
+        models, st, shape, pr, z0 = make_variants(V, S, T, P)
+        kernel = get_kernel(shape)
+        pint = np.zeros((V, N_PINT), dtype=np.int32)
+        pint[:, 0], pint[:, 1], pint[:, 2], pint[:, 3], pint[:, 4] = S, T, P, -1, 1
+
+        def taichi_run():
+            o = (np.zeros((V, shape.m, N_STATS)), np.zeros((V, L_HARM * Q_SUB * shape.m * 2)),
+                 np.zeros((V, P, shape.m, 2)), np.zeros((V, 2 * shape.n)), np.zeros(V, dtype=np.int32),
+                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)))
+            kernel(pr, pint, z0, *o)
+            return o
+
+        wall, cpu, o = timed(taichi_run)
+        kv_ti = o[0][:, :, 0]
+        rate_ti = V * steps / cpu * ncores        # per CPU-second, scaled to all cores
+        rows.append(("taichi-sparse", V, cold, wall, cpu, rate_ti, 1.0, 0.0, rate_ti * fl_sparse))
+        fma_fraction = rate_ti * fl_sparse / peak
+        GP, KR, CR, FR, Y0 = dense_blocks(models, shape, pr, z0)
+        for name, tc, fl in (("numba-sparse", t_nb_sparse, fl_sparse), ("numba-dense", t_nb_dense, fl_dense)):
+            def nb_run(name=name):
+                oo = out_arrays(V, shape.m, P)
+                if name == "numba-sparse":
+                    run_sparse(pr, z0, S, T, P, *oo)
+                else:
+                    run_dense(pr, GP, KR, CR, FR, Y0, S, T, P, *oo)
+                return oo
+            wall, cpu, oo = timed(nb_run)
+            r = V * steps / cpu * ncores
+            rows.append((name, V, tc, wall, cpu, r, rate_ti / r, rel_agreement(oo[0][:, :, 0], kv_ti), r * fl))
+            ratio.setdefault(name, rate_ti / r)
+        if V <= numpy_max:
+            wall, cpu, stats = timed(lambda: run_numpy(shape, pr, z0, S, T, P), repeats=1)
+            r = V * steps / cpu * ncores
+            rows.append(("numpy", V, 0.0, wall, cpu, r, rate_ti / r, rel_agreement(stats[:, :, 0], kv_ti), r * fl_sparse))
+            ratio.setdefault("numpy", rate_ti / r)
+        if V == counts[0]:
+            from engine.reference import simulate_reference
+            st_s = RunSettings(transient_periods=T_scipy, record_periods=P, steps_per_period=S)
+            wall, cpu, ref = timed(lambda: simulate_reference(models[0], st_s, method="dop853", rtol=1e-8,
+                                                              atol=1e-10), repeats=1)
+            ti_s = run_batch([models[0]], st_s)
+            r = (T_scipy + P) * S / cpu      # one process, one core: no scaling
+            rows.append(("scipy-dop853", 1, 0.0, wall, cpu, r, rate_ti / r,
+                         rel_agreement(ref.per_mesh["kv_max"], ti_s.per_mesh["kv_max"][0]), float("nan")))
+            ratio.setdefault("scipy", rate_ti / r)
+
+    print()
+    print(f"load average at end {os.getloadavg()[0]:.1f}")
+    print("| implementation | variants | compile s | wall s | CPU s | variant-steps/s (per CPU-s x cores) "
+          "| Taichi / impl | max rel. diff kv_max vs Taichi | GFLOP/s | of FMA peak |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for (name, V, tc, wall, cpu, r, rat, agr, fl) in rows:
+        fls = f"{fl / 1e9:.2f}" if np.isfinite(fl) else "-"
+        frac = f"{fl / peak:.0%}" if np.isfinite(fl) else "-"
+        tcs = f"{tc:.1f}" if np.isfinite(tc) else "-"
+        print(f"| {name} | {V} | {tcs} | {wall:.3f} | {cpu:.3f} | {r:.3g} | {rat:.2f} | {agr:.1e} | {fls} | {frac} |")
+    print()
+    print(f"taichi_vs_numba={ratio['numba-dense']:.2f} taichi_vs_numpy={ratio['numpy']:.1f} "
+          f"taichi_vs_scipy={ratio['scipy']:.0f} fma_fraction={fma_fraction:.2f}")
+
+
+def cpu_model() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown CPU"
+
+
+if __name__ == "__main__":
+    main()
