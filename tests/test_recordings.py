@@ -6,7 +6,6 @@ against summary.parquet and the npz arrays: entity paths, timeline lengths, valu
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import time
@@ -79,8 +78,7 @@ def read(path: Path) -> dict:
 def column(entity: dict, name: str, sort_by: str | None = None):
     import pyarrow as pa
 
-    table = pa.Table.from_batches(entity["batches"]) if len(entity["batches"]) > 1 else \
-        pa.Table.from_batches(entity["batches"][:1])
+    table = pa.Table.from_batches(entity["batches"])
     if sort_by is not None:
         table = table.sort_by(sort_by)
     return table.column(name).to_pylist()
@@ -277,7 +275,7 @@ def test_in_process_recording_leaves_no_global_state(study_dir, tmp_path):
     path = record_results(study_dir, out=tmp_path / "inproc.rrd")
     assert rr.get_global_data_recording() is before
     assert Path(path).exists() and not Path(str(path) + ".part").exists()
-    json.dumps({"path": path})
+    assert isinstance(path, str)
 
 
 def test_record_subset_of_variants(study_dir, tmp_path):

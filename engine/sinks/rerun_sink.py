@@ -28,6 +28,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import rerun as _rerun  # noqa: F401 - without rerun-sdk this module does not import (the run skips recording)
 
 APP_ID = "herringbone"
 DEFAULT_FILE = "recording.rrd"
