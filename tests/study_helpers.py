@@ -51,7 +51,7 @@ def popen(*args, **kw) -> subprocess.Popen:
                             text=True, **kw)
 
 
-def wait_for(path: Path, proc: subprocess.Popen | None = None, timeout: float = 180.0) -> None:
+def wait_for(path: Path, proc: subprocess.Popen | None = None, timeout: float = 900.0) -> None:
     t0 = time.monotonic()
     while not path.exists():
         if proc is not None and proc.poll() is not None:

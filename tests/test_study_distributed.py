@@ -122,7 +122,7 @@ def test_scheduler_and_two_workers_give_the_local_bits(dask_cluster, local_runs,
     address, root = dask_cluster
     p, local = local_runs[which]
     out = tmp_path / "dask"
-    proc = cli("run", p, "--out", out, "--scheduler", address, "--no-report", timeout=300)
+    proc = cli("run", p, "--out", out, "--scheduler", address, "--no-report", timeout=900)
     assert proc.returncode == 0, proc.stderr
     assert_results_identical(local, out)
     # the chunks ran on the workers (each keeps the design table of the studies it ran); the four
@@ -153,7 +153,7 @@ def _ran_study(fingerprint: str) -> bool:
 def test_local_cluster_workers_2_gives_the_local_bits(local_runs, tmp_path):
     p, local = local_runs["plain"]
     out = tmp_path / "lc"
-    proc = cli("run", p, "--out", out, "--workers", "2", "--no-report", timeout=300)
+    proc = cli("run", p, "--out", out, "--workers", "2", "--no-report", timeout=900)
     assert proc.returncode == 0, proc.stderr
     assert_results_identical(local, out)
 

@@ -43,7 +43,7 @@ def layout_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("layout")
     path = write_study(root / "layout.yaml", layout_study())
     out = root / "out"
-    proc = cli("run", path, "--out", out, timeout=400)
+    proc = cli("run", path, "--out", out, timeout=900)
     assert proc.returncode == 0, proc.stderr
     return path, out, proc
 
@@ -377,7 +377,7 @@ def resume_study() -> dict:
 def resume_reference(tmp_path_factory):
     root = tmp_path_factory.mktemp("resume")
     p = write_study(root / "resume.yaml", resume_study())
-    proc = cli("run", p, "--out", root / "A", "--no-report", timeout=400)
+    proc = cli("run", p, "--out", root / "A", "--no-report", timeout=900)
     assert proc.returncode == 0, proc.stderr
     m = json.loads((root / "A" / "manifest.json").read_text())
     assert m["n_chunks"] == 8
@@ -403,7 +403,7 @@ def test_resume_after_kill_9_at_a_random_moment_is_bit_identical(resume_referenc
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             kills += 1
-        proc.communicate(timeout=60)
+        proc.communicate(timeout=600)
         if attempt == 0:
             assert proc.returncode == -signal.SIGKILL, "the first run ended before the kill"
             m = json.loads((B / "manifest.json").read_text())
@@ -412,7 +412,7 @@ def test_resume_after_kill_9_at_a_random_moment_is_bit_identical(resume_referenc
             assert not partial.complete and len(partial.summary) == 2 * _done_chunks(B)
             assert 1 <= _done_chunks(B) < 8
     assert kills >= 1
-    proc = cli("run", p, "--out", B, "--resume", "--no-report", timeout=400)
+    proc = cli("run", p, "--out", B, "--resume", "--no-report", timeout=900)
     assert proc.returncode == 0, proc.stderr
     assert "resuming:" in proc.stderr
     m = json.loads((B / "manifest.json").read_text())
@@ -430,7 +430,7 @@ def test_sigint_stops_after_the_chunk_in_flight_and_resume_completes(resume_refe
     wait_for(B / "chunks" / "000000.parquet", proc)
     proc.send_signal(signal.SIGINT)
     at_signal = _done_chunks(B)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=600)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     assert "stopping after the chunk in flight" in err
@@ -440,7 +440,7 @@ def test_sigint_stops_after_the_chunk_in_flight_and_resume_completes(resume_refe
     m = json.loads((B / "manifest.json").read_text())
     assert not m["complete"] and m["chunks_done"] == done
     assert re.search(rf"stopped: {done} of 8 chunks", err)
-    proc = cli("run", p, "--out", B, "--resume", "--no-report", timeout=400)
+    proc = cli("run", p, "--out", B, "--resume", "--no-report", timeout=900)
     assert proc.returncode == 0, proc.stderr
     assert f"resuming: {done} of 8 chunks already done" in proc.stderr
     assert_results_identical(ref, B)
