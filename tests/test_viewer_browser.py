@@ -272,3 +272,33 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session):
     exp = app.last_colors.astype(float)
     assert np.linalg.norm(col[hi] - exp[hi]) < np.linalg.norm(col[hi] - exp[lo])
     assert np.linalg.norm(col[lo] - exp[lo]) < np.linalg.norm(col[lo] - exp[hi])
+
+
+# ------------------------------------------------------------------ the command line (no browser needed)
+def _view(args, timeout=120):
+    from conftest import herringbone_exe
+
+    return subprocess.run([herringbone_exe(), "view", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_view_refuses_a_missing_or_foreign_directory(tmp_path):
+    r = _view([str(tmp_path / "nope")])
+    assert r.returncode == 2 and "no such results directory" in r.stderr
+    r = _view([str(tmp_path)])
+    assert r.returncode == 2 and "not a herringbone results directory" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_view_takes_the_next_free_port_and_prints_the_url(results_dir):
+    import socket
+
+    from viewer.cli import free_port
+
+    port = free_port("127.0.0.1", 8571)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+        s.listen(1)
+        r = _view([str(results_dir), "--port", str(port), "--exit-after", "1"])
+    assert r.returncode == 0, r.stderr
+    assert f"port {port} is in use; using {port + 1}" in r.stdout
+    assert f"http://127.0.0.1:{port + 1}" in r.stdout

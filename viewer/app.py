@@ -250,7 +250,8 @@ class ViewerApp:
                         {"label": "rp L", "stroke": "#d62728", "width": 1.5},
                         {"label": "rp R", "stroke": "#ff9896", "width": 1.5},
                         {"label": "now", "stroke": "#000000", "width": 2}),
-                title="Kv = F / F0", aspect=1.6)
+                title="Kv = F / F0 (planet's meshes; black: now)", aspect=1.6,
+                scales={"x": {"time": False}, "y": {"auto": True}})
         with gui.add_folder("Poincare section"):
             self.poinc_dd = gui.add_dropdown("mesh", ("sp1L",), initial_value="sp1L")
             self.poinc_dd.on_update(lambda _: self._update_poincare())
@@ -530,19 +531,15 @@ class ViewerApp:
         cols = [names.index(f"{kind}{p}{s}") for kind in ("sp", "rp") for s in ("L", "R")
                 if f"{kind}{p}{s}" in names]
         x = (ts[lo:hi] - ts[0]) / d.model.T_m
-        ys = [kv[lo:hi, c] for c in cols]
-        while len(ys) < 4:
-            ys.append(np.full(hi - lo, np.nan))
-        xc = (ts[k] - ts[0]) / d.model.T_m
-        ymin = float(np.nanmin([np.nanmin(y) for y in ys if np.isfinite(y).any()] + [0.0]))
-        ymax = float(np.nanmax([np.nanmax(y) for y in ys if np.isfinite(y).any()] + [2.0]))
-        # the cursor: a vertical segment, two extra samples at the current time
-        j = int(np.searchsorted(x, xc))
-        x2 = np.insert(x, j, [xc, xc])
-        ys2 = [np.insert(y, j, [np.nan, np.nan]) for y in ys]
-        cur = np.full(x2.shape, np.nan)
-        cur[j], cur[j + 1] = ymin, ymax
-        self.kv_plot.data = (x2,) + tuple(ys2) + (cur,)
+        ys = [np.nan_to_num(kv[lo:hi, c]) for c in cols]
+        while len(ys) < 4:                      # a single-helical set has no R meshes: repeat L
+            ys.append(ys[len(ys) - 2])
+        # the cursor at the current time: a one-sample spike from the bottom to the top of the plot
+        # (uPlot reads no NaN gaps from here, so the line is drawn as data)
+        top = max(2.0, float(max(y.max() for y in ys)) * 1.05)
+        cur = np.zeros(hi - lo)
+        cur[k - lo] = top
+        self.kv_plot.data = (x,) + tuple(ys) + (cur,)
 
     def _loop(self) -> None:
         period = 1.0 / self.fps
