@@ -133,6 +133,7 @@ def _variant(beta_deg=None, level=None, spur=False, **extra):
 CASES = {
     "case1_below_beta0": dict(beta_deg=16.0),
     "case2_at_beta0_sp": dict(level="sp"),
+    "case2_at_beta0_rp": dict(level="rp"),
     "case3_above_beta0": dict(beta_deg=60.0),
     "spur": dict(spur=True),
 }
@@ -152,7 +153,7 @@ def test_drawn_contact_count_equals_stiffness_model(case):
     kin = Kinematics(model, drawing)
     geo = model.geometry
     if case.startswith("case2"):
-        assert geo.meshes["sp"].case == 2
+        assert geo.meshes[case[-2:]].case == 2
     rng = np.random.default_rng(7)
     times = np.sort(rng.uniform(0.0, 3.0, 40)) * model.T_m
     checked = 0
