@@ -444,3 +444,18 @@ def test_sigint_stops_after_the_chunk_in_flight_and_resume_completes(resume_refe
     assert proc.returncode == 0, proc.stderr
     assert f"resuming: {done} of 8 chunks already done" in proc.stderr
     assert_results_identical(ref, B)
+
+
+def test_resume_counts_chunks_from_the_files(tmp_path):
+    """A kill between a chunk's files and the manifest update: the resumed manifest counts the files."""
+    p = write_study(tmp_path / "s.yaml", study_dict("count", {"speed_rpm": [6000, 8000]},
+                                                     solver={"chunk_variants": 1}))
+    d = tmp_path / "out"
+    assert run_inprocess(p, d) == 0
+    m = json.loads((d / "manifest.json").read_text())
+    m.update(complete=False, chunks_done=1)          # as if killed before the second manifest write
+    (d / "manifest.json").write_text(json.dumps(m))
+    (d / "summary.parquet").unlink()
+    assert run_inprocess(p, d, resume=True) == 0
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["complete"] and m["chunks_done"] == 2 and m["counts"]["ok"] == 2

@@ -269,6 +269,7 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
     store, manifest, plans = prepare(study, out_dir, resume=resume, restart=restart, study_text=study_text)
     n = manifest["n_variants"]
     done_chunks = {p.index for p in plans if store.chunk_done(p.index)}
+    manifest["chunks_done"] = len(done_chunks)      # the files decide: a kill may land before the manifest
     done_variants = sum(len(p.variants) for p in plans if p.index in done_chunks)
     progress = Progress(n, done_variants, stream=stream)
     series_rows = tuple(study.outputs.time_series.rows)
