@@ -258,3 +258,37 @@ def test_gearset_file_relative_to_the_study(tmp_path):
     p.write_text("schema: 1\nname: f\ngearset: gs.yaml\nfactors: {speed_rpm: [1000, 2000]}\n")
     s = load_study(p)
     assert s.base["z_gear"] == 50 and s.base["topology"] == "pair"
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[1] / "studies").glob("*.yaml")))
+def test_resolved_study_loads_back_to_the_same_study(name, tmp_path):
+    """The study.yaml a run writes (every default filled in, the base gear set's full parameter list) is
+    itself a valid study with the same fingerprint: a results directory documents exactly what ran and
+    can be run again."""
+    import yaml
+
+    from engine.study.schema import load_study
+
+    study = load_study(Path(__file__).resolve().parents[1] / "studies" / name)
+    p = tmp_path / "study.yaml"
+    p.write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
+    again = load_study(p)
+    assert again.fingerprint() == study.fingerprint()
+    assert again.resolved() == study.resolved()
+
+
+def test_resolved_sampling_design_keeps_continuous_ranges(tmp_path):
+    """A linspace factor of a Latin-hypercube design is a continuous range; written back as its generator
+    it samples the same values, not the linspace levels as categories."""
+    import yaml
+
+    from engine.study.designs import design_table
+    from engine.study.schema import load_study, study_from_mapping
+
+    study = study_from_mapping({"schema": 1, "name": "lhs-rt", "gearset": "paper2016",
+                                "factors": {"speed_rpm": {"linspace": [2000, 16000, 5]},
+                                            "backlash_um": {"uniform": [0, 40]}},
+                                "design": {"lhs": {"n": 16, "seed": 3}}})
+    p = tmp_path / "study.yaml"
+    p.write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
+    assert design_table(load_study(p)) == design_table(study)

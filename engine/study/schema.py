@@ -19,7 +19,7 @@ from ..gearset import PARAMETER_NAMES, gearset_from_mapping, gearset_mapping
 from ..yamlio import load_yaml_file
 
 SCHEMA_VERSION = 1
-TOP_KEYS = ("schema", "name", "description", "gearset", "set", "factors", "design", "solver", "sweep",
+TOP_KEYS = ("schema", "name", "description", "gearset", "base_parameters", "set", "factors", "design", "solver", "sweep",
             "outputs", "record", "confirm_large")
 SOLVER_KEYS = ("method", "steps_per_period", "transient_periods", "record_periods", "precision",
                "initial_state", "period_tol", "period_max", "lyapunov", "convergence_check",
@@ -43,12 +43,16 @@ class Factor:
     low: float | None = None                    # continuous range, for lhs / sobol / sensitivity
     high: float | None = None
     log: bool = False
+    spec: Any = None                            # the generator as written ({linspace: ...}), if any
 
     @property
     def continuous(self) -> bool:
         return self.levels is None
 
     def to_json(self) -> Any:
+        """The factor as written, so that a resolved study.yaml loads back to the same study."""
+        if self.spec is not None:
+            return self.spec
         if self.levels is not None:
             return list(self.levels)
         return {"loguniform" if self.log else "uniform": [self.low, self.high]}
@@ -271,7 +275,8 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
                 vals = [a * (b / a) ** (i / (n - 1)) if n > 1 else a for i in range(n)]
             else:
                 vals = [a + (b - a) * i / (n - 1) if n > 1 else a for i in range(n)]
-            return Factor(name=name, levels=tuple(vals), low=min(a, b), high=max(a, b), log=(kind == "logspace"))
+            return Factor(name=name, levels=tuple(vals), low=min(a, b), high=max(a, b), log=(kind == "logspace"),
+                          spec={kind: list(arg)})
         if kind == "range":
             if len(arg) != 3:
                 raise ctx.error(k2, "expected [start, stop, step]")
@@ -287,7 +292,7 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
             if name in ("n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "halves",
                         "steps_per_period"):
                 vals = [int(round(v)) for v in vals]
-            return Factor(name=name, levels=tuple(vals), low=min(a, b), high=max(a, b))
+            return Factor(name=name, levels=tuple(vals), low=min(a, b), high=max(a, b), spec={kind: list(arg)})
         # uniform / loguniform: continuous, for sampling designs
         if len(arg) != 2:
             raise ctx.error(k2, "expected [low, high]")
@@ -447,6 +452,15 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     else:
         raise ctx.error("gearset", f"expected a preset name, a file or a mapping, got {_tname(spec)}")
 
+    # A results directory's study.yaml carries the base gear set's full parameter list: it is the record
+    # of what ran (a preset may have changed since), so it takes the place of the preset's values.
+    if top.get("base_parameters") is not None:
+        bp = ctx.mapping(top["base_parameters"], "base_parameters", None)
+        try:
+            gearset_from_mapping(bp)
+        except InputError as exc:
+            raise exc.located(source=source, key_prefix="base_parameters", lines=ctx.lines) from None
+        raw = dict(bp)
     overrides = top.get("set") or {}
     ctx.mapping(overrides, "set", None)
     base = dict(raw)
@@ -533,6 +547,8 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     # --- outputs
     om = ctx.mapping(top.get("outputs") or {}, "outputs", OUTPUT_KEYS)
     okw: dict = {}
+    if om.get("poincare_points") == "record_periods":
+        om = {k: v for k, v in om.items() if k != "poincare_points"}
     if "poincare_points" in om:
         okw["poincare_points"] = ctx.integer(om["poincare_points"], "outputs.poincare_points", lo=1, hi=100000)
     if "harmonics" in om:
@@ -549,6 +565,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
             raise ctx.error("outputs.time_series.rows", f"{len(rows_t)} rows: at most 64 variants keep time series")
         dec = ctx.integer(ts.get("decimate", 4), "outputs.time_series.decimate", lo=1, hi=10000)
         per = ts.get("periods")
+        per = None if per == "record_periods" else per
         per = None if per is None else ctx.integer(per, "outputs.time_series.periods", lo=1)
         okw["time_series"] = TimeSeries(rows=rows_t, decimate=dec, periods=per)
     outputs = Outputs(**okw)

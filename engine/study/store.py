@@ -139,7 +139,8 @@ class ResultsDir:
         """Remove an old run's files (``--restart``); keeps unrelated files in the directory."""
         import shutil
 
-        for name in ("manifest.json", "study.yaml", "variants.parquet", "summary.parquet", "arrays.npz",
+        for name in ("manifest.json", "study.yaml", "study.source.yaml", "variants.parquet", "summary.parquet",
+                     "arrays.npz", "branches.parquet", "special_points.parquet",
                      "time_series.npz", "recording.rrd"):
             p = self.path / name
             if p.exists():
