@@ -416,10 +416,9 @@ chains(10, out)
 n_iter = 2_000_000
 best = 1e9
 import os
-for _ in range(3):
-    c0 = os.times(); chains(n_iter, out); c1 = os.times()
-    best = min(best, (c1.user - c0.user) + (c1.system - c0.system))
-print(2.0 * 10 * n_iter * out.shape[0] / best * os.cpu_count())
+for _ in range(5):
+    t = time.perf_counter(); chains(n_iter, out); best = min(best, time.perf_counter() - t)
+print(2.0 * 10 * n_iter * out.shape[0] / best)
 """
 
 
@@ -479,7 +478,9 @@ def taichi_compile_times() -> tuple[float, float]:
 
 
 def timed(fn, repeats: int = 2):
-    """(best wall s, CPU s of that repeat summed over the process's threads, last result)."""
+    """(best wall s, CPU s of that repeat summed over the process's threads, its result).
+
+    Rates use the best wall time; CPU time shows how many cores were busy (CPU s / wall s)."""
     best = (1e99, 1e99, None)
     for _ in range(repeats):
         c0, t0 = os.times(), time.perf_counter()
@@ -504,7 +505,7 @@ def main(argv=None) -> None:
     ap.add_argument("--record", type=int, default=12)
     args = ap.parse_args(argv)
     S, P = args.steps, args.record
-    T = args.transient if args.transient is not None else (20 if args.quick else 40)
+    T = args.transient if args.transient is not None else 20
     counts = args.variants or ([256] if args.quick else [256, 1024, 4096, 16384])
     numpy_max = 256 if args.quick else 4096
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
@@ -521,7 +522,7 @@ def main(argv=None) -> None:
     print(f"# machine: nproc={ncores}, {cpu_model()}; S={S} steps/period, T={T}, P={P}, "
           f"L={L_HARM}, Q={Q_SUB}; load average at start {load0:.1f}", flush=True)
     peak = fma_peak_flops()
-    print(f"# scalar f64 FMA peak (all cores, per CPU-second x cores): {peak / 1e9:.2f} GFLOP/s", flush=True)
+    print(f"# scalar f64 FMA peak (all cores, best of 5): {peak / 1e9:.2f} GFLOP/s", flush=True)
     if args.quick:
         cold = float("nan")
         cached = taichi_first_call(None)
@@ -556,9 +557,10 @@ def main(argv=None) -> None:
             kernel(pr, pint, z0, *o)
             return o
 
-        wall, cpu, o = timed(taichi_run)
+        reps = 2 if V <= 4096 else 1
+        wall, cpu, o = timed(taichi_run, reps)
         kv_ti = o[0][:, :, 0]
-        rate_ti = V * steps / cpu * ncores        # per CPU-second, scaled to all cores
+        rate_ti = V * steps / wall
         rows.append(("taichi-sparse", V, cold, wall, cpu, rate_ti, 1.0, 0.0, rate_ti * fl_sparse))
         fma_fraction = rate_ti * fl_sparse / peak
         GP, KR, CR, FR, Y0 = dense_blocks(models, shape, pr, z0)
@@ -570,13 +572,13 @@ def main(argv=None) -> None:
                 else:
                     run_dense(pr, GP, KR, CR, FR, Y0, S, T, P, *oo)
                 return oo
-            wall, cpu, oo = timed(nb_run)
-            r = V * steps / cpu * ncores
+            wall, cpu, oo = timed(nb_run, reps)
+            r = V * steps / wall
             rows.append((name, V, tc, wall, cpu, r, rate_ti / r, rel_agreement(oo[0][:, :, 0], kv_ti), r * fl))
             ratio.setdefault(name, rate_ti / r)
         if V <= numpy_max:
             wall, cpu, stats = timed(lambda: run_numpy(shape, pr, z0, S, T, P), repeats=1)
-            r = V * steps / cpu * ncores
+            r = V * steps / wall
             rows.append(("numpy", V, 0.0, wall, cpu, r, rate_ti / r, rel_agreement(stats[:, :, 0], kv_ti), r * fl_sparse))
             ratio.setdefault("numpy", rate_ti / r)
         if V == counts[0]:
@@ -585,14 +587,14 @@ def main(argv=None) -> None:
             wall, cpu, ref = timed(lambda: simulate_reference(models[0], st_s, method="dop853", rtol=1e-8,
                                                               atol=1e-10), repeats=1)
             ti_s = run_batch([models[0]], st_s)
-            r = (T_scipy + P) * S / cpu      # one process, one core: no scaling
+            r = (T_scipy + P) * S / wall
             rows.append(("scipy-dop853", 1, 0.0, wall, cpu, r, rate_ti / r,
                          rel_agreement(ref.per_mesh["kv_max"], ti_s.per_mesh["kv_max"][0]), float("nan")))
             ratio.setdefault("scipy", rate_ti / r)
 
     print()
     print(f"load average at end {os.getloadavg()[0]:.1f}")
-    print("| implementation | variants | compile s | wall s | CPU s | variant-steps/s (per CPU-s x cores) "
+    print("| implementation | variants | compile s | wall s | CPU s | variant-steps/s "
           "| Taichi / impl | max rel. diff kv_max vs Taichi | GFLOP/s | of FMA peak |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for (name, V, tc, wall, cpu, r, rat, agr, fl) in rows:

@@ -56,7 +56,7 @@ def ensure_taichi(threads: int | None = None) -> None:
         import taichi as ti
 
         kw = dict(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, fast_math=True,
-                  cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
+                  make_cpu_multithreading_loop=False, cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
                   offline_cache=True, log_level=ti.WARN)
         if threads:
             kw["cpu_max_num_threads"] = int(threads)

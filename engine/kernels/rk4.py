@@ -272,6 +272,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             final: ti.types.ndarray(dtype=ti.f64, ndim=2), status: ti.types.ndarray(dtype=ti.i32, ndim=1),
             status_tau: ti.types.ndarray(dtype=ti.f64, ndim=1), lyap: ti.types.ndarray(dtype=ti.f64, ndim=1),
             series: ti.types.ndarray(dtype=ti.f64, ndim=4)):
+        # One variant per task: without it the CPU backend hands each thread >= 512 iterations
+        # and a batch of a few hundred variants runs on one core.
+        ti.loop_config(block_dim=1)
         for v in range(pr.shape[0]):
             minv = load(pr, v, O["minv"], n)
             fext = load(pr, v, O["fext"], n)
