@@ -363,7 +363,8 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
         if status[v] == "ok":
             P = runs[v].record_periods
             m = models[v].n_meshes
-            period[v] = detect_period(pdefl[v, :P, :m], prate[v, :P, :m], runs[v].period_tol, runs[v].period_max)
+            period[v] = detect_period(pdefl[v, :P, :m], prate[v, :P, :m], runs[v].period_tol, runs[v].period_max,
+                                        omega_m=models[v].omega_m)
     return BatchResult(models=models, runs=runs, mesh_names=[m.mesh_names for m in models], per_mesh=per_mesh,
                        poincare_defl_um=pdefl, poincare_rate_mm_s=prate, harmonics_um=harm_out, final_q_m=fq,
                        final_qd_m_s=fqd, status=status, status_detail=detail, diverged_at_s=div_t,
