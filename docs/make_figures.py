@@ -28,7 +28,8 @@ from engine.modes import campbell, modal_analysis, mode_groups  # noqa: E402
 from engine.study.runner import run_study  # noqa: E402
 from engine.study.schema import load_study  # noqa: E402
 
-STUDIES = ("paper2016_tw_vs_sw", "helix_cases", "hysteresis_sweep", "pair_backlash_sweep", "convergence")
+STUDIES = ("paper2016_tw_vs_sw", "helix_cases", "hysteresis_sweep", "hysteresis_continuation", "pair_backlash_sweep",
+           "convergence")
 
 
 def _plt():
@@ -268,6 +269,52 @@ def fig_hysteresis(res, out: Path, numbers: dict) -> None:
     numbers["paper_jumps"] = _jumps(res, "kv_max_rp")
 
 
+def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
+    """Branches of periodic orbits by continuation, with the switch to the period-doubled branch, over
+    the brute-force sweeps of the same set (the base set and speed range of the continuation study)."""
+    import pandas as pd
+
+    from engine.continuation import (ContinuationOptions, bifurcation_diagram, continue_branches,
+                                     switch_period_doubling)
+    from engine.gearset import gearset_from_mapping
+    from engine.shooting import ShootingBatch
+
+    study = load_study(ROOT / "studies" / "hysteresis_continuation.yaml")
+    levels = [f for f in study.factors if f.name == "speed_rpm"][0].levels
+    lo, hi = float(min(levels)), float(max(levels))
+    gs = gearset_from_mapping(study.base).replace(speed_rpm=lo)
+    batch = ShootingBatch([gs])
+    r1 = continue_branches(batch, ContinuationOptions(step_rpm=study.solver.continuation_step_rpm,
+                                                      speed_min_rpm=lo - 100.0, speed_max_rpm=hi, max_points=150))
+    tables = [r1.table()]
+    labels = ["period 1"]
+    specials = [(p.bifurcation, p.speed_rpm, 1) for p in r1.specials]
+    pds = [p for p in r1.specials if p.bifurcation == "period_doubling"]
+    if pds:
+        top = max(pds, key=lambda p: p.speed_rpm)
+        sw = switch_period_doubling(batch, top, member=0)
+        if sw is not None:
+            u2, s2 = sw
+            b2 = ShootingBatch([gs.replace(speed_rpm=s2)], steps_per_period=int(batch.S[0]))
+            r2 = continue_branches(b2, ContinuationOptions(period=2, step_rpm=60.0, direction=-1,
+                                                           speed_min_rpm=lo, speed_max_rpm=hi, max_points=60),
+                                   u0=u2[None])
+            tables.append(r2.table())
+            labels.append("period 2 (switched at the period doubling)")
+            specials += [(p.bifurcation, p.speed_rpm, 2) for p in r2.specials]
+    s = sweep.summary[sweep.summary.status == "ok"]
+    brute = {f"brute-force sweep {d}": (s[s.sweep_direction == d].speed_rpm.to_numpy(),
+                                        s[s.sweep_direction == d].kv_max_rp.to_numpy()) for d in ("up", "down")}
+    bifurcation_diagram(tables, out / "continuation.png", y="kv_max_rp", labels=labels, brute=brute,
+                        title="paper2016 at 400 N m: periodic orbits by continuation (stable solid, unstable "
+                              "dashed) and the brute-force sweeps")
+    numbers["special_points"] = [{"type": t, "speed_rpm": float(v), "period": q} for t, v, q in
+                                 sorted(specials, key=lambda x: x[1])]
+    study_specials = Path(res.path) / "special_points.parquet"
+    if study_specials.exists():
+        numbers["study_special_points"] = pd.read_parquet(study_specials)[["type", "speed_rpm"]].to_dict("records")
+
+
 def fig_pair(res, out: Path, numbers: dict) -> None:
     plt = _plt()
     model = assemble(load_gearset("pair_spur"))
@@ -358,7 +405,29 @@ def write_numbers(numbers: dict, out: Path) -> None:
         f"| R-P more perturbed than S-P below 10 000 r/min | yes | {'yes' if n['rp_more_perturbed_below_10000_tw'] else 'no'} (TW), {'yes' if n['rp_more_perturbed_below_10000_sw'] else 'no'} (SW) | |",
         f"| deflection amplitude at f_m, 6000 r/min, S-P / R-P (um) | 133.8 / 128.0 / 126.4 (TW) | {n['deflection_harmonic1_um_sp_tw']:.2f} / {n['deflection_harmonic1_um_rp_tw']:.2f} | the paper's values need ~40 kN per half-mesh |",
     ]
+    lines += ["", "| mode group | frequency (Hz) | kind | family | multiplicity | damping ratio |", "|---|---|---|---|---|---|"]
+    for i, m in enumerate(n["modes"]):
+        lines.append(f"| {i + 1} | {m['frequency_hz']:.1f} | {m['kind']} | {m['family']} | {m['multiplicity']} | "
+                     f"{m['damping_ratio']:.4f} |")
+    lines += ["", "| brute-force jump | from (r/min) | to (r/min) | peak Kv R-P before | after |", "|---|---|---|---|---|"]
+    for d, j in n["paper_jumps"].items():
+        lines.append(f"| sweep {d} | {j['from_rpm']:.0f} | {j['to_rpm']:.0f} | {j['from']:.2f} | {j['to']:.2f} |")
+    lines += ["", "| special point (continuation) | branch period | speed (r/min) |", "|---|---|---|"]
+    for p in n.get("special_points", []):
+        lines.append(f"| {p['type']} | {p['period']} | {p['speed_rpm']:.1f} |")
+    lines += ["", "| scipy agreement | kind | peak Kv (ensemble, default steps) | peak Kv (DOP853, rtol 1e-10) | relative difference |",
+              "|---|---|---|---|---|"]
+    for r in n["scipy_agreement"]:
+        lines.append(f"| {r['waveform']} | {r['kind']} | {r['taichi']:.7f} | {r['dop853']:.7f} | {r['rel']:.1e} |")
     (out / "numbers.md").write_text("\n".join(lines) + "\n")
+    page = ROOT / "docs" / "validation.md"
+    if page.exists() and out.resolve() == (ROOT / "docs" / "figures").resolve():
+        text = page.read_text()
+        a, b = "<!-- numbers:begin -->", "<!-- numbers:end -->"
+        if a in text and b in text:
+            head, rest = text.split(a, 1)
+            _, tail = rest.split(b, 1)
+            page.write_text(head + a + "\n" + "\n".join(lines) + "\n" + b + tail)
 
 
 def main(argv=None) -> int:
@@ -375,6 +444,7 @@ def main(argv=None) -> int:
     fig_paper(res["paper2016_tw_vs_sw"], out, numbers)
     fig_helix(res["helix_cases"], out, numbers)
     fig_hysteresis(res["hysteresis_sweep"], out, numbers)
+    fig_continuation(res["hysteresis_continuation"], res["hysteresis_sweep"], out, numbers)
     fig_pair(res["pair_backlash_sweep"], out, numbers)
     fig_convergence(res["convergence"], out, numbers)
     scipy_agreement(numbers)

@@ -440,7 +440,6 @@ def switch_period_doubling(batch: ShootingBatch, point: Point, *, member: int = 
     q2 = 2 * point.period
     opts = ContinuationOptions(period=q2, tol=tol, max_iter=max_iter)
     st = _Stepper(batch, [member], opts)
-    nr = batch.nr
     scale = 1.0 + np.abs(point.u).max()
     for amp in amplitudes:
         for sign in (1.0, -1.0):
@@ -497,17 +496,12 @@ def run_orbit_chunk(study, indices: list[int], initial_states: list | None = Non
 
     from .derived import summary_columns
     from .shooting import DEFAULT_WARMUP_PERIODS, ShootingBatch, shoot
-    from .study.execute import ChunkOutput, run_settings_for, variant
+    from .study.execute import ChunkOutput, chunk_variants
 
     t0 = time.perf_counter()
     sv = study.solver
     q = int(getattr(sv, "period_q", 1) or 1)
-    gearsets, cols, settings = [], [], []
-    for i in indices:
-        gs, c = variant(study, i)
-        gearsets.append(gs)
-        cols.append(c)
-        settings.append(run_settings_for(study, c))
+    gearsets, cols, settings = chunk_variants(study, indices)
     warm = sv.transient_periods if sv.transient_periods is not None else DEFAULT_WARMUP_PERIODS
     records = [None] * len(indices)
     nr_max = 0

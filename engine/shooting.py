@@ -21,7 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .assembly import Model, assemble, static_solution
+from .assembly import Model, assemble
 from .gearset import GearSet
 from .run_settings import RunSettings
 
@@ -319,7 +319,6 @@ def shoot(items: Sequence[GearSet | Model] | ShootingBatch, period: int = 1, *, 
     if not 1 <= int(period) <= 4:
         raise ValueError("period must be 1..4 mesh periods")
     batch = items if isinstance(items, ShootingBatch) else ShootingBatch(items, steps_per_period, settings)
-    V = len(batch.models)
     if u0 is None:
         z = batch.z_static.copy()
         if initial_states is not None:

@@ -52,6 +52,17 @@ def run_settings_for(study: Study, cols: dict) -> RunSettings:
                        subharmonics=o.subharmonics, period_max=s.period_max)
 
 
+def chunk_variants(study: Study, indices) -> tuple[list, list[dict], list[RunSettings]]:
+    """Gear sets, factor columns and run settings of the variants ``indices`` of a study."""
+    gearsets, cols, settings = [], [], []
+    for i in indices:
+        gs, c = variant(study, i)
+        gearsets.append(gs)
+        cols.append(c)
+        settings.append(run_settings_for(study, c))
+    return gearsets, cols, settings
+
+
 def run_chunk(study: Study, indices: list[int], initial_states: list | None = None,
               series_rows: tuple[int, ...] = ()) -> ChunkOutput:
     """Integrate the variants ``indices`` (global variant numbers) of a study."""
@@ -67,12 +78,7 @@ def run_chunk(study: Study, indices: list[int], initial_states: list | None = No
         return run_orbit_chunk(study, list(indices), initial_states)
 
     t0 = time.perf_counter()
-    gearsets, factor_cols, settings = [], [], []
-    for i in indices:
-        gs, cols = variant(study, i)
-        gearsets.append(gs)
-        factor_cols.append(cols)
-        settings.append(run_settings_for(study, cols))
+    gearsets, factor_cols, settings = chunk_variants(study, indices)
     local_series = [k for k, i in enumerate(indices) if i in series_rows]
     ts = study.outputs.time_series
     res = run_batch(gearsets, settings, initial_states=initial_states, time_series_rows=local_series,

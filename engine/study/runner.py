@@ -9,7 +9,6 @@ branch group g) starts from the end states of chunk (k - 1, g).
 from __future__ import annotations
 
 import math
-import os
 import signal
 import sys
 import time
@@ -52,6 +51,16 @@ def chunk_size(study: Study) -> int:
     return max(1, min(DEFAULT_CHUNK, by_budget))
 
 
+def sweep_branches(study: Study, rows: list[dict]) -> dict[tuple, list[int]]:
+    """Variants grouped by branch: one combination of every factor but the swept one (and direction)."""
+    fac = study.sweep.factor
+    branches: dict[tuple, list[int]] = {}
+    for i, r in enumerate(rows):
+        key = tuple((k, str(v)) for k, v in r.items() if k != fac)
+        branches.setdefault(key, []).append(i)
+    return branches
+
+
 def plan_chunks(study: Study) -> list[ChunkPlan]:
     n = count_variants(study)
     size = chunk_size(study)
@@ -62,12 +71,8 @@ def plan_chunks(study: Study) -> list[ChunkPlan]:
         return _plan_branch_chunks(study, size)
     rows = design_table(study)
     fac = study.sweep.factor
-    branches: dict[tuple, list[int]] = {}
-    for i, r in enumerate(rows):
-        key = tuple((k, str(v)) for k, v in r.items() if k != fac)
-        branches.setdefault(key, []).append(i)
     blist = []
-    for key, members in branches.items():
+    for key, members in sweep_branches(study, rows).items():
         direction = dict(key).get("sweep_direction", "up")
         members = sorted(members, key=lambda i: (float(rows[i][fac]), i), reverse=(direction == "down"))
         blist.append(members)
@@ -92,15 +97,9 @@ def plan_chunks(study: Study) -> list[ChunkPlan]:
 def _plan_branch_chunks(study: Study, size: int) -> list[ChunkPlan]:
     """Continuation: each chunk holds whole branches (all speed levels of some combinations of the other
     factors), computed in one go; no chunk depends on another."""
-    rows = design_table(study)
-    fac = study.sweep.factor
-    branches: dict[tuple, list[int]] = {}
-    for i, r in enumerate(rows):
-        key = tuple((k, str(v)) for k, v in r.items() if k != fac)
-        branches.setdefault(key, []).append(i)
     plans: list[ChunkPlan] = []
     cur: list[int] = []
-    for members in branches.values():
+    for members in sweep_branches(study, design_table(study)).values():
         if cur and len(cur) + len(members) > size:
             plans.append(ChunkPlan(index=len(plans), variants=tuple(cur)))
             cur = []
