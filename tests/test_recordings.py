@@ -359,3 +359,38 @@ def test_named_helix_levels_rebuild_the_variant_gear_set(tmp_path):
     t = res.time_series(1)["t_s"]
     k = np.array(column(rec["/variants/v0000001/stiffness_gn_m"], "Scalars:scalars", "time"))
     np.testing.assert_allclose(k, model.stiffness(t) / 1e9, rtol=1e-12)
+
+
+CONTINUATION = """
+schema: 1
+name: rec-continuation
+gearset: paper2016
+set: {torque_nm: 400}
+factors:
+  speed_rpm: {linspace: [9000, 12000, 4]}
+sweep: {factor: speed_rpm, direction: up}
+solver: {method: continuation, continuation_step_rpm: 150}
+"""
+
+
+def test_continuation_branches_recorded_stable_and_unstable_apart(tmp_path):
+    """A continuation study's branches are in the recording as two line sets, the stable orbits and the
+    unstable ones, whose vertices are branch points of branches.parquet with that stability; the fold
+    pair is among the special points."""
+    import pandas as pd
+
+    study = tmp_path / "cont.yaml"
+    study.write_text(CONTINUATION)
+    out = tmp_path / "out"
+    run("run", str(study), "--out", str(out), "--no-report", "--rerun", "save")
+    rec = read(out / "recording.rrd")
+    assert {"/study/branches/stable", "/study/branches/unstable", "/study/branches/special"} <= set(rec)
+    br = pd.read_parquet(out / "branches.parquet")
+    for kind, flag in (("stable", True), ("unstable", False)):
+        strips = rec[f"/study/branches/{kind}"]["static"]["LineStrips2D:strips"]
+        pts = {(np.float32(x), np.float32(y)) for strip in strips for x, y in strip}   # rerun's 2D type is f32
+        rows = br[br["stable"] == flag]
+        own = {(np.float32(x), np.float32(y)) for x, y in zip(rows["speed_rpm"], rows["kv_max_rp"])}
+        assert own and own <= pts
+    labels = rec["/study/branches/special"]["static"]["Points2D:labels"]
+    assert sum(lab.startswith("fold") for lab in labels) == 2

@@ -302,6 +302,60 @@ def log_study(rec, res, mesh: int) -> dict:
     return {"axis": axis, "axis_timeline": ax_tl, "groups": groups, "summary": summary_paths, "tw_sw": tw_sw}
 
 
+BRANCH_COLORS = {"stable": [31, 119, 180], "unstable": [150, 150, 150]}
+SPECIAL_COLORS = {"fold": [214, 39, 40], "period_doubling": [148, 103, 189], "neimark_sacker": [44, 160, 44]}
+
+
+def branch_tables(res):
+    """(branches, special points) of a continuation study, or (None, None)."""
+    import pandas as pd
+
+    p = Path(res.path) / "branches.parquet"
+    if not p.exists():
+        return None, None
+    sp = Path(res.path) / "special_points.parquet"
+    return pd.read_parquet(p), (pd.read_parquet(sp) if sp.exists() else pd.DataFrame())
+
+
+def log_branches(rec, res) -> bool:
+    """Continuation branches as a 2D diagram (speed_rpm, peak Kv): stable segments in colour, unstable
+    ones grey, special points labelled by type. Returns whether there were branches."""
+    import rerun as rr
+
+    br, sp = branch_tables(res)
+    if br is None or br.empty:
+        return False
+    y = next(c for c in ("kv_max_rp", "kv_max", "kv_max_sp") if c in br.columns)
+    strips = {"stable": [], "unstable": []}
+    for _, sub in br.groupby("branch", sort=True):
+        x, v, st = (sub["speed_rpm"].to_numpy(np.float64), sub[y].to_numpy(np.float64),
+                    sub["stable"].to_numpy(bool))
+        start = 0
+        for j in range(1, len(x) + 1):
+            if j == len(x) or st[j] != st[start]:
+                seg = np.stack([x[max(start - 1, 0):j], v[max(start - 1, 0):j]], axis=1)
+                if len(seg) > 1:
+                    strips["stable" if st[start] else "unstable"].append(seg)
+                start = j
+    for kind, segs in strips.items():
+        if segs:
+            rec.log(f"study/branches/{kind}", rr.LineStrips2D(segs, colors=[BRANCH_COLORS[kind]] * len(segs),
+                                                               radii=rr.Radius.ui_points(2.0 if kind == "stable" else 1.0)),
+                    static=True)
+    if sp is not None and not sp.empty and y in sp.columns:
+        kinds = sp["type"].astype(str).tolist() if "type" in sp else sp["bifurcation"].astype(str).tolist()
+        rec.log("study/branches/special", rr.Points2D(np.stack([sp["speed_rpm"].to_numpy(np.float64),
+                                                                 sp[y].to_numpy(np.float64)], axis=1),
+                                                       colors=[SPECIAL_COLORS.get(k, [0, 0, 0]) for k in kinds],
+                                                       labels=[f"{k} {s:.0f} r/min" for k, s in
+                                                               zip(kinds, sp["speed_rpm"])],
+                                                       radii=rr.Radius.ui_points(6.0)), static=True)
+    rec.log("study/branches/axes", rr.TextDocument(f"x: speed_rpm, y: {y}; stable branch segments blue, unstable "
+                                                     f"grey; special points: fold red, period doubling purple, "
+                                                     f"Neimark-Sacker green"), static=True)
+    return True
+
+
 def log_variant(rec, res, v: int, mesh: int) -> str:
     """Time series, stiffness, Poincare section, phase portrait and parameters of one recorded variant."""
     import rerun as rr
@@ -374,6 +428,9 @@ def blueprint(res, facts: dict, recorded: list[int], mesh_name: str):
                                               plot_legend=rrb.PlotLegend(visible=False)))
     if facts["tw_sw"]:
         study_views.append(rrb.Spatial2DView(origin="study/tw_vs_sw", name="peak Kv: SW against TW"))
+    if facts.get("branches"):
+        study_views.append(rrb.Spatial2DView(origin="study/branches",
+                                             name="continuation: stable (blue) and unstable (grey) orbits"))
     study_views.append(rrb.Spatial2DView(origin="study/poincare", name=f"Poincare section per variant ({mesh_name})"))
     for p in facts["summary"]:
         study_views.append(_series_view(origin=p, name=p.rsplit("/", 1)[-1]))
@@ -468,6 +525,7 @@ def record_results(out_dir, mode: str = "save", *, out: str | Path | None = None
 def _log_all(rec, res, recorded: list[int], mesh: int) -> None:
     log_meta(rec, res)
     log_study(rec, res, mesh)
+    log_branches(rec, res)
     for v in recorded:
         log_variant(rec, res, v, mesh)
 
@@ -499,4 +557,5 @@ def _facts(res) -> dict:
                if any(st + k in s.columns for st in stems for k in _KIND_SUFFIXES)]
     tw_sw = bool("waveform" in s.columns and {"trapezoid", "sinusoid"} <= set(s["waveform"].unique())
                  and len([f for f in _factor_names(res) if f != "waveform"]))
-    return {"axis": axis, "axis_timeline": ax_tl, "groups": groups, "summary": summary, "tw_sw": tw_sw}
+    return {"axis": axis, "axis_timeline": ax_tl, "groups": groups, "summary": summary, "tw_sw": tw_sw,
+            "branches": branch_tables(res)[0] is not None}
