@@ -400,8 +400,11 @@ def run_numpy(shape, pr, z0, S, T, P):
 
 # ------------------------------------------------------------------------------------------ FMA peak
 FMA_PROBE = r"""
-import time, numpy as np, numba as nb
-@nb.njit(parallel=True, fastmath=True)
+import re, time, numpy as np, numba as nb
+# fastmath={'contract'} only: with fastmath=True (reassociation allowed) LLVM folds two iterations of
+# a = a m + c into one FMA, a = a m^2 + c (1 + m), so each FMA issued was counted as two and the
+# "peak" came out twice the machine's (52 instead of ~27 GFLOP/s on these 2 cores).
+@nb.njit(parallel=True, fastmath={"contract"})
 def chains(n_iter, out):
     for t in nb.prange(out.shape[0]):
         a0 = 1.0 + t * 1e-9; a1 = a0 + 1e-9; a2 = a0 + 2e-9; a3 = a0 + 3e-9; a4 = a0 + 4e-9
@@ -418,13 +421,18 @@ best = 1e9
 import os
 for _ in range(5):
     t = time.perf_counter(); chains(n_iter, out); best = min(best, time.perf_counter() - t)
+asm = "\n".join(chains.inspect_asm().values())
+n_sd, n_pd = len(re.findall(r"vfmadd\w*sd", asm)), len(re.findall(r"vfmadd\w*pd", asm))
+assert n_sd >= 10 and n_pd == 0, (n_sd, n_pd)     # scalar FMAs, none packed
 print(2.0 * 10 * n_iter * out.shape[0] / best)
 """
 
 
 def fma_peak_flops() -> float:
     """Scalar f64 FMA rate of this machine on all cores: 10 independent FMA chains per thread (enough
-    to cover the FMA latency on two ports), vectorisers off so the chains stay scalar."""
+    to cover the FMA latency on two ports), vectorisers off so the chains stay scalar, FMA contraction
+    without reassociation so every counted FMA is one instruction. Cross-checked with a C program
+    (gcc -O2 -mfma -fno-tree-vectorize, 10 chains, vfmadd132sd in the loop): 13.5 GFLOP/s per core."""
     env = dict(os.environ, NUMBA_SLP_VECTORIZE="0", NUMBA_LOOP_VECTORIZE="0")
     out = subprocess.run([sys.executable, "-c", FMA_PROBE], capture_output=True, text=True, env=env, check=True)
     return float(out.stdout.strip().splitlines()[-1])
@@ -511,7 +519,7 @@ def main(argv=None) -> None:
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
     ncores = os.cpu_count() or 1
 
-    from engine.ensemble import ensure_taichi, run_batch
+    from engine.ensemble import ensure_taichi, ktab_shape, run_batch
     from engine.kernels.rk4 import N_PINT, N_STATS, get_kernel
     from engine.run_settings import RunSettings
 
@@ -553,7 +561,7 @@ def main(argv=None) -> None:
         def taichi_run():
             o = (np.zeros((V, shape.m, N_STATS)), np.zeros((V, L_HARM * Q_SUB * shape.m * 2)),
                  np.zeros((V, P, shape.m, 2)), np.zeros((V, 2 * shape.n)), np.zeros(V, dtype=np.int32),
-                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)))
+                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)), np.empty(ktab_shape(shape, V, S)))
             kernel(pr, pint, z0, *o)
             return o
 

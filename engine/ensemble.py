@@ -17,6 +17,7 @@ thread from its own parameters, with the same compiled code.
 from __future__ import annotations
 
 import math
+import os
 import threading
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -40,6 +41,12 @@ CHAOS_LYAPUNOV_PER_PERIOD = 0.01
 
 _TI_LOCK = threading.Lock()
 _TI_READY = False
+OFFLINE_CACHE_SUBDIR = "herringbone-serial-range-for-bd1"
+
+
+def _default_ti_cache() -> str:
+    base = os.environ.get("TI_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache", "taichi")
+    return os.path.join(base, "ticache")
 
 
 def ensure_taichi(threads: int | None = None) -> None:
@@ -58,6 +65,12 @@ def ensure_taichi(threads: int | None = None) -> None:
         kw = dict(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, fast_math=True,
                   make_cpu_multithreading_loop=False, cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
                   offline_cache=True, log_level=ti.WARN)
+        if not os.environ.get("TI_OFFLINE_CACHE_FILE_PATH"):
+            # Taichi 1.7.4's offline-cache key leaves out make_cpu_multithreading_loop and the block
+            # settings: a kernel compiled once with the defaults (each thread a contiguous chunk of
+            # >= 512 variants) is loaded back under these settings too, and batches below 1024 variants
+            # then run on one thread. A cache directory of our own holds only kernels built with them.
+            kw["offline_cache_file_path"] = os.path.join(_default_ti_cache(), OFFLINE_CACHE_SUBDIR)
         if threads:
             kw["cpu_max_num_threads"] = int(threads)
         ti.init(**kw)
@@ -257,13 +270,20 @@ def _n_terms_for(models: Sequence[Model]) -> int:
     return need
 
 
-def bytes_per_variant(shape, record_periods: int) -> int:
-    """Kernel memory of one variant: parameters, state, reductions, Poincare points, Fourier sums."""
+def ktab_shape(shape, variants: int, steps_per_period: int) -> tuple[int, int, int]:
+    """The kernel's scratch table of stiffness, TE and TE rate at the 2 S + 1 stage times of one mesh
+    period (filled by the kernel, one row block per variant)."""
+    return (variants, 2 * int(steps_per_period) + 1, 3 * shape.m)
+
+
+def bytes_per_variant(shape, record_periods: int, steps_per_period: int = 0) -> int:
+    """Kernel memory of one variant: parameters, state, reductions, Poincare points, Fourier sums and
+    the one-period stiffness table (3 m (2 S + 1) numbers)."""
     from .kernels.rk4 import N_PINT, N_STATS, param_layout
 
     m, n = shape.m, shape.n
     words = (param_layout(shape)["_size"][0] + 2 * n * 2 + m * N_STATS + m * shape.harmonics * shape.subharmonics * 2
-             + record_periods * m * 2 + 2)
+             + record_periods * m * 2 + 2 + 3 * m * (2 * steps_per_period + 1))
     return 8 * words + 4 * (N_PINT + 1)
 
 
@@ -347,7 +367,7 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
                                 precision=precision, lyapunov=lyapunov)
         kernel = get_kernel(shape)
         P_g = max(runs[v].record_periods for v in members)
-        per_var = bytes_per_variant(shape, P_g)
+        per_var = bytes_per_variant(shape, P_g, max(runs[v].steps_per_period for v in members))
         chunk = max(1, int(memory_budget_mb * 1e6 // per_var))
         timings["prepare"] += time.perf_counter() - t_prep
         for c0 in range(0, len(members), chunk):
@@ -414,8 +434,9 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     if slots:
         n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
     ser = np.full((max(len(slots), 1), n_series, m, 2), np.nan)
+    ktab = np.empty(ktab_shape(shape, Vc, max(runs[v].steps_per_period for v in idx)))
     t0 = time.perf_counter()
-    kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser)
+    kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser, ktab)
     timings["kernel"] += time.perf_counter() - t0
     from .kernels.rk4 import param_layout
 

@@ -271,7 +271,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             harm: ti.types.ndarray(dtype=ti.f64, ndim=2), poinc: ti.types.ndarray(dtype=ti.f64, ndim=4),
             final: ti.types.ndarray(dtype=ti.f64, ndim=2), status: ti.types.ndarray(dtype=ti.i32, ndim=1),
             status_tau: ti.types.ndarray(dtype=ti.f64, ndim=1), lyap: ti.types.ndarray(dtype=ti.f64, ndim=1),
-            series: ti.types.ndarray(dtype=ti.f64, ndim=4)):
+            series: ti.types.ndarray(dtype=ti.f64, ndim=4), ktab: ti.types.ndarray(dtype=ti.f64, ndim=3)):
         # One variant per task: without it the CPU backend hands each thread >= 512 iterations
         # and a batch of a few hundred variants runs on one core.
         ti.loop_config(block_dim=1)
@@ -329,8 +329,10 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             # Running Fourier sums, flattened to (variant, ((l Q + q) m + mesh) 2 + re/im): a 2-D index
             # keeps the address arithmetic short after every store (the compiler reloads the strides
             # of an ndarray after each store to it, as it cannot rule out aliasing).
-            for j in range(LH * QH * m * 2):
-                harm[v, j] = 0.0
+            # The running Fourier sums live in a local array (a stack buffer, dynamically indexed,
+            # not unrolled): the compiler knows nothing else writes it, so the accumulation needs no
+            # reloads of the ndarray's pointer and strides after every store.
+            hacc = ti.Vector.zero(ti.f64, LH * QH * m * 2)
             for mi in ti.static(range(m)):
                 stats[v, mi, STAT_KV_MAX] = -BIG
                 stats[v, mi, STAT_KV_MIN] = BIG
@@ -353,22 +355,36 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             kh, eh, edh = k0, e0, ed0
             k1, e1, ed1 = k0, e0, ed0
             kk = 0
-            first = 1
+            # Stiffness and TE depend only on the position within the current mesh period, and the
+            # stage times of every step fall on the 2 S + 1 points (r + c) / S, c in {0, 1/2, 1}, of
+            # one period: tabulate them once per variant (row t = 2 r + 2 c) and look them up. Only
+            # the position within the current mesh period matters (k and e have period T_m):
+            # kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so a spur jump
+            # there is always taken from the right and u keeps full precision.
+            has_te = te_a != 0.0
+            for t in range(2 * S + 1):
+                kv_, e_, ed_ = excitation(ti.cast(t, ti.f64) * 0.5 * inv_S, delay, km, wcode, wea, web, wra, wph,
+                                          te_a, te_r, te_phi)
+                for mi in ti.static(range(m)):
+                    ktab[v, t, mi] = ti.cast(kv_[mi], ti.f64)
+                    ktab[v, t, m + mi] = ti.cast(e_[mi], ti.f64)
+                    ktab[v, t, 2 * m + mi] = ti.cast(ed_[mi], ti.f64)
+            for mi in ti.static(range(m)):
+                k0[mi] = ti.cast(ktab[v, 0, mi], real)
+                e0[mi] = ti.cast(ktab[v, 0, m + mi], real)
+                ed0[mi] = ti.cast(ktab[v, 0, 2 * m + mi], real)
             while kk < TS + NREC:
                 rk = kk - TS
-                for ev in range(1 - first, 3):
-                    # Only the position within the current mesh period matters (k and e have period
-                    # T_m): kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so
-                    # a spur jump there is always taken from the right and u keeps full precision.
-                    kv_, e_, ed_ = excitation((ti.cast(kk % S, ti.f64) + 0.5 * ev) * inv_S, delay, km, wcode, wea, web, wra, wph,
-                                              te_a, te_r, te_phi)
-                    if ev == 0:
-                        k0, e0, ed0 = kv_, e_, ed_
-                    elif ev == 1:
-                        kh, eh, edh = kv_, e_, ed_
-                    else:
-                        k1, e1, ed1 = kv_, e_, ed_
-                first = 0
+                t1 = 2 * (kk % S)
+                for mi in ti.static(range(m)):
+                    kh[mi] = ti.cast(ktab[v, t1 + 1, mi], real)
+                    k1[mi] = ti.cast(ktab[v, t1 + 2, mi], real)
+                if has_te:
+                    for mi in ti.static(range(m)):
+                        eh[mi] = ti.cast(ktab[v, t1 + 1, m + mi], real)
+                        e1[mi] = ti.cast(ktab[v, t1 + 2, m + mi], real)
+                        edh[mi] = ti.cast(ktab[v, t1 + 1, 2 * m + mi], real)
+                        ed1[mi] = ti.cast(ktab[v, t1 + 2, 2 * m + mi], real)
                 xs = x
                 xds = xd
                 sum_x = ti.Vector.zero(real, n)
@@ -418,8 +434,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     row = (li * QH + qi) * (2 * m)
                                     for mi in ti.static(range(m)):
                                         dev = devs[mi]
-                                        harm[v, row + 2 * mi] += dev * pr_
-                                        harm[v, row + 2 * mi + 1] += dev * pi_
+                                        hacc[row + 2 * mi] += dev * pr_
+                                        hacc[row + 2 * mi + 1] += dev * pi_
                                     tmp = pr_ * zr - pi_ * zi
                                     pi_ = pr_ * zi + pi_ * zr
                                     pr_ = tmp
@@ -496,6 +512,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     if stats[v, mi, STAT_D_MAX] > bound_d or stats[v, mi, STAT_D_MIN] < -bound_d:
                         st = STATUS_DIVERGED
                         st_tau = ti.cast(TS + NREC, ti.f64) * ti.cast(h, ti.f64)
+            for j in range(LH * QH * m * 2):
+                harm[v, j] = hacc[j]
             for i in ti.static(range(n)):
                 final[v, i] = ti.cast(x[i], ti.f64)
                 final[v, n + i] = ti.cast(xd[i], ti.f64)
