@@ -152,7 +152,23 @@ def build_numba(shape):
             acc[i] *= p[o_minv + i]
 
     @nb.njit(inline="always", fastmath=True)
-    def reduce(v, rk, S, d, F, f0, b, dstat, dprev, stats, harm, poinc, r):
+    def fold_dft(v, S, fold, harm):
+        for qi in range(Q_SUB):
+            qS = (qi + 1) * S
+            r0 = S * (qi * (qi + 1) // 2)
+            for rr in range(qS):
+                ang = -TWO_PI * rr / qS
+                zr, zi = math.cos(ang), math.sin(ang)
+                pr_, pi_ = zr, zi
+                for li in range(L_HARM):
+                    for mi in range(m):
+                        dev = fold[v, r0 + rr, mi]
+                        harm[v, mi, li, qi, 0] += dev * pr_
+                        harm[v, mi, li, qi, 1] += dev * pi_
+                    pr_, pi_ = pr_ * zr - pi_ * zi, pr_ * zi + pi_ * zr
+
+    @nb.njit(inline="always", fastmath=True)
+    def reduce(v, rk, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r):
         for mi in range(m):
             kv = F[mi] / f0
             stats[v, mi, 0] = max(stats[v, mi, 0], kv)
@@ -175,24 +191,18 @@ def build_numba(shape):
                 stats[v, mi, 7] += max(un - bk, 0.0)
                 stats[v, mi, 8] += bk
             dprev[mi] = d[mi]
+        # Folded DFT, as the engine: per q the sums of delta - static per residue of rk mod q S.
         for qi in range(Q_SUB):
-            qS = (qi + 1) * S
-            ang = -TWO_PI * (rk % qS) / qS
-            zr, zi = math.cos(ang), math.sin(ang)
-            pr_, pi_ = zr, zi
-            for li in range(L_HARM):
-                for mi in range(m):
-                    dev = d[mi] - dstat[mi]
-                    harm[v, mi, li, qi, 0] += dev * pr_
-                    harm[v, mi, li, qi, 1] += dev * pi_
-                pr_, pi_ = pr_ * zr - pi_ * zi, pr_ * zi + pi_ * zr
+            row = S * (qi * (qi + 1) // 2) + rk % ((qi + 1) * S)
+            for mi in range(m):
+                fold[v, row, mi] += d[mi] - dstat[mi]
         if rk > 0 and rk % S == 0:
             for mi in range(m):
                 poinc[v, rk // S - 1, mi, 0] = d[mi]
                 poinc[v, rk // S - 1, mi, 1] = r[mi]
 
     @nb.njit(parallel=True, fastmath=True)
-    def run_sparse(pr, z0, S, T, P, stats, harm, poinc):
+    def run_sparse(pr, z0, S, T, P, stats, harm, poinc, fold):
         V = pr.shape[0]
         for v in nb.prange(V):
             p = pr[v]
@@ -205,19 +215,25 @@ def build_numba(shape):
             d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
             for mi in range(m):
                 stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
-            stiff(p, 0.0, k0)
+            # As the engine: k at the 2 S + 1 stage times of one mesh period, tabulated once.
+            ktab = np.empty((2 * S + 1, m))
+            for t in range(2 * S + 1):
+                stiff(p, t * 0.5 / S, ktab[t])
+            for mi in range(m):
+                k0[mi] = ktab[0, mi]
             TS = T * S
             for kk in range(TS + P * S):
                 rr_ = kk % S
-                stiff(p, (rr_ + 0.5) / S, kh)
-                stiff(p, (rr_ + 1.0) / S, k1)
+                for mi in range(m):
+                    kh[mi] = ktab[2 * rr_ + 1, mi]
+                    k1[mi] = ktab[2 * rr_ + 2, mi]
                 for i in range(n):
                     xs[i] = x[i]; xds[i] = xd[i]; sx[i] = 0.0; sv[i] = 0.0
                 for stage in range(4):
                     kv = k0 if stage == 0 else (k1 if stage == 3 else kh)
                     forces_sparse(p, xs, xds, kv, b, d, r, F)
                     if stage == 0 and kk >= TS:
-                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, harm, poinc, r)
+                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r)
                     accel_sparse(p, xs, xds, F, acc)
                     wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
                     c = h if stage == 2 else 0.5 * h
@@ -235,6 +251,7 @@ def build_numba(shape):
             for mi in range(m):
                 poinc[v, P - 1, mi, 0] = d[mi]
                 poinc[v, P - 1, mi, 1] = r[mi]
+            fold_dft(v, S, fold, harm)
 
     r_dim = n - 1
 
@@ -259,7 +276,7 @@ def build_numba(shape):
             acc[i] = a
 
     @nb.njit(parallel=True, fastmath=True)
-    def run_dense(pr, GPa, KRa, CRa, FRa, y0, S, T, P, stats, harm, poinc):
+    def run_dense(pr, GPa, KRa, CRa, FRa, y0, S, T, P, stats, harm, poinc, fold):
         V = pr.shape[0]
         for v in nb.prange(V):
             p = pr[v]
@@ -273,19 +290,25 @@ def build_numba(shape):
             d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
             for mi in range(m):
                 stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
-            stiff(p, 0.0, k0)
+            # As the engine: k at the 2 S + 1 stage times of one mesh period, tabulated once.
+            ktab = np.empty((2 * S + 1, m))
+            for t in range(2 * S + 1):
+                stiff(p, t * 0.5 / S, ktab[t])
+            for mi in range(m):
+                k0[mi] = ktab[0, mi]
             TS = T * S
             for kk in range(TS + P * S):
                 rr_ = kk % S
-                stiff(p, (rr_ + 0.5) / S, kh)
-                stiff(p, (rr_ + 1.0) / S, k1)
+                for mi in range(m):
+                    kh[mi] = ktab[2 * rr_ + 1, mi]
+                    k1[mi] = ktab[2 * rr_ + 2, mi]
                 for i in range(r_dim):
                     ys[i] = y[i]; yds[i] = yd[i]; sx[i] = 0.0; sv[i] = 0.0
                 for stage in range(4):
                     kv = k0 if stage == 0 else (k1 if stage == 3 else kh)
                     dense_rhs(GP, KR, CR, FR, p, ys, yds, kv, b, d, r, F, acc)
                     if stage == 0 and kk >= TS:
-                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, harm, poinc, r)
+                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r)
                     wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
                     c = h if stage == 2 else 0.5 * h
                     for i in range(r_dim):
@@ -302,12 +325,14 @@ def build_numba(shape):
             for mi in range(m):
                 poinc[v, P - 1, mi, 0] = d[mi]
                 poinc[v, P - 1, mi, 1] = r[mi]
+            fold_dft(v, S, fold, harm)
 
     return run_sparse, run_dense
 
 
-def out_arrays(V, m, P):
-    return np.zeros((V, m, 9)), np.zeros((V, m, L_HARM, Q_SUB, 2)), np.zeros((V, P, m, 2))
+def out_arrays(V, m, P, S):
+    return (np.zeros((V, m, 9)), np.zeros((V, m, L_HARM, Q_SUB, 2)), np.zeros((V, P, m, 2)),
+            np.zeros((V, S * Q_SUB * (Q_SUB + 1) // 2, m)))
 
 
 # ------------------------------------------------------------------------------------------ numpy peer
@@ -362,7 +387,7 @@ def run_numpy(shape, pr, z0, S, T, P):
     dprev = None
     k0 = stiff(0.0)
     TS = T * S
-    lq = np.array([[(l + 1) / (q + 1) for q in range(Q_SUB)] for l in range(L_HARM)])
+    fold = [np.zeros((V, m, (qi + 1) * S)) for qi in range(Q_SUB)]
     for kk in range(TS + P * S):
         rr_ = kk % S
         kh, k1 = stiff((rr_ + 0.5) / S), stiff((rr_ + 1.0) / S)
@@ -382,8 +407,9 @@ def run_numpy(shape, pr, z0, S, T, P):
                 stats[:, :, 7] += sp
                 stats[:, :, 8] += bk
             dprev = d
-            ph = np.exp(-2j * np.pi * lq * rk / S)
-            harm += (d - dstat)[:, :, None, None] * ph
+            dev = d - dstat       # folded DFT, as the engine: sums per residue of rk mod q S
+            for qi in range(Q_SUB):
+                fold[qi][:, :, rk % ((qi + 1) * S)] += dev
             if rk > 0 and rk % S == 0:
                 poinc[:, rk // S - 1, :, 0], poinc[:, rk // S - 1, :, 1] = d, r
         x2, xd2 = x + 0.5 * h * xd, xd + 0.5 * h * a1
@@ -395,6 +421,10 @@ def run_numpy(shape, pr, z0, S, T, P):
         x = x + h / 6.0 * (xd + 2 * xd2 + 2 * xd3 + xd4)
         xd = xd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
         k0 = k1
+    for qi in range(Q_SUB):
+        rr = np.arange((qi + 1) * S)
+        ph = np.exp(-2j * np.pi * np.outer(np.arange(1, L_HARM + 1), rr) / ((qi + 1) * S))   # (L, q S)
+        harm[:, :, :, qi] = fold[qi] @ ph.T
     return stats
 
 
@@ -439,26 +469,34 @@ def fma_peak_flops() -> float:
 
 
 # ------------------------------------------------------------------------------------------ FLOP counts
-def flops_sparse(shape, T, P) -> float:
+def stiff_flops(shape, S, T, P) -> float:
+    """The stiffness table: 2 S + 1 evaluations per variant (one mesh period), amortised per step."""
+    return (2 * S + 1) / ((T + P) * S) * shape.m * (4 * shape.n_terms + 5)
+
+
+def flops_sparse(shape, S, T, P) -> float:
     """Arithmetic FLOPs (add, sub, mul; FMA = 2) of one RK4 step of the sparse physical formulation."""
     nnz = sum(len(c) for c in shape.g_cols)
     n, m = shape.n, shape.m
     rhs = 6 * nnz + 4 * m + 7 * len(shape.pairs) + n          # delta, rate, G^T F; h, F; twist; M^-1
     stages = 4 * rhs + 4 * 8 * n + 4 * n                       # + stage states and weighted sums, update
-    stiff = 2 * m * (4 * shape.n_terms + 5)                    # two evaluations per step
-    return stages + stiff + P / (T + P) * reduction_flops(m)
+    return stages + stiff_flops(shape, S, T, P) + reduction_flops(m, S, T, P)
 
 
-def flops_dense(shape, T, P) -> float:
+def flops_dense(shape, S, T, P) -> float:
     r, m = shape.n - 1, shape.m
     rhs = 4 * m * r + 4 * m + 4 * r * r + 2 * m * r + r        # G Phi y, y'; F; K, C; (G Phi)^T F
     stages = 4 * rhs + 4 * 8 * r + 4 * r
-    stiff = 2 * m * (4 * shape.n_terms + 5)
-    return stages + stiff + P / (T + P) * reduction_flops(m)
+    return stages + stiff_flops(shape, S, T, P) + reduction_flops(m, S, T, P)
 
 
-def reduction_flops(m) -> float:
-    return m * (8 + 12 + L_HARM * Q_SUB * 5) + Q_SUB * L_HARM * 6
+def reduction_flops(m, S, T, P) -> float:
+    """Record-window reductions per step, amortised over T + P periods: per sample the Kv and deflection
+    statistics, the contact fractions and Q folded sums per mesh; once per variant the DFT of the
+    folded sums (S Q (Q + 1) / 2 residues x L harmonics x m complex products, and the phasor powers)."""
+    per_sample = m * (8 + 12) + m * Q_SUB * 2
+    dft = S * Q_SUB * (Q_SUB + 1) // 2 * L_HARM * (4 * m + 6)
+    return P / (T + P) * per_sample + dft / ((T + P) * S)
 
 
 # ------------------------------------------------------------------------------------------ driver
@@ -519,7 +557,7 @@ def main(argv=None) -> None:
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
     ncores = os.cpu_count() or 1
 
-    from engine.ensemble import ensure_taichi, ktab_shape, run_batch
+    from engine.ensemble import ensure_taichi, fold_shape, ktab_shape, run_batch
     from engine.kernels.rk4 import N_PINT, N_STATS, get_kernel
     from engine.run_settings import RunSettings
 
@@ -542,13 +580,13 @@ def main(argv=None) -> None:
     models, st, shape, pr, z0 = make_variants(8, S, T, P)
     t0 = time.perf_counter()
     run_sparse, run_dense = build_numba(shape)
-    run_sparse(pr, z0, S, 1, P, *out_arrays(8, shape.m, P))
+    run_sparse(pr, z0, S, 1, P, *out_arrays(8, shape.m, P, S))
     t_nb_sparse = time.perf_counter() - t0
     GP, KR, CR, FR, Y0 = dense_blocks(models, shape, pr, z0)
     t0 = time.perf_counter()
-    run_dense(pr, GP, KR, CR, FR, Y0, S, 1, P, *out_arrays(8, shape.m, P))
+    run_dense(pr, GP, KR, CR, FR, Y0, S, 1, P, *out_arrays(8, shape.m, P, S))
     t_nb_dense = time.perf_counter() - t0
-    fl_sparse, fl_dense = flops_sparse(shape, T, P), flops_dense(shape, T, P)
+    fl_sparse, fl_dense = flops_sparse(shape, S, T, P), flops_dense(shape, S, T, P)
     print(f"# FLOPs per RK4 step: sparse physical {fl_sparse:.0f}, dense reduced {fl_dense:.0f}", flush=True)
 
     ratio, fma_fraction = {}, float("nan")
@@ -561,7 +599,8 @@ def main(argv=None) -> None:
         def taichi_run():
             o = (np.zeros((V, shape.m, N_STATS)), np.zeros((V, L_HARM * Q_SUB * shape.m * 2)),
                  np.zeros((V, P, shape.m, 2)), np.zeros((V, 2 * shape.n)), np.zeros(V, dtype=np.int32),
-                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)), np.empty(ktab_shape(shape, V, S)))
+                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)), np.empty(ktab_shape(shape, V, S)),
+                 np.empty(fold_shape(shape, V, S)))
             kernel(pr, pint, z0, *o)
             return o
 
@@ -574,7 +613,7 @@ def main(argv=None) -> None:
         GP, KR, CR, FR, Y0 = dense_blocks(models, shape, pr, z0)
         for name, tc, fl in (("numba-sparse", t_nb_sparse, fl_sparse), ("numba-dense", t_nb_dense, fl_dense)):
             def nb_run(name=name):
-                oo = out_arrays(V, shape.m, P)
+                oo = out_arrays(V, shape.m, P, S)
                 if name == "numba-sparse":
                     run_sparse(pr, z0, S, T, P, *oo)
                 else:

@@ -276,14 +276,22 @@ def ktab_shape(shape, variants: int, steps_per_period: int) -> tuple[int, int, i
     return (variants, 2 * int(steps_per_period) + 1, 3 * shape.m)
 
 
+def fold_shape(shape, variants: int, steps_per_period: int) -> tuple[int, int, int]:
+    """The kernel's folded Fourier sums: for q = 1..Q the sums of delta - static per residue of the
+    sample index modulo q S, S Q (Q + 1) / 2 rows of m numbers per variant."""
+    Q = shape.subharmonics
+    return (variants, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m)
+
+
 def bytes_per_variant(shape, record_periods: int, steps_per_period: int = 0) -> int:
-    """Kernel memory of one variant: parameters, state, reductions, Poincare points, Fourier sums and
-    the one-period stiffness table (3 m (2 S + 1) numbers)."""
+    """Kernel memory of one variant: parameters, state, reductions, Poincare points, Fourier sums, the
+    one-period stiffness table (3 m (2 S + 1) numbers) and the folded Fourier sums (m S Q (Q + 1) / 2)."""
     from .kernels.rk4 import N_PINT, N_STATS, param_layout
 
     m, n = shape.m, shape.n
     words = (param_layout(shape)["_size"][0] + 2 * n * 2 + m * N_STATS + m * shape.harmonics * shape.subharmonics * 2
-             + record_periods * m * 2 + 2 + 3 * m * (2 * steps_per_period + 1))
+             + record_periods * m * 2 + 2 + 3 * m * (2 * steps_per_period + 1)
+             + m * steps_per_period * shape.subharmonics * (shape.subharmonics + 1) // 2)
     return 8 * words + 4 * (N_PINT + 1)
 
 
@@ -434,9 +442,11 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     if slots:
         n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
     ser = np.full((max(len(slots), 1), n_series, m, 2), np.nan)
-    ktab = np.empty(ktab_shape(shape, Vc, max(runs[v].steps_per_period for v in idx)))
+    s_max = max(runs[v].steps_per_period for v in idx)
+    ktab = np.empty(ktab_shape(shape, Vc, s_max))
+    fold = np.empty(fold_shape(shape, Vc, s_max))
     t0 = time.perf_counter()
-    kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser, ktab)
+    kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser, ktab, fold)
     timings["kernel"] += time.perf_counter() - t0
     from .kernels.rk4 import param_layout
 

@@ -271,7 +271,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             harm: ti.types.ndarray(dtype=ti.f64, ndim=2), poinc: ti.types.ndarray(dtype=ti.f64, ndim=4),
             final: ti.types.ndarray(dtype=ti.f64, ndim=2), status: ti.types.ndarray(dtype=ti.i32, ndim=1),
             status_tau: ti.types.ndarray(dtype=ti.f64, ndim=1), lyap: ti.types.ndarray(dtype=ti.f64, ndim=1),
-            series: ti.types.ndarray(dtype=ti.f64, ndim=4), ktab: ti.types.ndarray(dtype=ti.f64, ndim=3)):
+            series: ti.types.ndarray(dtype=ti.f64, ndim=4), ktab: ti.types.ndarray(dtype=ti.f64, ndim=3),
+            fold: ti.types.ndarray(dtype=ti.f64, ndim=3)):
         # One variant per task: without it the CPU backend hands each thread >= 512 iterations
         # and a batch of a few hundred variants runs on one core.
         ti.loop_config(block_dim=1)
@@ -333,6 +334,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             # not unrolled): the compiler knows nothing else writes it, so the accumulation needs no
             # reloads of the ndarray's pointer and strides after every store.
             hacc = ti.Vector.zero(ti.f64, LH * QH * m * 2)
+            for j in range(S * (QH * (QH + 1) // 2)):
+                for mi in ti.static(range(m)):
+                    fold[v, j, mi] = 0.0
             for mi in ti.static(range(m)):
                 stats[v, mi, STAT_KV_MAX] = -BIG
                 stats[v, mi, STAT_KV_MIN] = BIG
@@ -419,26 +423,14 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     stats[v, mi, STAT_SEP_SUM] += sp
                                     stats[v, mi, STAT_BACK_SUM] += bk
                                 d_prev[mi] = dm
-                            # Running single-sided DFT at l f_m / q: base phasor exact per q, powers by product.
-                            devs = ti.Vector.zero(ti.f64, m)
-                            for mi in ti.static(range(m)):
-                                devs[mi] = ti.cast(d1[mi], ti.f64) - dstat[mi]
-                            for qi in range(QH):
-                                qS = (qi + 1) * S
-                                ang = -TWO_PI * ti.cast(rk % qS, ti.f64) / ti.cast(qS, ti.f64)
-                                zr = ti.cos(ang)
-                                zi = ti.sin(ang)
-                                pr_ = zr
-                                pi_ = zi
-                                for li in range(LH):
-                                    row = (li * QH + qi) * (2 * m)
-                                    for mi in ti.static(range(m)):
-                                        dev = devs[mi]
-                                        hacc[row + 2 * mi] += dev * pr_
-                                        hacc[row + 2 * mi + 1] += dev * pi_
-                                    tmp = pr_ * zr - pi_ * zi
-                                    pi_ = pr_ * zi + pi_ * zr
-                                    pr_ = tmp
+                            # Single-sided DFT at l f_m / q, folded: the phasor of sample rk depends only on
+                            # rk mod q S, so each q keeps the running sums of delta - static per residue
+                            # (Q per mesh and sample instead of L Q complex products); the DFT of the
+                            # folded sums is taken once, after the time loop.
+                            for qi in ti.static(range(QH)):
+                                frow = S * (qi * (qi + 1) // 2) + rk % ((qi + 1) * S)
+                                for mi in ti.static(range(m)):
+                                    fold[v, frow, mi] += ti.cast(d1[mi], ti.f64) - dstat[mi]
                             if rk > 0 and rk % S == 0:
                                 j = rk // S - 1
                                 for mi in ti.static(range(m)):
@@ -512,6 +504,27 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     if stats[v, mi, STAT_D_MAX] > bound_d or stats[v, mi, STAT_D_MIN] < -bound_d:
                         st = STATUS_DIVERGED
                         st_tau = ti.cast(TS + NREC, ti.f64) * ti.cast(h, ti.f64)
+            # The DFT of the folded sums: base phasor exact per residue r of q S, powers by product.
+            for qi in range(QH):
+                qS = (qi + 1) * S
+                r0 = S * (qi * (qi + 1) // 2)
+                for r in range(qS):
+                    fv = ti.Vector.zero(ti.f64, m)
+                    for mi in ti.static(range(m)):
+                        fv[mi] = fold[v, r0 + r, mi]
+                    ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast(qS, ti.f64)
+                    zr = ti.cos(ang)
+                    zi = ti.sin(ang)
+                    pr_ = zr
+                    pi_ = zi
+                    for li in range(LH):
+                        row = (li * QH + qi) * (2 * m)
+                        for mi in ti.static(range(m)):
+                            hacc[row + 2 * mi] += fv[mi] * pr_
+                            hacc[row + 2 * mi + 1] += fv[mi] * pi_
+                        tmp = pr_ * zr - pi_ * zi
+                        pi_ = pr_ * zi + pi_ * zr
+                        pr_ = tmp
             for j in range(LH * QH * m * 2):
                 harm[v, j] = hacc[j]
             for i in ti.static(range(n)):
