@@ -306,10 +306,10 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
     brute = {f"brute-force sweep {d}": (s[s.sweep_direction == d].speed_rpm.to_numpy(),
                                         s[s.sweep_direction == d].kv_max_rp.to_numpy()) for d in ("up", "down")}
     bifurcation_diagram(tables, out / "continuation.png", y="kv_max_rp", labels=labels, brute=brute,
-                        title="paper2016 at 400 N m: periodic orbits by continuation (stable solid, unstable "
-                              "dashed) and the brute-force sweeps")
-    numbers["special_points"] = [{"type": t, "speed_rpm": float(v), "period": q} for t, v, q in
-                                 sorted(specials, key=lambda x: x[1])]
+                        title="paper2016, 400 N m: continuation (stable solid, unstable dashed) and sweeps")
+    unique = {(t, round(float(v), 1), q) for t, v, q in specials}     # a point found from both sides once
+    numbers["special_points"] = [{"type": t, "speed_rpm": v, "period": q} for t, v, q in
+                                 sorted(unique, key=lambda x: x[1])]
     study_specials = Path(res.path) / "special_points.parquet"
     if study_specials.exists():
         numbers["study_special_points"] = pd.read_parquet(study_specials)[["type", "speed_rpm"]].to_dict("records")
