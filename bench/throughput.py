@@ -215,6 +215,9 @@ def build_numba(shape):
             d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
             for mi in range(m):
                 stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
+            for j in range(fold.shape[1]):
+                for mi in range(m):
+                    fold[v, j, mi] = 0.0
             # As the engine: k at the 2 S + 1 stage times of one mesh period, tabulated once.
             ktab = np.empty((2 * S + 1, m))
             for t in range(2 * S + 1):
@@ -290,6 +293,9 @@ def build_numba(shape):
             d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
             for mi in range(m):
                 stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
+            for j in range(fold.shape[1]):
+                for mi in range(m):
+                    fold[v, j, mi] = 0.0
             # As the engine: k at the 2 S + 1 stage times of one mesh period, tabulated once.
             ktab = np.empty((2 * S + 1, m))
             for t in range(2 * S + 1):
@@ -331,8 +337,12 @@ def build_numba(shape):
 
 
 def out_arrays(V, m, P, S):
+    """Outputs (fresh) and the folded-sum work array (reused between calls, as the engine's driver
+    does with its own: zeroed per variant inside the kernels)."""
+    from engine.ensemble import scratch
+
     return (np.zeros((V, m, 9)), np.zeros((V, m, L_HARM, Q_SUB, 2)), np.zeros((V, P, m, 2)),
-            np.zeros((V, S * Q_SUB * (Q_SUB + 1) // 2, m)))
+            scratch("numba_fold", (V, S * Q_SUB * (Q_SUB + 1) // 2, m)))
 
 
 # ------------------------------------------------------------------------------------------ numpy peer
@@ -552,12 +562,12 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     S, P = args.steps, args.record
     T = args.transient if args.transient is not None else 20
-    counts = args.variants or ([256] if args.quick else [256, 1024, 4096, 16384])
+    counts = args.variants or ([256] if args.quick else [64, 256, 1024, 4096, 16384])
     numpy_max = 256 if args.quick else 4096
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
     ncores = os.cpu_count() or 1
 
-    from engine.ensemble import ensure_taichi, fold_shape, ktab_shape, run_batch
+    from engine.ensemble import ensure_taichi, fold_shape, ktab_shape, run_batch, scratch
     from engine.kernels.rk4 import N_PINT, N_STATS, get_kernel
     from engine.run_settings import RunSettings
 
@@ -599,8 +609,8 @@ def main(argv=None) -> None:
         def taichi_run():
             o = (np.zeros((V, shape.m, N_STATS)), np.zeros((V, L_HARM * Q_SUB * shape.m * 2)),
                  np.zeros((V, P, shape.m, 2)), np.zeros((V, 2 * shape.n)), np.zeros(V, dtype=np.int32),
-                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)), np.empty(ktab_shape(shape, V, S)),
-                 np.empty(fold_shape(shape, V, S)))
+                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)), scratch("ktab", ktab_shape(shape, V, S)),
+                 scratch("fold", fold_shape(shape, V, S)))
             kernel(pr, pint, z0, *o)
             return o
 

@@ -276,6 +276,31 @@ def ktab_shape(shape, variants: int, steps_per_period: int) -> tuple[int, int, i
     return (variants, 2 * int(steps_per_period) + 1, 3 * shape.m)
 
 
+_SCRATCH = threading.local()
+
+
+def scratch(name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A C-contiguous work array of ``shape`` for the kernel, kept per thread and reused by later
+    chunks whose rows have the same size (at most one chunk's worth, so within the memory budget).
+
+    The kernel overwrites what it uses. Fresh pages cost a page fault each on first touch: with a
+    new ~100 kB table and fold buffer per variant that was a third of the kernel time at 4096 variants.
+    """
+    pool = getattr(_SCRATCH, "pool", None)
+    if pool is None:
+        pool = _SCRATCH.pool = {}
+    buf = pool.get(name)
+    if buf is None or buf.shape[1:] != tuple(shape[1:]) or buf.shape[0] < shape[0]:
+        buf = np.zeros(shape)
+        pool[name] = buf
+    return buf[:shape[0]]
+
+
+def release_scratch() -> None:
+    """Drop this thread's kernel work arrays (they are otherwise kept for the next batch)."""
+    _SCRATCH.pool = {}
+
+
 def fold_shape(shape, variants: int, steps_per_period: int) -> tuple[int, int, int]:
     """The kernel's folded Fourier sums: for q = 1..Q the sums of delta - static per residue of the
     sample index modulo q S, S Q (Q + 1) / 2 rows of m numbers per variant."""
@@ -443,8 +468,8 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
         n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
     ser = np.full((max(len(slots), 1), n_series, m, 2), np.nan)
     s_max = max(runs[v].steps_per_period for v in idx)
-    ktab = np.empty(ktab_shape(shape, Vc, s_max))
-    fold = np.empty(fold_shape(shape, Vc, s_max))
+    ktab = scratch("ktab", ktab_shape(shape, Vc, s_max))
+    fold = scratch("fold", fold_shape(shape, Vc, s_max))
     t0 = time.perf_counter()
     kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser, ktab, fold)
     timings["kernel"] += time.perf_counter() - t0
