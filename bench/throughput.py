@@ -614,6 +614,11 @@ def main(argv=None) -> None:
             kernel(pr, pint, z0, *o)
             return o
 
+        # Work arrays are reused between calls (the driver keeps them per thread): touch them once
+        # here, outside the timings, so that a single repeat does not time the first-touch page faults.
+        scratch("ktab", ktab_shape(shape, V, S)).fill(0.0)
+        scratch("fold", fold_shape(shape, V, S)).fill(0.0)
+        out_arrays(V, shape.m, P, S)[3].fill(0.0)
         reps = 2 if V <= 4096 else 1
         wall, cpu, o = timed(taichi_run, reps)
         kv_ti = o[0][:, :, 0]
