@@ -273,3 +273,22 @@ def test_simulate_returns_model_section7_table(paper):
     same = simulate([paper], solver={"settings": {"transient_periods": 20, "record_periods": 12,
                                                    "steps_per_period": 64}})
     assert same.loc[0, "kv_max_sp"] == df.loc[0, "kv_max_sp"]
+
+
+def test_reused_work_arrays_do_not_carry_over_between_batches(paper):
+    """The driver keeps the kernel's work arrays (stiffness table, folded Fourier sums) for the next
+    batch: a batch run after another one with other variants (stale table rows and folded sums in the
+    arrays) is bit-identical to the same batch run with fresh arrays."""
+    from engine.ensemble import release_scratch
+
+    variants = [paper.replace(speed_rpm=s, backlash_um=b) for s, b in ((5000.0, 0.0), (9000.0, 10.0))]
+    st = RunSettings(transient_periods=10, record_periods=12, steps_per_period=64)
+    release_scratch()
+    fresh = run_batch(variants, st)
+    other = [paper.replace(speed_rpm=s, backlash_um=15.0) for s in (6000.0, 7000.0, 11000.0)]
+    run_batch(other, st)
+    again = run_batch(variants, st)
+    for k in fresh.per_mesh:
+        assert _same(fresh.per_mesh[k], again.per_mesh[k])
+    assert _same(fresh.harmonics_um, again.harmonics_um)
+    assert _same(fresh.poincare_defl_um, again.poincare_defl_um)
