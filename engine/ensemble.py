@@ -6,9 +6,11 @@ dimensionless per-variant parameters into numpy arrays, groups variants by kerne
 halves), chunks each group to a memory budget, calls the kernel and turns its running reductions into
 the metrics of :mod:`engine.metrics`.
 
-Memory: per variant O(states + P x meshes + meshes x L x Q) numbers (about 17 kB for the paper's set
-with the defaults), independent of the number of steps; :data:`DEFAULT_MEMORY_BUDGET_MB` bounds one
-chunk. Time series are stored only for the rows asked for, decimated.
+Memory: per variant O(states + P x meshes + meshes x L x Q) numbers for the results, plus two work
+arrays that grow with the steps per period S (not with the number of steps integrated): the
+stiffness/TE table of one mesh period (3 m (2 S + 1)) and the folded Fourier sums (m S Q (Q + 1) / 2);
+about 109 kB for the paper's set at S = 64 (:func:`bytes_per_variant`). :data:`DEFAULT_MEMORY_BUDGET_MB`
+bounds one chunk. Time series are stored only for the rows asked for, decimated.
 
 Results are bit-identical whatever the batch size or chunking: each variant is integrated by one
 thread from its own parameters, with the same compiled code.
