@@ -24,14 +24,12 @@ half-step time, and stage 4 of one step is stage 1 of the next, so two evaluatio
 
 
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import taichi as ti
 
-TWO_PI = 2.0 * math.pi
-SPUR_EPS_BETA = 1e-12        # the same spur switch as engine.stiffness.SPUR_EPS_BETA
+from .mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
 STATUS_OK, STATUS_DIVERGED = 0, 1
 N_STATS = 9                  # per-mesh running reductions, see STAT_*
 (STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
@@ -116,154 +114,14 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     real = ti.f32 if shape.precision == "f32" else ti.f64
     is_f32 = shape.precision == "f32"
     LYAP = shape.lyapunov
-    NT = shape.n_terms
     LH, QH = shape.harmonics, shape.subharmonics
-    g_cols, g_off, pairs, kind_of = shape.g_cols, shape.g_offsets, shape.pairs, shape.kind_of
+    pairs = shape.pairs
     lay = param_layout(shape)
     O = {k: v[0] for k, v in lay.items()}
     NP = len(pairs)
-    EXP_SHIFT, EXP_MASK = (23, 0xFF) if is_f32 else (52, 0x7FF)
-    UINT = ti.u32 if is_f32 else ti.u64
-
-    @ti.func
-    def non_finite(val):
-        # Fast-math lets the compiler assume no NaN, so x != x cannot be trusted: test the exponent bits.
-        bits = ti.bit_cast(ti.cast(val, real), UINT)
-        return ((bits >> EXP_SHIFT) & EXP_MASK) == EXP_MASK
-
-    @ti.func
-    def non_finite64(val):
-        bits = ti.bit_cast(ti.cast(val, ti.f64), ti.u64)
-        return ((bits >> 52) & 0x7FF) == 0x7FF
-
-    @ti.func
-    def wave_ratio(u, code, ea, eb, ratio, phase):
-        """k / k_m at mesh position u (mesh periods); engine.stiffness.Waveform, MODEL.md 2 (M1, P15)."""
-        w = u - ti.floor(u)
-        res = ti.cast(1.0, ti.f64)
-        if code == 0:
-            if eb > SPUR_EPS_BETA:
-                s = ti.cast(0.0, ti.f64)
-                for j in ti.static(range(NT)):
-                    wn = w + j
-                    s += ti.max(0.0, ti.min(ti.min(wn, eb), ti.min(ea, ea + eb - wn)))
-                res = s / (ea * eb)
-            else:
-                c = ti.cast(0.0, ti.f64)
-                for j in ti.static(range(NT)):
-                    if w + j < ea:
-                        c += 1.0
-                res = c / ea
-        elif code == 1:
-            res = 1.0 + ratio * ti.cos(TWO_PI * w - phase)
-        return res
-
-    @ti.func
-    def excitation(base, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi):
-        """Stiffness (scaled), TE and its rate of every half-mesh at ``base`` mesh periods after the
-        start of the current period (u = base - gamma_m, MODEL.md 2 and 4)."""
-        kv = ti.Vector.zero(real, m)
-        e = ti.Vector.zero(real, m)
-        ed = ti.Vector.zero(real, m)
-        for mi in ti.static(range(m)):
-            kd = ti.static(kind_of[mi])
-            u = base - delay[mi]
-            kv[mi] = ti.cast(km[mi] * wave_ratio(u, wcode[kd], wea[kd], web[kd], wra[kd], wph[kd]), real)
-        if te_a != 0.0:
-            for mi in ti.static(range(m)):
-                arg = TWO_PI * (base - delay[mi]) + te_phi
-                e[mi] = ti.cast(te_a * ti.sin(arg), real)
-                ed[mi] = ti.cast(te_r * ti.cos(arg), real)
-        return kv, e, ed
-
-    @ti.func
-    def forces(x, xd, kv, e, ed, gval, cm, b, damp_always):
-        """delta, its rate and the signed force of every half-mesh (P5-P9), scaled."""
-        delta = ti.Vector.zero(real, m)
-        rate = ti.Vector.zero(real, m)
-        F = ti.Vector.zero(real, m)
-        for mi in ti.static(range(m)):
-            d = -e[mi]
-            r = -ed[mi]
-            for j in ti.static(range(len(g_cols[mi]))):
-                d += gval[g_off[mi] + j] * x[g_cols[mi][j]]
-                r += gval[g_off[mi] + j] * xd[g_cols[mi][j]]
-            hval = d - ti.min(ti.max(d, -b), b)          # the dead zone h(delta) of (P5)
-            damp = ti.select((damp_always != 0) | (ti.abs(d) > b), cm[mi] * r, ti.cast(0.0, real))
-            delta[mi] = d
-            rate[mi] = r
-            F[mi] = damp + kv[mi] * hval
-        return delta, rate, F
-
-    @ti.func
-    def accel(x, xd, F, minv, fext, gval, kt, ct):
-        """q'' of (M3), scaled: M diagonal, twist springs as pairs, G^T F from the sparse rows."""
-        acc = fext
-        for p in ti.static(range(NP)):
-            i, j = ti.static(pairs[p][0], pairs[p][1])
-            f = kt[p] * (x[i] - x[j]) + ct[p] * (xd[i] - xd[j])
-            acc[i] -= f
-            acc[j] += f
-        for mi in ti.static(range(m)):
-            for j in ti.static(range(len(g_cols[mi]))):
-                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * F[mi]
-        return acc * minv
-
-    @ti.func
-    def tangent_accel(vx, vxd, delta, kv, minv, gval, kt, ct, cm, b, damp_always):
-        """Variational equations of (M3): dh/ddelta = 1 outside the gap, 0 inside (MODEL.md 5)."""
-        acc = ti.Vector.zero(real, n)
-        for p in ti.static(range(NP)):
-            i, j = ti.static(pairs[p][0], pairs[p][1])
-            f = kt[p] * (vx[i] - vx[j]) + ct[p] * (vxd[i] - vxd[j])
-            acc[i] -= f
-            acc[j] += f
-        for mi in ti.static(range(m)):
-            dd = ti.cast(0.0, real)
-            dr = ti.cast(0.0, real)
-            for j in ti.static(range(len(g_cols[mi]))):
-                dd += gval[g_off[mi] + j] * vx[g_cols[mi][j]]
-                dr += gval[g_off[mi] + j] * vxd[g_cols[mi][j]]
-            outside = ti.abs(delta[mi]) > b
-            dF = (ti.select((damp_always != 0) | outside, cm[mi] * dr, ti.cast(0.0, real))
-                  + ti.select(outside, kv[mi] * dd, ti.cast(0.0, real)))
-            for j in ti.static(range(len(g_cols[mi]))):
-                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
-        return acc * minv
-
-    @ti.func
-    def load(pr: ti.template(), v, off: ti.template(), length: ti.template()):
-        out = ti.Vector.zero(real, length)
-        for i in ti.static(range(length)):
-            out[i] = ti.cast(pr[v, off + i], real)
-        return out
-
-    @ti.func
-    def load64(pr: ti.template(), v, off: ti.template(), length: ti.template()):
-        out = ti.Vector.zero(ti.f64, length)
-        for i in ti.static(range(length)):
-            out[i] = pr[v, off + i]
-        return out
-
-    @ti.func
-    def project(x, phi, pw):
-        return x - phi * pw.dot(x)
-
-    @ti.func
-    def interval(d0, d1, b):
-        """Shares of a step with |delta| <= b and delta < -b, delta linear in the step (metrics.py)."""
-        dd = d1 - d0
-        back = ti.cast(0.0, ti.f64)
-        under = ti.cast(0.0, ti.f64)
-        if dd == 0.0:
-            back = ti.select(d0 < -b, 1.0, 0.0)
-            under = ti.select(d0 < b, 1.0, 0.0)
-        else:
-            tb = ti.min(ti.max((-b - d0) / dd, 0.0), 1.0)
-            tu = ti.min(ti.max((b - d0) / dd, 0.0), 1.0)
-            back = ti.select(dd > 0.0, tb, 1.0 - tb)
-            under = ti.select(dd > 0.0, tu, 1.0 - tu)
-        return ti.max(under - back, 0.0), back
+    f = mesh_functions(shape, real)
+    non_finite, non_finite64, excitation, forces, accel = f.non_finite, f.non_finite64, f.excitation, f.forces, f.accel
+    tangent_accel, load, load64, project, interval = f.tangent_accel, f.load, f.load64, f.project, f.interval
 
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),

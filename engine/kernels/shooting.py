@@ -34,7 +34,8 @@ from functools import lru_cache
 
 import taichi as ti
 
-from .rk4 import SPUR_EPS_BETA, KernelShape, param_layout
+from .mechanics import mesh_functions
+from .rk4 import KernelShape, param_layout
 
 TWO_PI = 2.0 * math.pi
 STATUS_OK, STATUS_DIVERGED = 0, 1
@@ -55,54 +56,12 @@ def get_shooting_kernel(shape: KernelShape):
 def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it unrolls
     n, m, nk = shape.n, shape.m, shape.n_kinds
     real = ti.f64
-    NT = shape.n_terms
-    g_cols, g_off, pairs, kind_of = shape.g_cols, shape.g_offsets, shape.pairs, shape.kind_of
+    g_cols, g_off, pairs = shape.g_cols, shape.g_offsets, shape.pairs
     lay = param_layout(shape)
     O = {k: v[0] for k, v in lay.items()}
     NP = len(pairs)
-
-    @ti.func
-    def non_finite(val):
-        bits = ti.bit_cast(val, ti.u64)
-        return ((bits >> 52) & 0x7FF) == 0x7FF
-
-    @ti.func
-    def wave_ratio(u, code, ea, eb, ratio, phase):
-        """k / k_m at mesh position u (mesh periods): engine.stiffness, MODEL.md 2 (M1, P15)."""
-        w = u - ti.floor(u)
-        res = ti.cast(1.0, ti.f64)
-        if code == 0:
-            if eb > SPUR_EPS_BETA:
-                s = ti.cast(0.0, ti.f64)
-                for j in ti.static(range(NT)):
-                    wn = w + j
-                    s += ti.max(0.0, ti.min(ti.min(wn, eb), ti.min(ea, ea + eb - wn)))
-                res = s / (ea * eb)
-            else:
-                c = ti.cast(0.0, ti.f64)
-                for j in ti.static(range(NT)):
-                    if w + j < ea:
-                        c += 1.0
-                res = c / ea
-        elif code == 1:
-            res = 1.0 + ratio * ti.cos(TWO_PI * w - phase)
-        return res
-
-    @ti.func
-    def excitation(base, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi):
-        kv = ti.Vector.zero(real, m)
-        e = ti.Vector.zero(real, m)
-        ed = ti.Vector.zero(real, m)
-        for mi in ti.static(range(m)):
-            kd = ti.static(kind_of[mi])
-            u = base - delay[mi]
-            kv[mi] = km[mi] * wave_ratio(u, wcode[kd], wea[kd], web[kd], wra[kd], wph[kd])
-        if te_a != 0.0:
-            for mi in ti.static(range(m)):
-                arg = TWO_PI * (base - delay[mi]) + te_phi
-                e[mi] = te_a * ti.sin(arg)
-                ed[mi] = te_r * ti.cos(arg)
-        return kv, e, ed
+    f = mesh_functions(shape, real)
+    non_finite, excitation, accel, load = f.non_finite, f.excitation, f.accel, f.load
 
     @ti.func
     def forces(x, xd, kv, e, ed, gval, cm, b, damp_always):
@@ -121,19 +80,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             F[mi] = damp + kv[mi] * hval
             outside[mi] = ti.select(ti.abs(d) > b, 1.0, 0.0)
         return delta, F, outside
-
-    @ti.func
-    def accel(x, xd, F, minv, fext, gval, kt, ct):
-        acc = fext
-        for p in ti.static(range(NP)):
-            i, j = ti.static(pairs[p][0], pairs[p][1])
-            f = kt[p] * (x[i] - x[j]) + ct[p] * (xd[i] - xd[j])
-            acc[i] -= f
-            acc[j] += f
-        for mi in ti.static(range(m)):
-            for j in ti.static(range(len(g_cols[mi]))):
-                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * F[mi]
-        return acc * minv
 
     @ti.func
     def tangent_accel(vx, vxd, outside, kv, minv, gval, kt, ct, cm, damp_always):
@@ -155,13 +101,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             for j in ti.static(range(len(g_cols[mi]))):
                 acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
         return acc * minv
-
-    @ti.func
-    def load(pr: ti.template(), v, off: ti.template(), length: ti.template()):
-        out = ti.Vector.zero(real, length)
-        for i in ti.static(range(length)):
-            out[i] = pr[v, off + i]
-        return out
 
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
