@@ -567,8 +567,8 @@ def main(argv=None) -> None:
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
     ncores = os.cpu_count() or 1
 
-    from engine.ensemble import ensure_taichi, fold_shape, ktab_shape, run_batch, scratch
-    from engine.kernels.rk4 import N_PINT, N_STATS, get_kernel
+    from engine.ensemble import ensure_taichi, integrate_rows, run_batch
+    from engine.kernels.rk4 import N_PINT, get_kernel
     from engine.run_settings import RunSettings
 
     ensure_taichi()
@@ -607,21 +607,16 @@ def main(argv=None) -> None:
         pint[:, 0], pint[:, 1], pint[:, 2], pint[:, 3], pint[:, 4] = S, T, P, -1, 1
 
         def taichi_run():
-            o = (np.zeros((V, shape.m, N_STATS)), np.zeros((V, L_HARM * Q_SUB * shape.m * 2)),
-                 np.zeros((V, P, shape.m, 2)), np.zeros((V, 2 * shape.n)), np.zeros(V, dtype=np.int32),
-                 np.zeros(V), np.zeros(V), np.zeros((1, 1, shape.m, 2)), scratch("ktab", ktab_shape(shape, V, S)),
-                 scratch("fold", fold_shape(shape, V, S)))
-            kernel(pr, pint, z0, *o)
-            return o
+            # The engine's own driver call: packs the variants into lanes, runs the kernel, returns
+            # fresh output arrays (as the numba peers' out_arrays).
+            return integrate_rows(kernel, shape, pr, pint, z0, record_periods=P)
 
-        # Work arrays are reused between calls (the driver keeps them per thread): touch them once
-        # here, outside the timings, so that a single repeat does not time the first-touch page faults.
-        scratch("ktab", ktab_shape(shape, V, S)).fill(0.0)
-        scratch("fold", fold_shape(shape, V, S)).fill(0.0)
+        # The worker slots' work rows (a few hundred kB) are kept by the driver between calls, as the
+        # numba peers' folded sums are; the best of two repeats leaves their first touch out.
         out_arrays(V, shape.m, P, S)[3].fill(0.0)
         reps = 2 if V <= 4096 else 1
         wall, cpu, o = timed(taichi_run, reps)
-        kv_ti = o[0][:, :, 0]
+        kv_ti = o["stats"][:, :, 0]
         rate_ti = V * steps / wall
         rows.append(("taichi-sparse", V, cold, wall, cpu, rate_ti, 1.0, 0.0, rate_ti * fl_sparse))
         fma_fraction = rate_ti * fl_sparse / peak

@@ -6,14 +6,16 @@ dimensionless per-variant parameters into numpy arrays, groups variants by kerne
 halves), chunks each group to a memory budget, calls the kernel and turns its running reductions into
 the metrics of :mod:`engine.metrics`.
 
-Memory: per variant O(states + P x meshes + meshes x L x Q) numbers for the results, plus two work
-arrays that grow with the steps per period S (not with the number of steps integrated): the
-stiffness/TE table of one mesh period (3 m (2 S + 1)) and the folded Fourier sums (m S Q (Q + 1) / 2);
-about 109 kB for the paper's set at S = 64 (:func:`bytes_per_variant`). :data:`DEFAULT_MEMORY_BUDGET_MB`
-bounds one chunk. Time series are stored only for the rows asked for, decimated.
+Memory: per variant O(states + P x meshes + meshes x L x Q) numbers (parameters, state, reductions,
+Poincare points, harmonics), independent of the number of steps and of the steps per period; about
+18 kB for the paper's set with P = 48 (:func:`bytes_per_variant`). The stiffness/TE table of one mesh
+period (3 m (2 S + 1) numbers per lane) and the folded Fourier sums (m S Q (Q + 1) / 2 per lane) are
+work rows of the kernel's worker slots, one slot per thread, reused pack after pack
+(:func:`slot_bytes`: about 0.44 MB per slot at S = 64). :data:`DEFAULT_MEMORY_BUDGET_MB` bounds one
+chunk. Time series are stored only for the rows asked for, decimated.
 
-Results are bit-identical whatever the batch size or chunking: each variant is integrated by one
-thread from its own parameters, with the same compiled code.
+Results are bit-identical whatever the batch size, chunking or order: each variant is integrated in
+one SIMD lane from its own parameters, lanes never mix, and every lane runs the same compiled code.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ CHAOS_LYAPUNOV_PER_PERIOD = 0.01
 
 _TI_LOCK = threading.Lock()
 _TI_READY = False
-OFFLINE_CACHE_SUBDIR = "herringbone-serial-range-for-bd1"
+_TI_THREADS = 1
+OFFLINE_CACHE_SUBDIR = "herringbone-bd1-llvm-opt"
 
 
 def _default_ti_cache() -> str:
@@ -56,27 +59,40 @@ def ensure_taichi(threads: int | None = None) -> None:
 
     The block settings follow ANCHORS.md: Taichi's default CPU loop gives each thread a chunk of at
     least 512 iterations, which leaves one core idle for small batches; block size 1 without the
-    adaptive split keeps both cores busy from a handful of variants up.
+    adaptive split keeps both cores busy (the ensemble kernel loops over one worker slot per thread).
+
+    Taichi's own IR optimiser is off (``advanced_optimization=False``): its store-to-load forwarding
+    took 25 of the 28 s of the old scalar kernel's cold compile, and on the lane kernel it gains
+    nothing that LLVM's optimiser (which vectorises the lane loops) does not do anyway: the lane kernel
+    compiles in about 9 s with it off and 87 s with it on, and runs at the same speed.
     """
-    global _TI_READY
+    global _TI_READY, _TI_THREADS
     with _TI_LOCK:
         if _TI_READY:
             return
         import taichi as ti
 
         kw = dict(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, fast_math=True,
+                  advanced_optimization=False, unrolling_limit=0,
                   make_cpu_multithreading_loop=False, cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
                   offline_cache=True, log_level=ti.WARN)
         if not os.environ.get("TI_OFFLINE_CACHE_FILE_PATH"):
             # Taichi 1.7.4's offline-cache key leaves out make_cpu_multithreading_loop and the block
             # settings: a kernel compiled once with the defaults (each thread a contiguous chunk of
             # >= 512 variants) is loaded back under these settings too, and batches below 1024 variants
-            # then run on one thread. A cache directory of our own holds only kernels built with them.
+            # then run on one thread. A cache directory of our own holds only kernels built with them
+            # (and with the optimiser setting above, which the key may leave out as well).
             kw["offline_cache_file_path"] = os.path.join(_default_ti_cache(), OFFLINE_CACHE_SUBDIR)
         if threads:
             kw["cpu_max_num_threads"] = int(threads)
         ti.init(**kw)
+        _TI_THREADS = int(threads) if threads else (os.cpu_count() or 1)
         _TI_READY = True
+
+
+def worker_slots() -> int:
+    """Worker slots of the kernel (one per Taichi thread): each has its own work rows."""
+    return max(_TI_THREADS, 1)
 
 
 # ---------------------------------------------------------------------------------------- results
@@ -272,22 +288,32 @@ def _n_terms_for(models: Sequence[Model]) -> int:
     return need
 
 
-def ktab_shape(shape, variants: int, steps_per_period: int) -> tuple[int, int, int]:
-    """The kernel's scratch table of stiffness, TE and TE rate at the 2 S + 1 stage times of one mesh
-    period (filled by the kernel, one row block per variant)."""
-    return (variants, 2 * int(steps_per_period) + 1, 3 * shape.m)
+def ktab_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]:
+    """The kernel's work table of stiffness, TE and TE rate at the 2 S + 1 stage times of one mesh
+    period, one row of (2 S + 1) x 3 x meshes x lanes numbers per worker slot, refilled for every pack."""
+    from .kernels.rk4 import LANES
+
+    return (slots, 2 * int(steps_per_period) + 1, 3 * shape.m * LANES)
+
+
+def fold_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]:
+    """The kernel's folded Fourier sums: for q = 1..Q the sums of delta - static per residue of the
+    sample index modulo q S, S Q (Q + 1) / 2 x meshes x lanes numbers per worker slot."""
+    from .kernels.rk4 import LANES
+
+    Q = shape.subharmonics
+    return (slots, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m * LANES)
 
 
 _SCRATCH = threading.local()
 
 
 def scratch(name: str, shape: tuple[int, ...]) -> np.ndarray:
-    """A C-contiguous work array of ``shape`` for the kernel, kept per thread and reused by later
-    chunks whose rows have the same size (at most one chunk's worth, so within the memory budget).
+    """A C-contiguous work array of ``shape`` for the kernel, kept per calling thread and reused by
+    later calls whose rows have the same size.
 
-    The kernel overwrites what it uses. Fresh pages cost a page fault each on first touch: with a
-    new ~100 kB table and fold buffer per variant that was a third of the kernel time at 4096 variants.
-    """
+    The kernel overwrites what it uses. Fresh pages cost a page fault each on first touch, which a
+    reused array pays once."""
     pool = getattr(_SCRATCH, "pool", None)
     if pool is None:
         pool = _SCRATCH.pool = {}
@@ -303,23 +329,74 @@ def release_scratch() -> None:
     _SCRATCH.pool = {}
 
 
-def fold_shape(shape, variants: int, steps_per_period: int) -> tuple[int, int, int]:
-    """The kernel's folded Fourier sums: for q = 1..Q the sums of delta - static per residue of the
-    sample index modulo q S, S Q (Q + 1) / 2 rows of m numbers per variant."""
-    Q = shape.subharmonics
-    return (variants, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m)
-
-
-def bytes_per_variant(shape, record_periods: int, steps_per_period: int = 0) -> int:
-    """Kernel memory of one variant: parameters, state, reductions, Poincare points, Fourier sums, the
-    one-period stiffness table (3 m (2 S + 1) numbers) and the folded Fourier sums (m S Q (Q + 1) / 2)."""
-    from .kernels.rk4 import N_PINT, N_STATS, param_layout
+def bytes_per_variant(shape, record_periods: int) -> int:
+    """Kernel memory of one variant: parameters (in its pack), initial and final state, reductions,
+    harmonics and Poincare points. Independent of the steps (per period and in all)."""
+    from .kernels.rk4 import N_LINT, N_PINT, N_STATS, param_layout
 
     m, n = shape.m, shape.n
     words = (param_layout(shape)["_size"][0] + 2 * n * 2 + m * N_STATS + m * shape.harmonics * shape.subharmonics * 2
-             + record_periods * m * 2 + 2 + 3 * m * (2 * steps_per_period + 1)
-             + m * steps_per_period * shape.subharmonics * (shape.subharmonics + 1) // 2)
-    return 8 * words + 4 * (N_PINT + 1)
+             + record_periods * m * 2 + 2)
+    return 8 * words + 4 * (N_PINT + N_LINT + 1)
+
+
+def slot_bytes(shape, steps_per_period: int) -> int:
+    """Work memory of one worker slot: its stiffness/TE table and folded Fourier sums (all lanes)."""
+    return 8 * (int(np.prod(ktab_shape(shape, 1, steps_per_period)))
+                + int(np.prod(fold_shape(shape, 1, steps_per_period))))
+
+
+def lane_packs(pint: np.ndarray) -> np.ndarray:
+    """Rows grouped into packs of LANES that share steps per period, transient, record periods and
+    decimation (the time loop of a pack is common); (packs, LANES) row indices, -1 for padding lanes.
+    Costlier packs first, so that the worker slots finish together."""
+    from .kernels.rk4 import LANES, PI_DECIMATE, PI_RECORD, PI_STEPS, PI_TRANSIENT
+
+    keys: dict = {}
+    for r in range(pint.shape[0]):
+        key = tuple(int(pint[r, k]) for k in (PI_STEPS, PI_TRANSIENT, PI_RECORD, PI_DECIMATE))
+        keys.setdefault(key, []).append(r)
+    packs, cost = [], []
+    for (S, T, P, _), rows in keys.items():
+        for i in range(0, len(rows), LANES):
+            lanes = rows[i:i + LANES]
+            packs.append(lanes + [-1] * (LANES - len(lanes)))
+            cost.append(S * (T + P))
+    order = sorted(range(len(packs)), key=lambda i: (-cost[i], i))
+    return np.array([packs[i] for i in order], dtype=np.int64).reshape(len(packs), LANES)
+
+
+def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.ndarray, *, record_periods: int,
+                   n_series: int = 1, series_slots: int = 0) -> dict:
+    """Run the kernel on rows of packed parameters (:func:`pack_variant`), one row per variant: packs
+    the rows into lanes, provides the worker slots' work rows and returns the raw per-row outputs
+    (dimensionless, the kernel's layout): stats, harm, poinc, final, status, status_tau, lyap, series."""
+    from .kernels.rk4 import LI_ROW, LI_SERIES, N_LINT, N_STATS, PI_SERIES_SLOT, PI_STEPS
+
+    V = pr.shape[0]
+    m, n = shape.m, shape.n
+    out = dict(stats=np.zeros((V, m, N_STATS)), harm=np.zeros((V, shape.harmonics * shape.subharmonics * m * 2)),
+               poinc=np.full((V, max(record_periods, 1), m, 2), np.nan), final=np.zeros((V, 2 * n)),
+               status=np.zeros(V, dtype=np.int32), status_tau=np.zeros(V), lyap=np.zeros(V),
+               series=np.full((max(series_slots, 1), max(n_series, 1), m, 2), np.nan))
+    if not V:
+        return out
+    packs = lane_packs(pint)
+    src = np.where(packs >= 0, packs, packs[:, :1])             # padding lanes repeat the pack's first row
+    pr3 = np.ascontiguousarray(pr[src].transpose(0, 2, 1))
+    init3 = np.ascontiguousarray(init[src].transpose(0, 2, 1))
+    pint_g = np.ascontiguousarray(pint[src[:, 0]])
+    lint = np.zeros((len(packs), packs.shape[1], N_LINT), dtype=np.int32)
+    lint[:, :, LI_ROW] = packs
+    lint[:, :, LI_SERIES] = np.where(packs >= 0, pint[src, PI_SERIES_SLOT], -1)
+    s_max = int(pint[:, PI_STEPS].max())
+    slots = worker_slots()
+    ktab = scratch("ktab", ktab_shape(shape, slots, s_max))
+    fold = scratch("fold", fold_shape(shape, slots, s_max))
+    queue = np.zeros(1, dtype=np.int32)
+    kernel(pr3, pint_g, lint, init3, out["stats"], out["harm"], out["poinc"], out["final"], out["status"],
+           out["status_tau"], out["lyap"], out["series"], ktab, fold, queue)
+    return out
 
 
 # ---------------------------------------------------------------------------------------- running
@@ -402,8 +479,9 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
                                 precision=precision, lyapunov=lyapunov)
         kernel = get_kernel(shape)
         P_g = max(runs[v].record_periods for v in members)
-        per_var = bytes_per_variant(shape, P_g, max(runs[v].steps_per_period for v in members))
-        chunk = max(1, int(memory_budget_mb * 1e6 // per_var))
+        per_var = bytes_per_variant(shape, P_g)
+        work = worker_slots() * slot_bytes(shape, max(runs[v].steps_per_period for v in members))
+        chunk = max(1, int(max(memory_budget_mb * 1e6 - work, 0.0) // per_var))
         timings["prepare"] += time.perf_counter() - t_prep
         for c0 in range(0, len(members), chunk):
             idx = members[c0:c0 + chunk]
@@ -458,23 +536,15 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
             pint[c, C["PI_SERIES_SLOT"]] = slots[v]
     pr = np.ascontiguousarray(np.array(rows_pr))
     init = np.ascontiguousarray(np.array(rows_init))
-    stats = np.zeros((Vc, m, C["N_STATS"]))
-    harm = np.zeros((Vc, LH * QH * m * 2))   # flattened (L, Q, meshes, re/im), see the kernel
-    poinc = np.full((Vc, max(P_g, 1), m, 2), np.nan)
-    final = np.zeros((Vc, 2 * n))
-    st = np.zeros(Vc, dtype=np.int32)
-    st_tau = np.zeros(Vc)
-    ly = np.zeros(Vc)
     n_series = 1
     if slots:
         n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
-    ser = np.full((max(len(slots), 1), n_series, m, 2), np.nan)
-    s_max = max(runs[v].steps_per_period for v in idx)
-    ktab = scratch("ktab", ktab_shape(shape, Vc, s_max))
-    fold = scratch("fold", fold_shape(shape, Vc, s_max))
     t0 = time.perf_counter()
-    kernel(pr, pint, init, stats, harm, poinc, final, st, st_tau, ly, ser, ktab, fold)
+    raw = integrate_rows(kernel, shape, pr, pint, init, record_periods=P_g, n_series=n_series,
+                         series_slots=len(slots))
     timings["kernel"] += time.perf_counter() - t0
+    stats, harm, poinc, final = raw["stats"], raw["harm"], raw["poinc"], raw["final"]
+    st, st_tau, ly, ser = raw["status"], raw["status_tau"], raw["lyap"], raw["series"]
     from .kernels.rk4 import param_layout
 
     lay = param_layout(shape)
@@ -502,6 +572,8 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
             continue
         if st[c] != C["STATUS_OK"]:
             status[v] = "diverged"
+            fq[v, :n] = np.nan
+            fqd[v, :n] = np.nan
             div_t[v] = st_tau[c] / w
             detail[v] = f"diverged at t = {div_t[v]:.6g} s"
             continue

@@ -203,6 +203,43 @@ def test_results_do_not_depend_on_batch_size_or_chunking(paper):
     assert _same(whole.final_qd_m_s, chunked.final_qd_m_s)
 
 
+def test_lanes_share_a_pack_only_with_equal_step_counts(paper):
+    """Variants are integrated four to a thread in SIMD lanes, and a pack's lanes share one time loop:
+    a batch mixing steps per period (64, 72, 80) and transients packs them apart, pads the
+    incomplete packs, and every variant's results are bit-identical to those of a batch of its own
+    (so neither its lane, its pack-mates nor padding lanes touch it); the work memory of the kernel
+    sits in its worker slots, so the memory per variant does not grow with the steps per period."""
+    from engine.ensemble import bytes_per_variant, kernel_shape_of, lane_packs, slot_bytes
+    from engine.kernels.rk4 import LANES, N_PINT, PI_STEPS, PI_TRANSIENT
+
+    speeds = (5000.0, 6000.0, 7000.0, 8000.0, 9000.0, 10000.0, 11000.0)
+    variants = [paper.replace(speed_rpm=s, backlash_um=5.0 * (i % 3)) for i, s in enumerate(speeds)]
+    steps = [64, 72, 64, 80, 64, 72, 64]
+    settings = [RunSettings(transient_periods=t, record_periods=12) for t in (10, 10, 10, 10, 12, 10, 10)]
+    mixed = run_batch(variants, settings, steps_per_period=steps)
+    for v in range(len(variants)):
+        alone = run_batch([variants[v]], settings[v], steps_per_period=[steps[v]])
+        for k in mixed.per_mesh:
+            assert _same(mixed.per_mesh[k][v], alone.per_mesh[k][0]), (v, k)
+        assert _same(mixed.harmonics_um[v], alone.harmonics_um[0])
+        assert _same(mixed.poincare_rate_mm_s[v], alone.poincare_rate_mm_s[0])
+        assert _same(mixed.final_q_m[v], alone.final_q_m[0])
+
+    pint = np.zeros((len(steps), N_PINT), dtype=np.int32)
+    pint[:, PI_STEPS] = steps
+    pint[:, PI_TRANSIENT] = [s.transient_periods for s in settings]
+    packs = lane_packs(pint)
+    assert packs.shape[1] == LANES
+    assert sorted(int(r) for r in packs.ravel() if r >= 0) == list(range(len(steps)))
+    for pack in packs:
+        rows = [int(r) for r in pack if r >= 0]
+        assert len({(steps[r], settings[r].transient_periods) for r in rows}) == 1
+    shape = kernel_shape_of(mixed.models[0], n_terms=4, harmonics=8, subharmonics=4, precision="f64",
+                            lyapunov=False)
+    assert slot_bytes(shape, 256) > 3 * slot_bytes(shape, 64)
+    assert bytes_per_variant(shape, 48) < 20_000        # ~18 kB: parameters, state, harmonics, 48 sections
+
+
 def test_lyapunov_exponent_of_linear_set_is_slowest_modal_decay(paper):
     """With constant stiffness and no contact loss the set is linear and time-invariant, so the largest
     Lyapunov exponent is the real part of its least-damped eigenvalue, -min(zeta_j omega_j); the

@@ -153,18 +153,16 @@ def mesh_functions(shape, real):
 
     @ti.func
     def interval(d0, d1, b):
-        """Shares of a step with |delta| <= b and delta < -b, delta linear in the step (metrics.py)."""
+        """Shares of a step with |delta| <= b and delta < -b, delta linear in the step (metrics.py).
+
+        Branch-free (selects only), so that it vectorises across lanes."""
         dd = d1 - d0
-        back = ti.cast(0.0, ti.f64)
-        under = ti.cast(0.0, ti.f64)
-        if dd == 0.0:
-            back = ti.select(d0 < -b, 1.0, 0.0)
-            under = ti.select(d0 < b, 1.0, 0.0)
-        else:
-            tb = ti.min(ti.max((-b - d0) / dd, 0.0), 1.0)
-            tu = ti.min(ti.max((b - d0) / dd, 0.0), 1.0)
-            back = ti.select(dd > 0.0, tb, 1.0 - tb)
-            under = ti.select(dd > 0.0, tu, 1.0 - tu)
+        flat = dd == 0.0
+        dds = ti.select(flat, 1.0, dd)
+        tb = ti.min(ti.max((-b - d0) / dds, 0.0), 1.0)
+        tu = ti.min(ti.max((b - d0) / dds, 0.0), 1.0)
+        back = ti.select(flat, ti.select(d0 < -b, 1.0, 0.0), ti.select(dd > 0.0, tb, 1.0 - tb))
+        under = ti.select(flat, ti.select(d0 < b, 1.0, 0.0), ti.select(dd > 0.0, tu, 1.0 - tu))
         return ti.max(under - back, 0.0), back
 
     return SimpleNamespace(non_finite=non_finite, non_finite64=non_finite64, wave_ratio=wave_ratio, excitation=excitation, forces=forces, accel=accel, tangent_accel=tangent_accel, load=load, load64=load64, project=project, interval=interval)

@@ -1,25 +1,38 @@
-"""Fixed-step RK4 ensemble kernel: one parallel loop over variants, the time loop inside (MODEL.md 3, 5).
+"""Fixed-step RK4 ensemble kernel: variants in SIMD lanes, one parallel loop, the time loop inside
+(MODEL.md 3, 5).
 
 Each variant integrates (M3), M q'' + C_t q' + K_t q + G^T F(t) = F_ext, in physical coordinates and the
 dimensionless form of (P12) (x = q / b_hat, tau = omega_0 t, exactly as :mod:`engine.reference`), with
 its own parameters, and reduces its record window on the fly as :mod:`engine.metrics` defines: nothing
-of size O(steps) is stored.
+of size O(steps) is stored per variant.
 
 Why physical coordinates and not the reduced basis q = Phi y: M is diagonal and every row of G has at
 most three nonzeros, so one right-hand side costs O(meshes) instead of the O(dof^2) of a dense basis
 (MODEL.md 3). The rigid coordinate carries no force, so deflections and Kv do not see it; the driver
 starts every variant without rigid momentum, and in f32 the projector P is re-applied every mesh period.
 
+Lanes. The driver packs variants that share their step counts (steps per period S, transient and
+record periods) into packs of :data:`LANES`; a pack is integrated by one thread, each variant in its own
+lane: every local is an array indexed ``c * LANES + lane`` and the arithmetic of a right-hand side is one
+loop over the lanes, which the compiler turns into packed (AVX) instructions. The lanes never mix: every
+lane does exactly the operations a lone variant would, so results do not depend on which variants share
+a pack, and a diverging lane is flagged (its state reset to zero, its results discarded) while the
+others go on.
+
+Work arrays per thread, not per variant. The parallel loop runs over worker slots, one per thread, and
+each slot takes the next pack from a shared counter; its stiffness/TE table of one mesh period and its
+folded Fourier sums live in the slot's rows of two work arrays, reused pack after pack. Per variant the
+kernel keeps only its parameters, state, reductions, Poincare points and harmonics.
+
 The sparsity pattern of G, the twist pairs and the mesh kinds are the same for every variant of one
 topology (planetary with N planets and H halves, or pair with H halves); they are compile-time
-constants (:class:`KernelShape`), so the inner loops over meshes, coordinates and RK stages are unrolled
-with ``ti.static`` and the state lives in local vectors. Every number (speed, backlash, helix angle and
-all derived from it, waveform, stiffness, damping, torque, TE, phasing, stagger, step counts) is a
-per-variant parameter in an ndarray, so a kernel compiles once per shape and precision, never per batch
-size.
+constants (:class:`KernelShape`), so the loops over meshes and coordinates are unrolled with
+``ti.static``. Every number (speed, backlash, helix angle and all derived from it, waveform, stiffness,
+damping, torque, TE, phasing, stagger, step counts) is a per-variant parameter in an ndarray, so a
+kernel compiles once per shape and precision, never per batch size.
 
 Mesh stiffness and TE are evaluated once per distinct stage time: RK4's stages 2 and 3 share the
-half-step time, and stage 4 of one step is stage 1 of the next, so two evaluations per step.
+half-step time, and stage 4 of one step is stage 1 of the next, so two table rows per step.
 """
 
 
@@ -31,13 +44,17 @@ import taichi as ti
 
 from .mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
 STATUS_OK, STATUS_DIVERGED = 0, 1
+LANES = 4                    # variants per pack: one 256-bit register of f64 (AVX2/AVX-512VL)
 N_STATS = 9                  # per-mesh running reductions, see STAT_*
 (STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
  STAT_SEP_SUM, STAT_BACK_SUM) = range(N_STATS)
 BIG = 1e300                  # "no sample yet" for running minima and maxima
-# pint columns (per-variant integers)
+# pint columns (per-variant integers; a pack's lanes share the first three and the decimation)
 PI_STEPS, PI_TRANSIENT, PI_RECORD, PI_SERIES_SLOT, PI_DECIMATE = range(5)
 N_PINT = 5
+# lint columns (per lane of a pack): output row of the lane's variant (-1: a padding lane), series slot
+LI_ROW, LI_SERIES = range(2)
+N_LINT = 2
 
 
 @dataclass(frozen=True)
@@ -115,281 +132,429 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     is_f32 = shape.precision == "f32"
     LYAP = shape.lyapunov
     LH, QH = shape.harmonics, shape.subharmonics
+    W = LANES
+    MW = m * W                 # one number per half-mesh and lane
+    NS = N_STATS
     pairs = shape.pairs
+    NP = len(pairs)
+    NPB = max(NP, 1)
+    NNZ = shape.g_nnz
+    g_cols, g_off, kind_of = shape.g_cols, shape.g_offsets, shape.kind_of
     lay = param_layout(shape)
     O = {k: v[0] for k, v in lay.items()}
-    NP = len(pairs)
     f = mesh_functions(shape, real)
-    non_finite, non_finite64, excitation, forces, accel = f.non_finite, f.non_finite64, f.excitation, f.forces, f.accel
-    tangent_accel, load, load64, project, interval = f.tangent_accel, f.load, f.load64, f.project, f.interval
+    non_finite, non_finite64, wave_ratio, interval = f.non_finite, f.non_finite64, f.wave_ratio, f.interval
+
+    MW = m * LANES
 
     @ti.kernel
-    def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
-            init: ti.types.ndarray(dtype=ti.f64, ndim=2), stats: ti.types.ndarray(dtype=ti.f64, ndim=3),
-            harm: ti.types.ndarray(dtype=ti.f64, ndim=2), poinc: ti.types.ndarray(dtype=ti.f64, ndim=4),
-            final: ti.types.ndarray(dtype=ti.f64, ndim=2), status: ti.types.ndarray(dtype=ti.i32, ndim=1),
-            status_tau: ti.types.ndarray(dtype=ti.f64, ndim=1), lyap: ti.types.ndarray(dtype=ti.f64, ndim=1),
-            series: ti.types.ndarray(dtype=ti.f64, ndim=4), ktab: ti.types.ndarray(dtype=ti.f64, ndim=3),
-            fold: ti.types.ndarray(dtype=ti.f64, ndim=3)):
-        # One variant per task: without it the CPU backend hands each thread >= 512 iterations
-        # and a batch of a few hundred variants runs on one core.
+    def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=3), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
+            lint: ti.types.ndarray(dtype=ti.i32, ndim=3), init: ti.types.ndarray(dtype=ti.f64, ndim=3),
+            stats: ti.types.ndarray(dtype=ti.f64, ndim=3), harm: ti.types.ndarray(dtype=ti.f64, ndim=2),
+            poinc: ti.types.ndarray(dtype=ti.f64, ndim=4), final: ti.types.ndarray(dtype=ti.f64, ndim=2),
+            status: ti.types.ndarray(dtype=ti.i32, ndim=1), status_tau: ti.types.ndarray(dtype=ti.f64, ndim=1),
+            lyap: ti.types.ndarray(dtype=ti.f64, ndim=1), series: ti.types.ndarray(dtype=ti.f64, ndim=4),
+            ktab: ti.types.ndarray(dtype=ti.types.vector(3 * MW, ti.f64), ndim=2),
+            fold: ti.types.ndarray(dtype=ti.types.vector(MW, ti.f64), ndim=2),
+            queue: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+        # One worker slot per task: without it the CPU backend hands each thread >= 512 iterations.
         ti.loop_config(block_dim=1)
-        for v in range(pr.shape[0]):
-            minv = load(pr, v, O["minv"], n)
-            fext = load(pr, v, O["fext"], n)
-            gval = load(pr, v, O["gval"], shape.g_nnz)
-            kt = load(pr, v, O["kt"], max(NP, 1))
-            ct = load(pr, v, O["ct"], max(NP, 1))
-            km = load64(pr, v, O["km"], m)
-            cm = load(pr, v, O["cm"], m)
-            delay = load64(pr, v, O["delay"], m)
-            wcode = load64(pr, v, O["wave_code"], nk)
-            wea = load64(pr, v, O["wave_ea"], nk)
-            web = load64(pr, v, O["wave_eb"], nk)
-            wra = load64(pr, v, O["wave_ratio"], nk)
-            wph = load64(pr, v, O["wave_phase"], nk)
-            dstat = load64(pr, v, O["dstat"], m)
-            phi = load(pr, v, O["phi"], n)
-            pw = load(pr, v, O["proj_w"], n)
-            b = ti.cast(pr[v, O["b"]], real)
-            b64 = pr[v, O["b"]]
-            te_a = pr[v, O["te_a"]]
-            te_r = pr[v, O["te_r"]]
-            te_phi = pr[v, O["te_phi"]]
-            damp_always = ti.cast(pr[v, O["damp_always"]], ti.i32)
-            h = ti.cast(pr[v, O["h"]], real)
-            h6 = h / ti.cast(6.0, real)
-            f0 = pr[v, O["f0"]]
-            bound_x = pr[v, O["bound_x"]]
-            bound_d = pr[v, O["bound_d"]]
-            S = pint[v, PI_STEPS]
-            TS = pint[v, PI_TRANSIENT] * S
-            NREC = pint[v, PI_RECORD] * S
-            slot = pint[v, PI_SERIES_SLOT]
-            dec = ti.max(pint[v, PI_DECIMATE], 1)
-            n_series = series.shape[1]
-            inv_S = 1.0 / ti.cast(S, ti.f64)
+        for slot in range(ktab.shape[0]):
+            g = ti.atomic_add(queue[0], 1)
+            while g < pr.shape[0]:
+                S = pint[g, PI_STEPS]
+                TS = pint[g, PI_TRANSIENT] * S
+                NREC = pint[g, PI_RECORD] * S
+                END = TS + NREC
+                dec = ti.max(pint[g, PI_DECIMATE], 1)
+                n_series = series.shape[1]
+                inv_S = 1.0 / ti.cast(S, ti.f64)
 
-            x = ti.Vector.zero(real, n)
-            xd = ti.Vector.zero(real, n)
-            for i in ti.static(range(n)):
-                x[i] = ti.cast(init[v, i], real)
-                xd[i] = ti.cast(init[v, n + i], real)
-            vx = ti.Vector.zero(real, n)
-            vxd = ti.Vector.zero(real, n)
-            lsum = ti.cast(0.0, ti.f64)
-            ly0 = (pint[v, PI_TRANSIENT] // 2) * S      # tangent starts mid-transient to align first
-            if ti.static(LYAP):
-                # A fixed, generic start: every coordinate, no rigid content, unit norm.
-                for i in ti.static(range(n)):
-                    vx[i] = ti.cast(1.0 / (i + 1.0), real)
-                vx = project(vx, phi, pw)
-                vx = vx / vx.norm()
-            # Running Fourier sums, flattened to (variant, ((l Q + q) m + mesh) 2 + re/im): a 2-D index
-            # keeps the address arithmetic short after every store (the compiler reloads the strides
-            # of an ndarray after each store to it, as it cannot rule out aliasing).
-            # The running Fourier sums live in a local array (a stack buffer, dynamically indexed,
-            # not unrolled): the compiler knows nothing else writes it, so the accumulation needs no
-            # reloads of the ndarray's pointer and strides after every store.
-            hacc = ti.Vector.zero(ti.f64, LH * QH * m * 2)
-            for j in range(S * (QH * (QH + 1) // 2)):
-                for mi in ti.static(range(m)):
-                    fold[v, j, mi] = 0.0
-            for mi in ti.static(range(m)):
-                stats[v, mi, STAT_KV_MAX] = -BIG
-                stats[v, mi, STAT_KV_MIN] = BIG
-                stats[v, mi, STAT_KV_SUM] = 0.0
-                stats[v, mi, STAT_KV2_SUM] = 0.0
-                stats[v, mi, STAT_BACK_KV_MIN] = BIG
-                stats[v, mi, STAT_D_MAX] = -BIG
-                stats[v, mi, STAT_D_MIN] = BIG
-                stats[v, mi, STAT_SEP_SUM] = 0.0
-                stats[v, mi, STAT_BACK_SUM] = 0.0
-            st = STATUS_OK
-            st_tau = ti.cast(0.0, ti.f64)
-            d_prev = ti.Vector.zero(ti.f64, m)
-
-            # One copy of the stage code in a dynamic loop over the four RK4 stages (and one of the
-            # excitation) keeps the cold compile under 30 s; the meshes and coordinates stay unrolled.
-            k0 = ti.Vector.zero(real, m)
-            e0 = ti.Vector.zero(real, m)
-            ed0 = ti.Vector.zero(real, m)
-            kh, eh, edh = k0, e0, ed0
-            k1, e1, ed1 = k0, e0, ed0
-            kk = 0
-            # Stiffness and TE depend only on the position within the current mesh period, and the
-            # stage times of every step fall on the 2 S + 1 points (r + c) / S, c in {0, 1/2, 1}, of
-            # one period: tabulate them once per variant (row t = 2 r + 2 c) and look them up. Only
-            # the position within the current mesh period matters (k and e have period T_m):
-            # kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so a spur jump
-            # there is always taken from the right and u keeps full precision.
-            has_te = te_a != 0.0
-            for t in range(2 * S + 1):
-                kv_, e_, ed_ = excitation(ti.cast(t, ti.f64) * 0.5 * inv_S, delay, km, wcode, wea, web, wra, wph,
-                                          te_a, te_r, te_phi)
-                for mi in ti.static(range(m)):
-                    ktab[v, t, mi] = ti.cast(kv_[mi], ti.f64)
-                    ktab[v, t, m + mi] = ti.cast(e_[mi], ti.f64)
-                    ktab[v, t, 2 * m + mi] = ti.cast(ed_[mi], ti.f64)
-            for mi in ti.static(range(m)):
-                k0[mi] = ti.cast(ktab[v, 0, mi], real)
-                e0[mi] = ti.cast(ktab[v, 0, m + mi], real)
-                ed0[mi] = ti.cast(ktab[v, 0, 2 * m + mi], real)
-            while kk < TS + NREC:
-                rk = kk - TS
-                t1 = 2 * (kk % S)
-                for mi in ti.static(range(m)):
-                    kh[mi] = ti.cast(ktab[v, t1 + 1, mi], real)
-                    k1[mi] = ti.cast(ktab[v, t1 + 2, mi], real)
-                if has_te:
-                    for mi in ti.static(range(m)):
-                        eh[mi] = ti.cast(ktab[v, t1 + 1, m + mi], real)
-                        e1[mi] = ti.cast(ktab[v, t1 + 2, m + mi], real)
-                        edh[mi] = ti.cast(ktab[v, t1 + 1, 2 * m + mi], real)
-                        ed1[mi] = ti.cast(ktab[v, t1 + 2, 2 * m + mi], real)
-                xs = x
-                xds = xd
-                sum_x = ti.Vector.zero(real, n)
-                sum_v = ti.Vector.zero(real, n)
-                vxs = vx
-                vxds = vxd
-                sum_tx = ti.Vector.zero(real, n)
-                sum_tv = ti.Vector.zero(real, n)
-                for stage in range(4):
-                    ks, es, eds = kh, eh, edh
-                    if stage == 0:
-                        ks, es, eds = k0, e0, ed0
-                    elif stage == 3:
-                        ks, es, eds = k1, e1, ed1
-                    d1, r1, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
-                    if stage == 0 and rk >= 0:
-                        if rk >= 0:
-                            # Reductions over samples at the start of every record step (engine.metrics).
-                            for mi in ti.static(range(m)):
-                                kv = ti.cast(F1[mi], ti.f64) / f0
-                                dm = ti.cast(d1[mi], ti.f64)
-                                stats[v, mi, STAT_KV_MAX] = ti.max(stats[v, mi, STAT_KV_MAX], kv)
-                                stats[v, mi, STAT_KV_MIN] = ti.min(stats[v, mi, STAT_KV_MIN], kv)
-                                stats[v, mi, STAT_KV_SUM] += kv
-                                stats[v, mi, STAT_KV2_SUM] += kv * kv
-                                if dm < -b64:
-                                    stats[v, mi, STAT_BACK_KV_MIN] = ti.min(stats[v, mi, STAT_BACK_KV_MIN], kv)
-                                stats[v, mi, STAT_D_MAX] = ti.max(stats[v, mi, STAT_D_MAX], dm)
-                                stats[v, mi, STAT_D_MIN] = ti.min(stats[v, mi, STAT_D_MIN], dm)
-                                if rk > 0:
-                                    sp, bk = interval(d_prev[mi], dm, b64)
-                                    stats[v, mi, STAT_SEP_SUM] += sp
-                                    stats[v, mi, STAT_BACK_SUM] += bk
-                                d_prev[mi] = dm
-                            # Single-sided DFT at l f_m / q, folded: the phasor of sample rk depends only on
-                            # rk mod q S, so each q keeps the running sums of delta - static per residue
-                            # (Q per mesh and sample instead of L Q complex products); the DFT of the
-                            # folded sums is taken once, after the time loop.
-                            for qi in ti.static(range(QH)):
-                                frow = S * (qi * (qi + 1) // 2) + rk % ((qi + 1) * S)
-                                for mi in ti.static(range(m)):
-                                    fold[v, frow, mi] += ti.cast(d1[mi], ti.f64) - dstat[mi]
-                            if rk > 0 and rk % S == 0:
-                                j = rk // S - 1
-                                for mi in ti.static(range(m)):
-                                    poinc[v, j, mi, 0] = ti.cast(d1[mi], ti.f64)
-                                    poinc[v, j, mi, 1] = ti.cast(r1[mi], ti.f64)
-                            if slot >= 0 and rk % dec == 0 and rk // dec < n_series:
-                                for mi in ti.static(range(m)):
-                                    series[slot, rk // dec, mi, 0] = ti.cast(d1[mi], ti.f64)
-                                    series[slot, rk // dec, mi, 1] = ti.cast(F1[mi], ti.f64) / f0
-                    acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
-                    wgt = ti.cast(ti.select((stage == 0) | (stage == 3), 1.0, 2.0), real)
-                    sum_x += wgt * xds
-                    sum_v += wgt * acc
-                    cnext = ti.cast(ti.select(stage == 2, 1.0, 0.5), real) * h
-                    if ti.static(LYAP):
-                        if kk >= ly0:
-                            tacc = tangent_accel(vxs, vxds, d1, ks, minv, gval, kt, ct, cm, b, damp_always)
-                            sum_tx += wgt * vxds
-                            sum_tv += wgt * tacc
-                            vxs_new = vx + cnext * vxds
-                            vxds = vxd + cnext * tacc
-                            vxs = vxs_new
-                    xs_new = x + cnext * xds
-                    xds = xd + cnext * acc
-                    xs = xs_new
-                x = x + h6 * sum_x
-                xd = xd + h6 * sum_v
-                if ti.static(LYAP):
-                    if kk >= ly0:
-                        vx = vx + h6 * sum_tx
-                        vxd = vxd + h6 * sum_tv
-                k0, e0, ed0 = k1, e1, ed1
-                kk += 1
-                if kk % S == 0:
-                    if ti.static(is_f32):
-                        # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (MODEL.md 3).
-                        x = project(x, phi, pw)
-                        xd = project(xd, phi, pw)
-                    bad = 0
+                # Per-lane parameters in local arrays, index c * W + lane.
+                minv = ti.Vector.zero(real, n * W)
+                fext = ti.Vector.zero(real, n * W)
+                gval = ti.Vector.zero(real, NNZ * W)
+                kt = ti.Vector.zero(real, NPB * W)
+                ct = ti.Vector.zero(real, NPB * W)
+                cm = ti.Vector.zero(real, m * W)
+                b = ti.Vector.zero(real, W)
+                da = ti.Vector.zero(ti.i32, W)
+                h = ti.Vector.zero(real, W)
+                b64 = ti.Vector.zero(ti.f64, W)
+                f0 = ti.Vector.zero(ti.f64, W)
+                bound_x = ti.Vector.zero(ti.f64, W)
+                bound_d = ti.Vector.zero(ti.f64, W)
+                dstat = ti.Vector.zero(ti.f64, m * W)
+                b64m = ti.Vector.zero(ti.f64, m * W)
+                f0m = ti.Vector.zero(ti.f64, m * W)
+                phi = ti.Vector.zero(real, n * W)
+                pw = ti.Vector.zero(real, n * W)
+                x = ti.Vector.zero(real, n * W)
+                xd = ti.Vector.zero(real, n * W)
+                has_te = 0
+                for l in range(W):
                     for i in ti.static(range(n)):
-                        if non_finite(x[i]) or non_finite(xd[i]) or ti.abs(ti.cast(x[i], ti.f64)) > bound_x:
-                            bad = 1
-                    if bad == 1:
-                        st = STATUS_DIVERGED
-                        st_tau = ti.cast(kk, ti.f64) * ti.cast(h, ti.f64)
-                        kk = TS + NREC + 1          # leave the time loop
-                    if ti.static(LYAP):
-                        if kk > ly0 and kk <= TS + NREC:
-                            vx = project(vx, phi, pw)
-                            vxd = project(vxd, phi, pw)
-                            nrm = ti.sqrt(ti.cast(vx.dot(vx) + vxd.dot(vxd), ti.f64))
-                            if kk > TS:
-                                lsum += ti.log(nrm)
-                            vx = vx / ti.cast(nrm, real)
-                            vxd = vxd / ti.cast(nrm, real)
-            if st == STATUS_OK:
-                dE, rE, FE = forces(x, xd, k0, e0, ed0, gval, cm, b, damp_always)
-                jl = NREC // S - 1
-                for mi in ti.static(range(m)):
-                    dm = ti.cast(dE[mi], ti.f64)
-                    if NREC > 0:
-                        sp, bk = interval(d_prev[mi], dm, b64)
-                        stats[v, mi, STAT_SEP_SUM] += sp
-                        stats[v, mi, STAT_BACK_SUM] += bk
-                        poinc[v, jl, mi, 0] = dm
-                        poinc[v, jl, mi, 1] = ti.cast(rE[mi], ti.f64)
-                    if ti.abs(dm) > bound_d or non_finite64(dm):
-                        st = STATUS_DIVERGED
-                        st_tau = ti.cast(TS + NREC, ti.f64) * ti.cast(h, ti.f64)
-                for mi in ti.static(range(m)):
-                    if stats[v, mi, STAT_D_MAX] > bound_d or stats[v, mi, STAT_D_MIN] < -bound_d:
-                        st = STATUS_DIVERGED
-                        st_tau = ti.cast(TS + NREC, ti.f64) * ti.cast(h, ti.f64)
-            # The DFT of the folded sums: base phasor exact per residue r of q S, powers by product.
-            for qi in range(QH):
-                qS = (qi + 1) * S
-                r0 = S * (qi * (qi + 1) // 2)
-                for r in range(qS):
-                    fv = ti.Vector.zero(ti.f64, m)
+                        minv[i * W + l] = ti.cast(pr[g, O["minv"] + i, l], real)
+                        fext[i * W + l] = ti.cast(pr[g, O["fext"] + i, l], real)
+                        phi[i * W + l] = ti.cast(pr[g, O["phi"] + i, l], real)
+                        pw[i * W + l] = ti.cast(pr[g, O["proj_w"] + i, l], real)
+                        x[i * W + l] = ti.cast(init[g, i, l], real)
+                        xd[i * W + l] = ti.cast(init[g, n + i, l], real)
+                    for j in ti.static(range(NNZ)):
+                        gval[j * W + l] = ti.cast(pr[g, O["gval"] + j, l], real)
+                    for p in ti.static(range(NP)):
+                        kt[p * W + l] = ti.cast(pr[g, O["kt"] + p, l], real)
+                        ct[p * W + l] = ti.cast(pr[g, O["ct"] + p, l], real)
                     for mi in ti.static(range(m)):
-                        fv[mi] = fold[v, r0 + r, mi]
-                    ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast(qS, ti.f64)
-                    zr = ti.cos(ang)
-                    zi = ti.sin(ang)
-                    pr_ = zr
-                    pi_ = zi
-                    for li in range(LH):
-                        row = (li * QH + qi) * (2 * m)
+                        cm[mi * W + l] = ti.cast(pr[g, O["cm"] + mi, l], real)
+                        dstat[mi * W + l] = pr[g, O["dstat"] + mi, l]
+                        b64m[mi * W + l] = pr[g, O["b"], l]
+                        f0m[mi * W + l] = pr[g, O["f0"], l]
+                    b[l] = ti.cast(pr[g, O["b"], l], real)
+                    b64[l] = pr[g, O["b"], l]
+                    da[l] = ti.cast(pr[g, O["damp_always"], l], ti.i32)
+                    h[l] = ti.cast(pr[g, O["h"], l], real)
+                    f0[l] = pr[g, O["f0"], l]
+                    bound_x[l] = pr[g, O["bound_x"], l]
+                    bound_d[l] = pr[g, O["bound_d"], l]
+                    if pr[g, O["te_a"], l] != 0.0:
+                        has_te = 1
+
+                # Stiffness and TE depend only on the position within the current mesh period, and the
+                # stage times of every step fall on the 2 S + 1 points (r + c) / S, c in {0, 1/2, 1}, of
+                # one period: tabulate them once per pack (row t = 2 r + 2 c) in the slot's work rows.
+                # kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so a spur jump
+                # there is always taken from the right and u keeps full precision.
+                for t in range(2 * S + 1):
+                    base = ti.cast(t, ti.f64) * 0.5 * inv_S
+                    for l in range(W):
+                        te_a = pr[g, O["te_a"], l]
                         for mi in ti.static(range(m)):
-                            hacc[row + 2 * mi] += fv[mi] * pr_
-                            hacc[row + 2 * mi + 1] += fv[mi] * pi_
-                        tmp = pr_ * zr - pi_ * zi
-                        pi_ = pr_ * zi + pi_ * zr
-                        pr_ = tmp
-            for j in range(LH * QH * m * 2):
-                harm[v, j] = hacc[j]
-            for i in ti.static(range(n)):
-                final[v, i] = ti.cast(x[i], ti.f64)
-                final[v, n + i] = ti.cast(xd[i], ti.f64)
-            status[v] = st
-            status_tau[v] = st_tau
-            lyap[v] = lsum
+                            kd = ti.static(kind_of[mi])
+                            u = base - pr[g, O["delay"] + mi, l]
+                            ktab[slot, t][mi * W + l] = ti.cast(ti.cast(pr[g, O["km"] + mi, l] * wave_ratio(
+                                u, pr[g, O["wave_code"] + kd, l], pr[g, O["wave_ea"] + kd, l],
+                                pr[g, O["wave_eb"] + kd, l], pr[g, O["wave_ratio"] + kd, l],
+                                pr[g, O["wave_phase"] + kd, l]), real), ti.f64)
+                            e_ = ti.cast(0.0, ti.f64)
+                            ed_ = ti.cast(0.0, ti.f64)
+                            if te_a != 0.0:
+                                arg = TWO_PI * u + pr[g, O["te_phi"], l]
+                                e_ = ti.cast(ti.cast(te_a * ti.sin(arg), real), ti.f64)
+                                ed_ = ti.cast(ti.cast(pr[g, O["te_r"], l] * ti.cos(arg), real), ti.f64)
+                            ktab[slot, t][MW + mi * W + l] = e_
+                            ktab[slot, t][2 * MW + mi * W + l] = ed_
+                # Running reductions (engine.metrics) and folded Fourier sums.
+                sts = ti.Vector.zero(ti.f64, NS * MW)            # index stat MW + mesh W + lane
+                for c in range(MW):
+                    sts[STAT_KV_MAX * MW + c] = -BIG
+                    sts[STAT_KV_MIN * MW + c] = BIG
+                    sts[STAT_BACK_KV_MIN * MW + c] = BIG
+                    sts[STAT_D_MAX * MW + c] = -BIG
+                    sts[STAT_D_MIN * MW + c] = BIG
+                for j in range(S * (QH * (QH + 1) // 2)):
+                    fold[slot, j] = ti.Vector.zero(ti.f64, MW)
+                d_prev = ti.Vector.zero(ti.f64, m * W)
+                st = ti.Vector.zero(ti.i32, W)
+                st_tau = ti.Vector.zero(ti.f64, W)
+                lsum = ti.Vector.zero(ti.f64, W)
+
+                # Stiffness, TE and TE rate at the three stage points of the current step (0: start,
+                # 1: half step, 2: end): kb[(3 point + quantity) MW + mesh W + lane], the table's layout.
+                kb = ti.Vector.zero(real, 9 * MW)
+                row0 = ktab[slot, 0]
+                for c in ti.static(range(3 * MW)):
+                    kb[c] = ti.cast(row0[c], real)
+                dcur = ti.Vector.zero(real, m * W)
+                rcur = ti.Vector.zero(real, m * W)
+                Fcur = ti.Vector.zero(real, m * W)
+                xs = ti.Vector.zero(real, n * W)
+                xds = ti.Vector.zero(real, n * W)
+                sx = ti.Vector.zero(real, n * W)
+                sv = ti.Vector.zero(real, n * W)
+                vx = ti.Vector.zero(real, n * W)
+                vxd = ti.Vector.zero(real, n * W)
+                vxs = ti.Vector.zero(real, n * W)
+                vxds = ti.Vector.zero(real, n * W)
+                stx = ti.Vector.zero(real, n * W)
+                stv = ti.Vector.zero(real, n * W)
+                ly0 = (pint[g, PI_TRANSIENT] // 2) * S      # tangent starts mid-transient to align first
+                if ti.static(LYAP):
+                    # A fixed, generic start: every coordinate, no rigid content, unit norm.
+                    for l in range(W):
+                        s_ = ti.cast(0.0, real)
+                        for i in ti.static(range(n)):
+                            s_ += pw[i * W + l] * ti.cast(1.0 / (i + 1.0), real)
+                        nrm2 = ti.cast(0.0, real)
+                        for i in ti.static(range(n)):
+                            vx[i * W + l] = ti.cast(1.0 / (i + 1.0), real) - phi[i * W + l] * s_
+                            nrm2 += vx[i * W + l] * vx[i * W + l]
+                        for i in ti.static(range(n)):
+                            vx[i * W + l] = vx[i * W + l] / ti.sqrt(nrm2)
+
+                kk = 0
+                while kk <= END:
+                    rk = kk - TS
+                    t1 = 2 * (kk % S)                            # table rows t1 + 1 (half step), t1 + 2 (end)
+                    if has_te == 1:
+                        rh = ktab[slot, t1 + 1]
+                        re_ = ktab[slot, t1 + 2]
+                        for c in ti.static(range(3 * MW)):
+                            kb[3 * MW + c] = ti.cast(rh[c], real)
+                            kb[6 * MW + c] = ti.cast(re_[c], real)
+                    else:
+                        for c in ti.static(range(MW)):
+                            kb[3 * MW + c] = ti.cast(ktab[slot, t1 + 1][c], real)
+                            kb[6 * MW + c] = ti.cast(ktab[slot, t1 + 2][c], real)
+                    for c in range(n * W):
+                        xs[c] = x[c]
+                        xds[c] = xd[c]
+                        sx[c] = 0.0
+                        sv[c] = 0.0
+                        if ti.static(LYAP):
+                            vxs[c] = vx[c]
+                            vxds[c] = vxd[c]
+                            stx[c] = 0.0
+                            stv[c] = 0.0
+                    stage = 0
+                    while stage < 4:
+                        po = ti.select(stage == 0, 0, ti.select(stage == 3, 2, 1)) * 3 * MW
+                        wgt = ti.cast(ti.select((stage == 0) | (stage == 3), 1.0, 2.0), real)
+                        cnext = ti.cast(ti.select(stage == 2, 1.0, 0.5), real)
+                        # (M3) for all lanes: mesh deflections, the dead zone h(delta) of (P5), forces,
+                        # twist pairs, G^T F; then the stage's share of the RK4 sums and the next stage.
+                        for l in range(W):
+                            acc = ti.Vector.zero(real, n)
+                            for i in ti.static(range(n)):
+                                acc[i] = fext[i * W + l]
+                            for p in ti.static(range(NP)):
+                                i, j = ti.static(pairs[p][0], pairs[p][1])
+                                fp = (kt[p * W + l] * (xs[i * W + l] - xs[j * W + l])
+                                      + ct[p * W + l] * (xds[i * W + l] - xds[j * W + l]))
+                                acc[i] -= fp
+                                acc[j] += fp
+                            for mi in ti.static(range(m)):
+                                d = -kb[po + MW + mi * W + l]
+                                r = -kb[po + 2 * MW + mi * W + l]
+                                for j in ti.static(range(len(g_cols[mi]))):
+                                    d += gval[(g_off[mi] + j) * W + l] * xs[g_cols[mi][j] * W + l]
+                                    r += gval[(g_off[mi] + j) * W + l] * xds[g_cols[mi][j] * W + l]
+                                hval = d - ti.min(ti.max(d, -b[l]), b[l])
+                                damp = ti.select((da[l] != 0) | (ti.abs(d) > b[l]), cm[mi * W + l] * r,
+                                                 ti.cast(0.0, real))
+                                F = damp + kb[po + mi * W + l] * hval
+                                dcur[mi * W + l] = d
+                                rcur[mi * W + l] = r
+                                Fcur[mi * W + l] = F
+                                for j in ti.static(range(len(g_cols[mi]))):
+                                    acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * F
+                            hc = cnext * h[l]
+                            for i in ti.static(range(n)):
+                                a = acc[i] * minv[i * W + l]
+                                v_ = xds[i * W + l]
+                                sx[i * W + l] += wgt * v_
+                                sv[i * W + l] += wgt * a
+                                xs[i * W + l] = x[i * W + l] + hc * v_
+                                xds[i * W + l] = xd[i * W + l] + hc * a
+                        if ti.static(LYAP):
+                            if kk >= ly0 and kk < END:
+                                # Variational equations of (M3): dh/ddelta = 1 outside the gap, 0 inside.
+                                for l in range(W):
+                                    tac = ti.Vector.zero(real, n)
+                                    for p in ti.static(range(NP)):
+                                        i, j = ti.static(pairs[p][0], pairs[p][1])
+                                        fp = (kt[p * W + l] * (vxs[i * W + l] - vxs[j * W + l])
+                                              + ct[p * W + l] * (vxds[i * W + l] - vxds[j * W + l]))
+                                        tac[i] -= fp
+                                        tac[j] += fp
+                                    for mi in ti.static(range(m)):
+                                        dd = ti.cast(0.0, real)
+                                        dr = ti.cast(0.0, real)
+                                        for j in ti.static(range(len(g_cols[mi]))):
+                                            dd += gval[(g_off[mi] + j) * W + l] * vxs[g_cols[mi][j] * W + l]
+                                            dr += gval[(g_off[mi] + j) * W + l] * vxds[g_cols[mi][j] * W + l]
+                                        outside = ti.abs(dcur[mi * W + l]) > b[l]
+                                        dF = (ti.select((da[l] != 0) | outside, cm[mi * W + l] * dr,
+                                                        ti.cast(0.0, real))
+                                              + ti.select(outside, kb[po + mi * W + l] * dd, ti.cast(0.0, real)))
+                                        for j in ti.static(range(len(g_cols[mi]))):
+                                            tac[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * dF
+                                    hc = cnext * h[l]
+                                    for i in ti.static(range(n)):
+                                        a = tac[i] * minv[i * W + l]
+                                        v_ = vxds[i * W + l]
+                                        stx[i * W + l] += wgt * v_
+                                        stv[i * W + l] += wgt * a
+                                        vxs[i * W + l] = vx[i * W + l] + hc * v_
+                                        vxds[i * W + l] = vxd[i * W + l] + hc * a
+                        if stage == 0 and kk == END:
+                            # The end sample: closes the last contact interval and is the last section point.
+                            jl = NREC // S - 1
+                            for l in range(W):
+                                row = lint[g, l, LI_ROW]
+                                for mi in ti.static(range(m)):
+                                    dm = ti.cast(dcur[mi * W + l], ti.f64)
+                                    sp, bk = interval(d_prev[mi * W + l], dm, b64[l])
+                                    sts[STAT_SEP_SUM * MW + mi * W + l] += sp
+                                    sts[STAT_BACK_SUM * MW + mi * W + l] += bk
+                                    if row >= 0 and st[l] == STATUS_OK:
+                                        poinc[row, jl, mi, 0] = dm
+                                        poinc[row, jl, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+                                    if st[l] == STATUS_OK and (ti.abs(dm) > bound_d[l] or non_finite64(dm)
+                                                               or sts[STAT_D_MAX * MW + mi * W + l] > bound_d[l]
+                                                               or sts[STAT_D_MIN * MW + mi * W + l] < -bound_d[l]):
+                                        st[l] = STATUS_DIVERGED
+                                        st_tau[l] = ti.cast(END, ti.f64) * ti.cast(h[l], ti.f64)
+                            stage = 4
+                        else:
+                            if stage == 0 and rk >= 0:
+                                # Reductions over the samples at the start of every record step.
+                                first = rk == 0
+                                for c in range(MW):
+                                    kv = ti.cast(Fcur[c], ti.f64) / f0m[c]
+                                    dm = ti.cast(dcur[c], ti.f64)
+                                    bb = b64m[c]
+                                    sts[STAT_KV_MAX * MW + c] = ti.max(sts[STAT_KV_MAX * MW + c], kv)
+                                    sts[STAT_KV_MIN * MW + c] = ti.min(sts[STAT_KV_MIN * MW + c], kv)
+                                    sts[STAT_KV_SUM * MW + c] += kv
+                                    sts[STAT_KV2_SUM * MW + c] += kv * kv
+                                    bmin = sts[STAT_BACK_KV_MIN * MW + c]
+                                    sts[STAT_BACK_KV_MIN * MW + c] = ti.select(dm < -bb, ti.min(bmin, kv), bmin)
+                                    sts[STAT_D_MAX * MW + c] = ti.max(sts[STAT_D_MAX * MW + c], dm)
+                                    sts[STAT_D_MIN * MW + c] = ti.min(sts[STAT_D_MIN * MW + c], dm)
+                                    sp, bk = interval(d_prev[c], dm, bb)
+                                    sts[STAT_SEP_SUM * MW + c] += ti.select(first, 0.0, sp)
+                                    sts[STAT_BACK_SUM * MW + c] += ti.select(first, 0.0, bk)
+                                    d_prev[c] = dm
+                                # Single-sided DFT at l f_m / q, folded: the phasor of sample rk depends
+                                # only on rk mod q S, so each q keeps the running sums of delta - static
+                                # per residue; their DFT is taken once, after the time loop.
+                                dev = ti.Vector.zero(ti.f64, MW)
+                                for c in ti.static(range(MW)):
+                                    dev[c] = ti.cast(dcur[c], ti.f64) - dstat[c]
+                                for qi in ti.static(range(QH)):
+                                    fr = S * (qi * (qi + 1) // 2) + rk % ((qi + 1) * S)
+                                    fold[slot, fr] = fold[slot, fr] + dev
+                                if rk > 0 and rk % S == 0:
+                                    j = rk // S - 1
+                                    for l in range(W):
+                                        row = lint[g, l, LI_ROW]
+                                        if row >= 0:
+                                            for mi in ti.static(range(m)):
+                                                poinc[row, j, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                                                poinc[row, j, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+                                if rk % dec == 0 and rk // dec < n_series:
+                                    for l in range(W):
+                                        sl = lint[g, l, LI_SERIES]
+                                        if sl >= 0:
+                                            for mi in ti.static(range(m)):
+                                                series[sl, rk // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                                                series[sl, rk // dec, mi, 1] = ti.cast(Fcur[mi * W + l], ti.f64) / f0[l]
+                            stage += 1
+                    if kk < END:
+                        for l in range(W):
+                            h6 = h[l] / ti.cast(6.0, real)
+                            for i in ti.static(range(n)):
+                                x[i * W + l] += h6 * sx[i * W + l]
+                                xd[i * W + l] += h6 * sv[i * W + l]
+                                if ti.static(LYAP):
+                                    vx[i * W + l] += ti.select(kk >= ly0, h6 * stx[i * W + l], ti.cast(0.0, real))
+                                    vxd[i * W + l] += ti.select(kk >= ly0, h6 * stv[i * W + l], ti.cast(0.0, real))
+                        for c in range(3 * MW):
+                            kb[c] = kb[6 * MW + c]
+                        kk += 1
+                        if kk % S == 0:
+                            n_ok = 0
+                            for l in range(W):
+                                if ti.static(is_f32):
+                                    # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (MODEL.md 3).
+                                    s1 = ti.cast(0.0, real)
+                                    s2 = ti.cast(0.0, real)
+                                    for i in ti.static(range(n)):
+                                        s1 += pw[i * W + l] * x[i * W + l]
+                                        s2 += pw[i * W + l] * xd[i * W + l]
+                                    for i in ti.static(range(n)):
+                                        x[i * W + l] -= phi[i * W + l] * s1
+                                        xd[i * W + l] -= phi[i * W + l] * s2
+                                bad = 0
+                                for i in ti.static(range(n)):
+                                    if (non_finite(x[i * W + l]) or non_finite(xd[i * W + l])
+                                            or ti.abs(ti.cast(x[i * W + l], ti.f64)) > bound_x[l]):
+                                        bad = 1
+                                if bad == 1 and st[l] == STATUS_OK:
+                                    st[l] = STATUS_DIVERGED
+                                    st_tau[l] = ti.cast(kk, ti.f64) * ti.cast(h[l], ti.f64)
+                                if st[l] != STATUS_OK:
+                                    # A diverged lane goes on from rest so that it never computes with
+                                    # infinities; its results are discarded.
+                                    for i in ti.static(range(n)):
+                                        x[i * W + l] = 0.0
+                                        xd[i * W + l] = 0.0
+                                        vx[i * W + l] = 0.0
+                                        vxd[i * W + l] = 0.0
+                                else:
+                                    n_ok += 1
+                                if ti.static(LYAP):
+                                    if kk > ly0 and st[l] == STATUS_OK:
+                                        s1 = ti.cast(0.0, real)
+                                        s2 = ti.cast(0.0, real)
+                                        for i in ti.static(range(n)):
+                                            s1 += pw[i * W + l] * vx[i * W + l]
+                                            s2 += pw[i * W + l] * vxd[i * W + l]
+                                        nrm2 = ti.cast(0.0, ti.f64)
+                                        for i in ti.static(range(n)):
+                                            vx[i * W + l] -= phi[i * W + l] * s1
+                                            vxd[i * W + l] -= phi[i * W + l] * s2
+                                            nrm2 += ti.cast(vx[i * W + l] * vx[i * W + l] + vxd[i * W + l] * vxd[i * W + l], ti.f64)
+                                        nrm = ti.sqrt(nrm2)
+                                        if kk > TS:
+                                            lsum[l] += ti.log(nrm)
+                                        for i in ti.static(range(n)):
+                                            vx[i * W + l] = vx[i * W + l] / ti.cast(nrm, real)
+                                            vxd[i * W + l] = vxd[i * W + l] / ti.cast(nrm, real)
+                            if n_ok == 0:
+                                kk = END + 1               # every lane diverged: leave the time loop
+                    else:
+                        kk += 1
+
+                # The DFT of the folded sums, all meshes and lanes at once (the phasor of a residue is
+                # the same for all of them): base phasor exact per residue r of q S, powers by product.
+                hacc = ti.Vector.zero(ti.f64, LH * QH * 2 * MW)     # ((l Q + q) 2 + re/im) MW + mesh W + lane
+                for qi in range(QH):
+                    qS = (qi + 1) * S
+                    r0 = S * (qi * (qi + 1) // 2)
+                    for r in range(qS):
+                        fv = fold[slot, r0 + r]
+                        ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast(qS, ti.f64)
+                        zr = ti.cos(ang)
+                        zi = ti.sin(ang)
+                        pr_ = zr
+                        pi_ = zi
+                        for li in range(LH):
+                            hb = (li * QH + qi) * 2 * MW
+                            for c in ti.static(range(MW)):
+                                hacc[hb + c] += fv[c] * pr_
+                                hacc[hb + MW + c] += fv[c] * pi_
+                            tmp = pr_ * zr - pi_ * zi
+                            pi_ = pr_ * zi + pi_ * zr
+                            pr_ = tmp
+                # Outputs of the lanes that hold a variant.
+                for l in range(W):
+                    row = lint[g, l, LI_ROW]
+                    if row >= 0:
+                        for lq in range(LH * QH):
+                            for mi in ti.static(range(m)):
+                                harm[row, lq * 2 * m + 2 * mi] = hacc[lq * 2 * MW + mi * W + l]
+                                harm[row, lq * 2 * m + 2 * mi + 1] = hacc[lq * 2 * MW + MW + mi * W + l]
+                        for mi in ti.static(range(m)):
+                            for k in ti.static(range(NS)):
+                                stats[row, mi, k] = sts[k * MW + mi * W + l]
+                        for i in ti.static(range(n)):
+                            final[row, i] = ti.cast(x[i * W + l], ti.f64)
+                            final[row, n + i] = ti.cast(xd[i * W + l], ti.f64)
+                        status[row] = st[l]
+                        status_tau[row] = st_tau[l]
+                        lyap[row] = lsum[l]
+                g = ti.atomic_add(queue[0], 1)
 
     return run
