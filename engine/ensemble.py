@@ -347,23 +347,30 @@ def slot_bytes(shape, steps_per_period: int) -> int:
 
 
 def lane_packs(pint: np.ndarray) -> np.ndarray:
-    """Rows grouped into packs of LANES that share steps per period, transient, record periods and
-    decimation (the time loop of a pack is common); (packs, LANES) row indices, -1 for padding lanes.
-    Costlier packs first, so that the worker slots finish together."""
+    """Rows grouped into packs of LANES for the kernel: (packs, LANES) row indices, -1 for padding lanes.
+
+    A pack's lanes run one time loop to the longest of them, so rows are sorted by steps per period,
+    transient and record periods before they are cut into packs: a grid design fills whole packs with
+    equal step counts (one shared clock), a space-filling design (every speed its own steps) packs
+    neighbours whose runs differ little. Costlier packs come first so that the worker slots finish
+    together. Which rows share a pack never changes a row's results."""
     from .kernels.rk4 import LANES, PI_DECIMATE, PI_RECORD, PI_STEPS, PI_TRANSIENT
 
-    keys: dict = {}
-    for r in range(pint.shape[0]):
-        key = tuple(int(pint[r, k]) for k in (PI_STEPS, PI_TRANSIENT, PI_RECORD, PI_DECIMATE))
-        keys.setdefault(key, []).append(r)
+    order = sorted(range(pint.shape[0]), key=lambda r: (int(pint[r, PI_DECIMATE]), int(pint[r, PI_STEPS]),
+                                                        int(pint[r, PI_TRANSIENT]), int(pint[r, PI_RECORD]), r))
     packs, cost = [], []
-    for (S, T, P, _), rows in keys.items():
-        for i in range(0, len(rows), LANES):
-            lanes = rows[i:i + LANES]
-            packs.append(lanes + [-1] * (LANES - len(lanes)))
-            cost.append(S * (T + P))
-    order = sorted(range(len(packs)), key=lambda i: (-cost[i], i))
-    return np.array([packs[i] for i in order], dtype=np.int64).reshape(len(packs), LANES)
+    i = 0
+    while i < len(order):
+        dec = int(pint[order[i], PI_DECIMATE])
+        lanes = [order[i]]
+        i += 1
+        while len(lanes) < LANES and i < len(order) and int(pint[order[i], PI_DECIMATE]) == dec:
+            lanes.append(order[i])
+            i += 1
+        packs.append(lanes + [-1] * (LANES - len(lanes)))
+        cost.append(max(int(pint[r, PI_STEPS]) * int(pint[r, PI_TRANSIENT] + pint[r, PI_RECORD]) for r in lanes))
+    order_p = sorted(range(len(packs)), key=lambda k: (-cost[k], k))
+    return np.array([packs[k] for k in order_p], dtype=np.int64).reshape(len(packs), LANES)
 
 
 def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.ndarray, *, record_periods: int,
@@ -371,7 +378,8 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     """Run the kernel on rows of packed parameters (:func:`pack_variant`), one row per variant: packs
     the rows into lanes, provides the worker slots' work rows and returns the raw per-row outputs
     (dimensionless, the kernel's layout): stats, harm, poinc, final, status, status_tau, lyap, series."""
-    from .kernels.rk4 import LI_ROW, LI_SERIES, N_LINT, N_STATS, PI_SERIES_SLOT, PI_STEPS
+    from .kernels.rk4 import (LI_RECORD, LI_ROW, LI_SERIES, LI_STEPS, LI_TRANSIENT, N_LINT, N_STATS, PI_RECORD,
+                              PI_SERIES_SLOT, PI_STEPS, PI_TRANSIENT)
 
     V = pr.shape[0]
     m, n = shape.m, shape.n
@@ -389,6 +397,9 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     lint = np.zeros((len(packs), packs.shape[1], N_LINT), dtype=np.int32)
     lint[:, :, LI_ROW] = packs
     lint[:, :, LI_SERIES] = np.where(packs >= 0, pint[src, PI_SERIES_SLOT], -1)
+    lint[:, :, LI_STEPS] = pint[src, PI_STEPS]
+    lint[:, :, LI_TRANSIENT] = pint[src, PI_TRANSIENT]
+    lint[:, :, LI_RECORD] = pint[src, PI_RECORD]
     s_max = int(pint[:, PI_STEPS].max())
     slots = worker_slots()
     ktab = scratch("ktab", ktab_shape(shape, slots, s_max))

@@ -203,12 +203,13 @@ def test_results_do_not_depend_on_batch_size_or_chunking(paper):
     assert _same(whole.final_qd_m_s, chunked.final_qd_m_s)
 
 
-def test_lanes_share_a_pack_only_with_equal_step_counts(paper):
-    """Variants are integrated four to a thread in SIMD lanes, and a pack's lanes share one time loop:
-    a batch mixing steps per period (64, 72, 80) and transients packs them apart, pads the
-    incomplete packs, and every variant's results are bit-identical to those of a batch of its own
-    (so neither its lane, its pack-mates nor padding lanes touch it); the work memory of the kernel
-    sits in its worker slots, so the memory per variant does not grow with the steps per period."""
+def test_lanes_with_different_step_counts_do_not_touch_each_other(paper):
+    """Variants are integrated four to a thread in SIMD lanes, each with its own steps per period,
+    transient and record window (the pack's time loop runs to the longest). A batch mixing steps per
+    period (64, 72, 80) and transients fills packs whose lanes share one clock, one S with different
+    windows, and different S with a padding lane; every variant's results are bit-identical to those
+    of a batch of its own, so neither its lane, its pack-mates nor padding touch it. The kernel's
+    work memory sits in its worker slots: the memory per variant does not grow with the steps."""
     from engine.ensemble import bytes_per_variant, kernel_shape_of, lane_packs, slot_bytes
     from engine.kernels.rk4 import LANES, N_PINT, PI_STEPS, PI_TRANSIENT
 
@@ -229,11 +230,10 @@ def test_lanes_share_a_pack_only_with_equal_step_counts(paper):
     pint[:, PI_STEPS] = steps
     pint[:, PI_TRANSIENT] = [s.transient_periods for s in settings]
     packs = lane_packs(pint)
-    assert packs.shape[1] == LANES
+    assert packs.shape == (2, LANES)
     assert sorted(int(r) for r in packs.ravel() if r >= 0) == list(range(len(steps)))
-    for pack in packs:
-        rows = [int(r) for r in pack if r >= 0]
-        assert len({(steps[r], settings[r].transient_periods) for r in rows}) == 1
+    mixes = {tuple(sorted({(steps[r], settings[r].transient_periods) for r in p if r >= 0})) for p in packs}
+    assert ((64, 10), (64, 12)) in mixes and ((72, 10), (80, 10)) in mixes
     shape = kernel_shape_of(mixed.models[0], n_terms=4, harmonics=8, subharmonics=4, precision="f64",
                             lyapunov=False)
     assert slot_bytes(shape, 256) > 3 * slot_bytes(shape, 64)

@@ -52,9 +52,10 @@ BIG = 1e300                  # "no sample yet" for running minima and maxima
 # pint columns (per-variant integers; a pack's lanes share the first three and the decimation)
 PI_STEPS, PI_TRANSIENT, PI_RECORD, PI_SERIES_SLOT, PI_DECIMATE = range(5)
 N_PINT = 5
-# lint columns (per lane of a pack): output row of the lane's variant (-1: a padding lane), series slot
-LI_ROW, LI_SERIES = range(2)
-N_LINT = 2
+# lint columns (per lane of a pack): output row of the lane's variant (-1: a padding lane), series slot,
+# steps per period, transient and record periods
+LI_ROW, LI_SERIES, LI_STEPS, LI_TRANSIENT, LI_RECORD = range(5)
+N_LINT = 5
 
 
 @dataclass(frozen=True)
@@ -162,13 +163,34 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
         for slot in range(ktab.shape[0]):
             g = ti.atomic_add(queue[0], 1)
             while g < pr.shape[0]:
-                S = pint[g, PI_STEPS]
-                TS = pint[g, PI_TRANSIENT] * S
-                NREC = pint[g, PI_RECORD] * S
-                END = TS + NREC
+                # Step counts per lane: lanes of one pack may differ in steps per period, transient and
+                # record window; the time loop runs to the longest, and each lane reduces its own window.
+                Sl = ti.Vector.zero(ti.i32, W)
+                TSl = ti.Vector.zero(ti.i32, W)
+                NRl = ti.Vector.zero(ti.i32, W)
+                ENDl = ti.Vector.zero(ti.i32, W)
+                ly0l = ti.Vector.zero(ti.i32, W)
+                rl = ti.Vector.zero(ti.i32, W)               # step within the lane's current mesh period
+                rq = ti.Vector.zero(ti.i32, QH * W)          # record sample index mod q S, per q and lane
+                Smax = 1
+                max_end = 0
+                for l in range(W):
+                    Sl[l] = lint[g, l, LI_STEPS]
+                    TSl[l] = lint[g, l, LI_TRANSIENT] * Sl[l]
+                    NRl[l] = lint[g, l, LI_RECORD] * Sl[l]
+                    ENDl[l] = TSl[l] + NRl[l]
+                    ly0l[l] = (lint[g, l, LI_TRANSIENT] // 2) * Sl[l]   # tangent starts mid-transient
+                    Smax = ti.max(Smax, Sl[l])
+                    max_end = ti.max(max_end, ENDl[l])
+                uni_s = 1                                    # one S: table rows shared by the lanes
+                uni = 1                                      # one S, transient and record: one clock
+                for l in range(W):
+                    if Sl[l] != Sl[0]:
+                        uni_s = 0
+                    if Sl[l] != Sl[0] or TSl[l] != TSl[0] or NRl[l] != NRl[0]:
+                        uni = 0
                 dec = ti.max(pint[g, PI_DECIMATE], 1)
                 n_series = series.shape[1]
-                inv_S = 1.0 / ti.cast(S, ti.f64)
 
                 # Per-lane parameters in local arrays, index c * W + lane.
                 minv = ti.Vector.zero(real, n * W)
@@ -225,25 +247,26 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 # one period: tabulate them once per pack (row t = 2 r + 2 c) in the slot's work rows.
                 # kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so a spur jump
                 # there is always taken from the right and u keeps full precision.
-                for t in range(2 * S + 1):
-                    base = ti.cast(t, ti.f64) * 0.5 * inv_S
+                for t in range(2 * Smax + 1):
                     for l in range(W):
-                        te_a = pr[g, O["te_a"], l]
-                        for mi in ti.static(range(m)):
-                            kd = ti.static(kind_of[mi])
-                            u = base - pr[g, O["delay"] + mi, l]
-                            ktab[slot, t][mi * W + l] = ti.cast(ti.cast(pr[g, O["km"] + mi, l] * wave_ratio(
-                                u, pr[g, O["wave_code"] + kd, l], pr[g, O["wave_ea"] + kd, l],
-                                pr[g, O["wave_eb"] + kd, l], pr[g, O["wave_ratio"] + kd, l],
-                                pr[g, O["wave_phase"] + kd, l]), real), ti.f64)
-                            e_ = ti.cast(0.0, ti.f64)
-                            ed_ = ti.cast(0.0, ti.f64)
-                            if te_a != 0.0:
-                                arg = TWO_PI * u + pr[g, O["te_phi"], l]
-                                e_ = ti.cast(ti.cast(te_a * ti.sin(arg), real), ti.f64)
-                                ed_ = ti.cast(ti.cast(pr[g, O["te_r"], l] * ti.cos(arg), real), ti.f64)
-                            ktab[slot, t][MW + mi * W + l] = e_
-                            ktab[slot, t][2 * MW + mi * W + l] = ed_
+                        if t <= 2 * Sl[l]:
+                            base = ti.cast(t, ti.f64) * 0.5 * (1.0 / ti.cast(Sl[l], ti.f64))
+                            te_a = pr[g, O["te_a"], l]
+                            for mi in ti.static(range(m)):
+                                kd = ti.static(kind_of[mi])
+                                u = base - pr[g, O["delay"] + mi, l]
+                                ktab[slot, t][mi * W + l] = ti.cast(ti.cast(pr[g, O["km"] + mi, l] * wave_ratio(
+                                    u, pr[g, O["wave_code"] + kd, l], pr[g, O["wave_ea"] + kd, l],
+                                    pr[g, O["wave_eb"] + kd, l], pr[g, O["wave_ratio"] + kd, l],
+                                    pr[g, O["wave_phase"] + kd, l]), real), ti.f64)
+                                e_ = ti.cast(0.0, ti.f64)
+                                ed_ = ti.cast(0.0, ti.f64)
+                                if te_a != 0.0:
+                                    arg = TWO_PI * u + pr[g, O["te_phi"], l]
+                                    e_ = ti.cast(ti.cast(te_a * ti.sin(arg), real), ti.f64)
+                                    ed_ = ti.cast(ti.cast(pr[g, O["te_r"], l] * ti.cos(arg), real), ti.f64)
+                                ktab[slot, t][MW + mi * W + l] = e_
+                                ktab[slot, t][2 * MW + mi * W + l] = ed_
                 # Running reductions (engine.metrics) and folded Fourier sums.
                 sts = ti.Vector.zero(ti.f64, NS * MW)            # index stat MW + mesh W + lane
                 for c in range(MW):
@@ -252,7 +275,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     sts[STAT_BACK_KV_MIN * MW + c] = BIG
                     sts[STAT_D_MAX * MW + c] = -BIG
                     sts[STAT_D_MIN * MW + c] = BIG
-                for j in range(S * (QH * (QH + 1) // 2)):
+                for j in range(Smax * (QH * (QH + 1) // 2)):
                     fold[slot, j] = ti.Vector.zero(ti.f64, MW)
                 d_prev = ti.Vector.zero(ti.f64, m * W)
                 st = ti.Vector.zero(ti.i32, W)
@@ -278,7 +301,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 vxds = ti.Vector.zero(real, n * W)
                 stx = ti.Vector.zero(real, n * W)
                 stv = ti.Vector.zero(real, n * W)
-                ly0 = (pint[g, PI_TRANSIENT] // 2) * S      # tangent starts mid-transient to align first
                 if ti.static(LYAP):
                     # A fixed, generic start: every coordinate, no rigid content, unit norm.
                     for l in range(W):
@@ -293,19 +315,41 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             vx[i * W + l] = vx[i * W + l] / ti.sqrt(nrm2)
 
                 kk = 0
-                while kk <= END:
-                    rk = kk - TS
-                    t1 = 2 * (kk % S)                            # table rows t1 + 1 (half step), t1 + 2 (end)
-                    if has_te == 1:
-                        rh = ktab[slot, t1 + 1]
-                        re_ = ktab[slot, t1 + 2]
-                        for c in ti.static(range(3 * MW)):
-                            kb[3 * MW + c] = ti.cast(rh[c], real)
-                            kb[6 * MW + c] = ti.cast(re_[c], real)
+                live = 1
+                while kk <= max_end and live == 1:
+                    # Table rows of the half step and the end of this step (t1 + 1, t1 + 2, t1 = 2 r).
+                    if uni_s == 1:
+                        t1 = 2 * rl[0]
+                        if has_te == 1:
+                            rh = ktab[slot, t1 + 1]
+                            re_ = ktab[slot, t1 + 2]
+                            for c in ti.static(range(3 * MW)):
+                                kb[3 * MW + c] = ti.cast(rh[c], real)
+                                kb[6 * MW + c] = ti.cast(re_[c], real)
+                        else:
+                            for c in ti.static(range(MW)):
+                                kb[3 * MW + c] = ti.cast(ktab[slot, t1 + 1][c], real)
+                                kb[6 * MW + c] = ti.cast(ktab[slot, t1 + 2][c], real)
                     else:
-                        for c in ti.static(range(MW)):
-                            kb[3 * MW + c] = ti.cast(ktab[slot, t1 + 1][c], real)
-                            kb[6 * MW + c] = ti.cast(ktab[slot, t1 + 2][c], real)
+                        for l in range(W):
+                            t1 = 2 * rl[l]
+                            for q3 in ti.static(range(3)):
+                                for mi in ti.static(range(m)):
+                                    kb[3 * MW + q3 * MW + mi * W + l] = ti.cast(ktab[slot, t1 + 1][q3 * MW + mi * W + l], real)
+                                    kb[6 * MW + q3 * MW + mi * W + l] = ti.cast(ktab[slot, t1 + 2][q3 * MW + mi * W + l], real)
+                    any_ly = 0
+                    n_rec = 0
+                    n_end = 0
+                    act = ti.Vector.zero(ti.i32, W)          # the lane's record window holds this sample
+                    for l in range(W):
+                        rk_ = kk - TSl[l]
+                        if rk_ >= 0 and rk_ < NRl[l]:
+                            act[l] = 1
+                            n_rec += 1
+                        if kk == ENDl[l]:
+                            n_end += 1
+                        if kk >= ly0l[l] and kk < ENDl[l]:
+                            any_ly = 1
                     for c in range(n * W):
                         xs[c] = x[c]
                         xds[c] = xd[c]
@@ -357,7 +401,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 xs[i * W + l] = x[i * W + l] + hc * v_
                                 xds[i * W + l] = xd[i * W + l] + hc * a
                         if ti.static(LYAP):
-                            if kk >= ly0 and kk < END:
+                            if any_ly == 1:
                                 # Variational equations of (M3): dh/ddelta = 1 outside the gap, 0 inside.
                                 for l in range(W):
                                     tac = ti.Vector.zero(real, n)
@@ -387,85 +431,115 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                         stv[i * W + l] += wgt * a
                                         vxs[i * W + l] = vx[i * W + l] + hc * v_
                                         vxds[i * W + l] = vxd[i * W + l] + hc * a
-                        if stage == 0 and kk == END:
-                            # The end sample: closes the last contact interval and is the last section point.
-                            jl = NREC // S - 1
+                        if stage == 0 and n_end > 0:
+                            # The end sample of a lane: closes its last contact interval, is its last
+                            # section point, and its state is the lane's final state.
                             for l in range(W):
-                                row = lint[g, l, LI_ROW]
-                                for mi in ti.static(range(m)):
-                                    dm = ti.cast(dcur[mi * W + l], ti.f64)
-                                    sp, bk = interval(d_prev[mi * W + l], dm, b64[l])
-                                    sts[STAT_SEP_SUM * MW + mi * W + l] += sp
-                                    sts[STAT_BACK_SUM * MW + mi * W + l] += bk
-                                    if row >= 0 and st[l] == STATUS_OK:
-                                        poinc[row, jl, mi, 0] = dm
-                                        poinc[row, jl, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
-                                    if st[l] == STATUS_OK and (ti.abs(dm) > bound_d[l] or non_finite64(dm)
-                                                               or sts[STAT_D_MAX * MW + mi * W + l] > bound_d[l]
-                                                               or sts[STAT_D_MIN * MW + mi * W + l] < -bound_d[l]):
-                                        st[l] = STATUS_DIVERGED
-                                        st_tau[l] = ti.cast(END, ti.f64) * ti.cast(h[l], ti.f64)
-                            stage = 4
-                        else:
-                            if stage == 0 and rk >= 0:
-                                # Reductions over the samples at the start of every record step.
-                                first = rk == 0
-                                for c in range(MW):
-                                    kv = ti.cast(Fcur[c], ti.f64) / f0m[c]
+                                if kk == ENDl[l]:
+                                    row = lint[g, l, LI_ROW]
+                                    jl = NRl[l] // Sl[l] - 1
+                                    for mi in ti.static(range(m)):
+                                        dm = ti.cast(dcur[mi * W + l], ti.f64)
+                                        sp, bk = interval(d_prev[mi * W + l], dm, b64[l])
+                                        sts[STAT_SEP_SUM * MW + mi * W + l] += sp
+                                        sts[STAT_BACK_SUM * MW + mi * W + l] += bk
+                                        if row >= 0 and st[l] == STATUS_OK:
+                                            poinc[row, jl, mi, 0] = dm
+                                            poinc[row, jl, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+                                        if st[l] == STATUS_OK and (ti.abs(dm) > bound_d[l] or non_finite64(dm)
+                                                                   or sts[STAT_D_MAX * MW + mi * W + l] > bound_d[l]
+                                                                   or sts[STAT_D_MIN * MW + mi * W + l] < -bound_d[l]):
+                                            st[l] = STATUS_DIVERGED
+                                            st_tau[l] = ti.cast(ENDl[l], ti.f64) * ti.cast(h[l], ti.f64)
+                                    if row >= 0:
+                                        for i in ti.static(range(n)):
+                                            final[row, i] = ti.cast(x[i * W + l], ti.f64)
+                                            final[row, n + i] = ti.cast(xd[i * W + l], ti.f64)
+                        if stage == 0 and n_rec > 0:
+                            # Reductions over the samples at the start of every record step.
+                            for mi in ti.static(range(m)):
+                                for l in range(W):
+                                    c = mi * W + l
+                                    on = act[l] == 1
+                                    first = kk == TSl[l]
+                                    kv = ti.cast(Fcur[c], ti.f64) / f0[l]
                                     dm = ti.cast(dcur[c], ti.f64)
-                                    bb = b64m[c]
-                                    sts[STAT_KV_MAX * MW + c] = ti.max(sts[STAT_KV_MAX * MW + c], kv)
-                                    sts[STAT_KV_MIN * MW + c] = ti.min(sts[STAT_KV_MIN * MW + c], kv)
-                                    sts[STAT_KV_SUM * MW + c] += kv
-                                    sts[STAT_KV2_SUM * MW + c] += kv * kv
-                                    bmin = sts[STAT_BACK_KV_MIN * MW + c]
-                                    sts[STAT_BACK_KV_MIN * MW + c] = ti.select(dm < -bb, ti.min(bmin, kv), bmin)
-                                    sts[STAT_D_MAX * MW + c] = ti.max(sts[STAT_D_MAX * MW + c], dm)
-                                    sts[STAT_D_MIN * MW + c] = ti.min(sts[STAT_D_MIN * MW + c], dm)
+                                    bb = b64[l]
                                     sp, bk = interval(d_prev[c], dm, bb)
-                                    sts[STAT_SEP_SUM * MW + c] += ti.select(first, 0.0, sp)
-                                    sts[STAT_BACK_SUM * MW + c] += ti.select(first, 0.0, bk)
-                                    d_prev[c] = dm
-                                # Single-sided DFT at l f_m / q, folded: the phasor of sample rk depends
-                                # only on rk mod q S, so each q keeps the running sums of delta - static
-                                # per residue; their DFT is taken once, after the time loop.
-                                dev = ti.Vector.zero(ti.f64, MW)
-                                for c in ti.static(range(MW)):
-                                    dev[c] = ti.cast(dcur[c], ti.f64) - dstat[c]
+                                    kmax = sts[STAT_KV_MAX * MW + c]
+                                    kmin = sts[STAT_KV_MIN * MW + c]
+                                    bmin = sts[STAT_BACK_KV_MIN * MW + c]
+                                    dmax = sts[STAT_D_MAX * MW + c]
+                                    dmin = sts[STAT_D_MIN * MW + c]
+                                    sts[STAT_KV_MAX * MW + c] = ti.select(on, ti.max(kmax, kv), kmax)
+                                    sts[STAT_KV_MIN * MW + c] = ti.select(on, ti.min(kmin, kv), kmin)
+                                    sts[STAT_KV_SUM * MW + c] += ti.select(on, kv, 0.0)
+                                    sts[STAT_KV2_SUM * MW + c] += ti.select(on, kv * kv, 0.0)
+                                    sts[STAT_BACK_KV_MIN * MW + c] = ti.select(on and dm < -bb, ti.min(bmin, kv), bmin)
+                                    sts[STAT_D_MAX * MW + c] = ti.select(on, ti.max(dmax, dm), dmax)
+                                    sts[STAT_D_MIN * MW + c] = ti.select(on, ti.min(dmin, dm), dmin)
+                                    sts[STAT_SEP_SUM * MW + c] += ti.select(on and not first, sp, 0.0)
+                                    sts[STAT_BACK_SUM * MW + c] += ti.select(on and not first, bk, 0.0)
+                                    d_prev[c] = ti.select(on, dm, d_prev[c])
+                            # Single-sided DFT at l f_m / q, folded: the phasor of sample rk depends
+                            # only on rk mod q S, so each q keeps the running sums of delta - static
+                            # per residue (rows Smax q (q - 1) / 2 + residue); their DFT is taken once,
+                            # after the time loop.
+                            dev = ti.Vector.zero(ti.f64, MW)
+                            for c in ti.static(range(MW)):
+                                dev[c] = ti.cast(dcur[c], ti.f64) - dstat[c]
+                            if uni == 1:
                                 for qi in ti.static(range(QH)):
-                                    fr = S * (qi * (qi + 1) // 2) + rk % ((qi + 1) * S)
+                                    fr = Smax * (qi * (qi + 1) // 2) + rq[qi * W]
                                     fold[slot, fr] = fold[slot, fr] + dev
-                                if rk > 0 and rk % S == 0:
-                                    j = rk // S - 1
-                                    for l in range(W):
-                                        row = lint[g, l, LI_ROW]
-                                        if row >= 0:
+                            else:
+                                for l in range(W):
+                                    if act[l] == 1:
+                                        for qi in ti.static(range(QH)):
+                                            fr = Smax * (qi * (qi + 1) // 2) + rq[qi * W + l]
                                             for mi in ti.static(range(m)):
-                                                poinc[row, j, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
-                                                poinc[row, j, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
-                                if rk % dec == 0 and rk // dec < n_series:
-                                    for l in range(W):
-                                        sl = lint[g, l, LI_SERIES]
-                                        if sl >= 0:
-                                            for mi in ti.static(range(m)):
-                                                series[sl, rk // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
-                                                series[sl, rk // dec, mi, 1] = ti.cast(Fcur[mi * W + l], ti.f64) / f0[l]
-                            stage += 1
-                    if kk < END:
-                        for l in range(W):
-                            h6 = h[l] / ti.cast(6.0, real)
-                            for i in ti.static(range(n)):
-                                x[i * W + l] += h6 * sx[i * W + l]
-                                xd[i * W + l] += h6 * sv[i * W + l]
-                                if ti.static(LYAP):
-                                    vx[i * W + l] += ti.select(kk >= ly0, h6 * stx[i * W + l], ti.cast(0.0, real))
-                                    vxd[i * W + l] += ti.select(kk >= ly0, h6 * stv[i * W + l], ti.cast(0.0, real))
-                        for c in range(3 * MW):
-                            kb[c] = kb[6 * MW + c]
-                        kk += 1
-                        if kk % S == 0:
-                            n_ok = 0
+                                                fold[slot, fr][mi * W + l] = fold[slot, fr][mi * W + l] + dev[mi * W + l]
                             for l in range(W):
+                                if act[l] == 1:
+                                    rk_ = kk - TSl[l]
+                                    for qi in ti.static(range(QH)):
+                                        nq = rq[qi * W + l] + 1
+                                        rq[qi * W + l] = ti.select(nq == (qi + 1) * Sl[l], 0, nq)
+                                    row = lint[g, l, LI_ROW]
+                                    if row >= 0 and rk_ > 0 and rl[l] == 0:
+                                        j = rk_ // Sl[l] - 1
+                                        for mi in ti.static(range(m)):
+                                            poinc[row, j, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                                            poinc[row, j, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+                                    sl = lint[g, l, LI_SERIES]
+                                    if sl >= 0 and rk_ % dec == 0 and rk_ // dec < n_series:
+                                        for mi in ti.static(range(m)):
+                                            series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                                            series[sl, rk_ // dec, mi, 1] = ti.cast(Fcur[mi * W + l], ti.f64) / f0[l]
+                        stage += 1
+                    for l in range(W):
+                        h6 = h[l] / ti.cast(6.0, real)
+                        for i in ti.static(range(n)):
+                            x[i * W + l] += h6 * sx[i * W + l]
+                            xd[i * W + l] += h6 * sv[i * W + l]
+                            if ti.static(LYAP):
+                                on_ly = kk >= ly0l[l] and kk < ENDl[l]
+                                vx[i * W + l] += ti.select(on_ly, h6 * stx[i * W + l], ti.cast(0.0, real))
+                                vxd[i * W + l] += ti.select(on_ly, h6 * stv[i * W + l], ti.cast(0.0, real))
+                    for c in range(3 * MW):
+                        kb[c] = kb[6 * MW + c]
+                    kk += 1
+                    n_edge = 0
+                    for l in range(W):
+                        rl[l] += 1
+                        if rl[l] == Sl[l]:
+                            rl[l] = 0
+                            n_edge += 1
+                    if n_edge > 0:
+                        n_live = 0
+                        for l in range(W):
+                            if rl[l] == 0 and kk <= ENDl[l]:
+                                # The end of one of the lane's mesh periods.
                                 if ti.static(is_f32):
                                     # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (MODEL.md 3).
                                     s1 = ti.cast(0.0, real)
@@ -492,10 +566,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                         xd[i * W + l] = 0.0
                                         vx[i * W + l] = 0.0
                                         vxd[i * W + l] = 0.0
-                                else:
-                                    n_ok += 1
                                 if ti.static(LYAP):
-                                    if kk > ly0 and st[l] == STATUS_OK:
+                                    if kk > ly0l[l] and st[l] == STATUS_OK:
                                         s1 = ti.cast(0.0, real)
                                         s2 = ti.cast(0.0, real)
                                         for i in ti.static(range(n)):
@@ -507,34 +579,46 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                             vxd[i * W + l] -= phi[i * W + l] * s2
                                             nrm2 += ti.cast(vx[i * W + l] * vx[i * W + l] + vxd[i * W + l] * vxd[i * W + l], ti.f64)
                                         nrm = ti.sqrt(nrm2)
-                                        if kk > TS:
+                                        if kk > TSl[l]:
                                             lsum[l] += ti.log(nrm)
                                         for i in ti.static(range(n)):
                                             vx[i * W + l] = vx[i * W + l] / ti.cast(nrm, real)
                                             vxd[i * W + l] = vxd[i * W + l] / ti.cast(nrm, real)
-                            if n_ok == 0:
-                                kk = END + 1               # every lane diverged: leave the time loop
-                    else:
-                        kk += 1
+                            if st[l] == STATUS_OK and kk <= ENDl[l]:
+                                n_live += 1
+                        if n_live == 0:
+                            live = 0                         # every lane diverged or done: leave the loop
 
-                # The DFT of the folded sums, all meshes and lanes at once (the phasor of a residue is
-                # the same for all of them): base phasor exact per residue r of q S, powers by product.
+                # The DFT of the folded sums, all meshes and lanes at once: base phasor exact per
+                # residue r of q S (one per lane, shared when the lanes share S), powers by product.
                 hacc = ti.Vector.zero(ti.f64, LH * QH * 2 * MW)     # ((l Q + q) 2 + re/im) MW + mesh W + lane
                 for qi in range(QH):
-                    qS = (qi + 1) * S
-                    r0 = S * (qi * (qi + 1) // 2)
-                    for r in range(qS):
+                    r0 = Smax * (qi * (qi + 1) // 2)
+                    for r in range((qi + 1) * Smax):
                         fv = fold[slot, r0 + r]
-                        ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast(qS, ti.f64)
-                        zr = ti.cos(ang)
-                        zi = ti.sin(ang)
+                        zr = ti.Vector.zero(ti.f64, W)
+                        zi = ti.Vector.zero(ti.f64, W)
+                        if uni_s == 1:
+                            ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast((qi + 1) * Smax, ti.f64)
+                            c0 = ti.cos(ang)
+                            s0 = ti.sin(ang)
+                            for l in ti.static(range(W)):
+                                zr[l] = c0
+                                zi[l] = s0
+                        else:
+                            for l in ti.static(range(W)):
+                                qS = (qi + 1) * Sl[l]
+                                if r < qS:
+                                    ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast(qS, ti.f64)
+                                    zr[l] = ti.cos(ang)
+                                    zi[l] = ti.sin(ang)
                         pr_ = zr
                         pi_ = zi
                         for li in range(LH):
                             hb = (li * QH + qi) * 2 * MW
                             for c in ti.static(range(MW)):
-                                hacc[hb + c] += fv[c] * pr_
-                                hacc[hb + MW + c] += fv[c] * pi_
+                                hacc[hb + c] += fv[c] * pr_[c % W]
+                                hacc[hb + MW + c] += fv[c] * pi_[c % W]
                             tmp = pr_ * zr - pi_ * zi
                             pi_ = pr_ * zi + pi_ * zr
                             pr_ = tmp
@@ -549,9 +633,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         for mi in ti.static(range(m)):
                             for k in ti.static(range(NS)):
                                 stats[row, mi, k] = sts[k * MW + mi * W + l]
-                        for i in ti.static(range(n)):
-                            final[row, i] = ti.cast(x[i * W + l], ti.f64)
-                            final[row, n + i] = ti.cast(xd[i * W + l], ti.f64)
                         status[row] = st[l]
                         status_tau[row] = st_tau[l]
                         lyap[row] = lsum[l]
