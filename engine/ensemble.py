@@ -356,21 +356,23 @@ def lane_packs(pint: np.ndarray) -> np.ndarray:
     together. Which rows share a pack never changes a row's results."""
     from .kernels.rk4 import LANES, PI_DECIMATE, PI_RECORD, PI_STEPS, PI_TRANSIENT
 
-    order = sorted(range(pint.shape[0]), key=lambda r: (int(pint[r, PI_DECIMATE]), int(pint[r, PI_STEPS]),
-                                                        int(pint[r, PI_TRANSIENT]), int(pint[r, PI_RECORD]), r))
-    packs, cost = [], []
-    i = 0
-    while i < len(order):
-        dec = int(pint[order[i], PI_DECIMATE])
-        lanes = [order[i]]
-        i += 1
-        while len(lanes) < LANES and i < len(order) and int(pint[order[i], PI_DECIMATE]) == dec:
-            lanes.append(order[i])
-            i += 1
-        packs.append(lanes + [-1] * (LANES - len(lanes)))
-        cost.append(max(int(pint[r, PI_STEPS]) * int(pint[r, PI_TRANSIENT] + pint[r, PI_RECORD]) for r in lanes))
-    order_p = sorted(range(len(packs)), key=lambda k: (-cost[k], k))
-    return np.array([packs[k] for k in order_p], dtype=np.int64).reshape(len(packs), LANES)
+    V = pint.shape[0]
+    dec, S, T, P = (pint[:, k].astype(np.int64) for k in (PI_DECIMATE, PI_STEPS, PI_TRANSIENT, PI_RECORD))
+    order = np.lexsort((np.arange(V), P, T, S, dec))
+    # Cut the sorted rows into packs of LANES, starting a new pack where the decimation changes.
+    starts = [0]
+    for i in np.flatnonzero(np.diff(dec[order])) + 1:
+        starts.append(int(i))
+    starts.append(V)
+    packs = []
+    for a_, b_ in zip(starts[:-1], starts[1:]):
+        seg = order[a_:b_]
+        pad = (-len(seg)) % LANES
+        packs.append(np.concatenate([seg, np.full(pad, -1, dtype=np.int64)]).reshape(-1, LANES))
+    packs = np.concatenate(packs) if packs else np.zeros((0, LANES), dtype=np.int64)
+    src = np.where(packs >= 0, packs, packs[:, :1])
+    cost = (S[src] * (T[src] + P[src])).max(axis=1)
+    return packs[np.argsort(-cost, kind="stable")]
 
 
 def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.ndarray, *, record_periods: int,
