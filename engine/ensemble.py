@@ -291,18 +291,18 @@ def _n_terms_for(models: Sequence[Model]) -> int:
 def ktab_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]:
     """The kernel's work table of stiffness, TE and TE rate at the 2 S + 1 stage times of one mesh
     period, one row of (2 S + 1) x 3 x meshes x lanes numbers per worker slot, refilled for every pack."""
-    from .kernels.rk4 import LANES
+    from .kernels.rk4 import lanes_for
 
-    return (slots, 2 * int(steps_per_period) + 1, 3 * shape.m * LANES)
+    return (slots, 2 * int(steps_per_period) + 1, 3 * shape.m * lanes_for(shape.precision))
 
 
 def fold_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]:
     """The kernel's folded Fourier sums: for q = 1..Q the sums of delta - static per residue of the
     sample index modulo q S, S Q (Q + 1) / 2 x meshes x lanes numbers per worker slot."""
-    from .kernels.rk4 import LANES
+    from .kernels.rk4 import lanes_for
 
     Q = shape.subharmonics
-    return (slots, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m * LANES)
+    return (slots, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m * lanes_for(shape.precision))
 
 
 _SCRATCH = threading.local()
@@ -346,20 +346,21 @@ def slot_bytes(shape, steps_per_period: int) -> int:
                 + int(np.prod(fold_shape(shape, 1, steps_per_period))))
 
 
-def lane_packs(pint: np.ndarray) -> np.ndarray:
-    """Rows grouped into packs of LANES for the kernel: (packs, LANES) row indices, -1 for padding lanes.
+def lane_packs(pint: np.ndarray, lanes: int = 4) -> np.ndarray:
+    """Rows grouped into packs of ``lanes`` for the kernel: (packs, lanes) row indices, -1 for padding.
 
     A pack's lanes run one time loop to the longest of them, so rows are sorted by steps per period,
     transient and record periods before they are cut into packs: a grid design fills whole packs with
     equal step counts (one shared clock), a space-filling design (every speed its own steps) packs
     neighbours whose runs differ little. Costlier packs come first so that the worker slots finish
     together. Which rows share a pack never changes a row's results."""
-    from .kernels.rk4 import LANES, PI_DECIMATE, PI_RECORD, PI_STEPS, PI_TRANSIENT
+    from .kernels.rk4 import PI_DECIMATE, PI_RECORD, PI_STEPS, PI_TRANSIENT
 
+    LANES = int(lanes)
     V = pint.shape[0]
     dec, S, T, P = (pint[:, k].astype(np.int64) for k in (PI_DECIMATE, PI_STEPS, PI_TRANSIENT, PI_RECORD))
     order = np.lexsort((np.arange(V), P, T, S, dec))
-    # Cut the sorted rows into packs of LANES, starting a new pack where the decimation changes.
+    # Cut the sorted rows into packs, starting a new pack where the decimation changes.
     starts = [0]
     for i in np.flatnonzero(np.diff(dec[order])) + 1:
         starts.append(int(i))
@@ -381,7 +382,7 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     the rows into lanes, provides the worker slots' work rows and returns the raw per-row outputs
     (dimensionless, the kernel's layout): stats, harm, poinc, final, status, status_tau, lyap, series."""
     from .kernels.rk4 import (LI_RECORD, LI_ROW, LI_SERIES, LI_STEPS, LI_TRANSIENT, N_LINT, N_STATS, PI_RECORD,
-                              PI_SERIES_SLOT, PI_STEPS, PI_TRANSIENT)
+                              PI_SERIES_SLOT, PI_STEPS, PI_TRANSIENT, lanes_for)
 
     V = pr.shape[0]
     m, n = shape.m, shape.n
@@ -391,7 +392,7 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
                series=np.full((max(series_slots, 1), max(n_series, 1), m, 2), np.nan))
     if not V:
         return out
-    packs = lane_packs(pint)
+    packs = lane_packs(pint, lanes_for(shape.precision))
     src = np.where(packs >= 0, packs, packs[:, :1])             # padding lanes repeat the pack's first row
     pr3 = np.ascontiguousarray(pr[src].transpose(0, 2, 1))
     init3 = np.ascontiguousarray(init[src].transpose(0, 2, 1))

@@ -12,8 +12,9 @@ most three nonzeros, so one right-hand side costs O(meshes) instead of the O(dof
 starts every variant without rigid momentum, and in f32 the projector P is re-applied every mesh period.
 
 Lanes. The driver packs variants that share their step counts (steps per period S, transient and
-record periods) into packs of :data:`LANES`; a pack is integrated by one thread, each variant in its own
-lane: every local is an array indexed ``c * LANES + lane`` and the arithmetic of a right-hand side is one
+record periods) into packs of :func:`lanes_for` variants (4 in f64, 8 in f32: one 256-bit register); a pack
+is integrated by one thread, each variant in its own lane: every local is an array indexed
+``c * lanes + lane`` and the arithmetic of a right-hand side is one
 loop over the lanes, which the compiler turns into packed (AVX) instructions. The lanes never mix: every
 lane does exactly the operations a lone variant would, so results do not depend on which variants share
 a pack, and a diverging lane is flagged (its state reset to zero, its results discarded) while the
@@ -44,7 +45,12 @@ import taichi as ti
 
 from .mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
 STATUS_OK, STATUS_DIVERGED = 0, 1
-LANES = 4                    # variants per pack: one 256-bit register of f64 (AVX2/AVX-512VL)
+LANES = 4                    # variants per pack in f64: one 256-bit register (AVX2)
+
+
+def lanes_for(precision: str) -> int:
+    """Variants per pack: as many as one 256-bit register holds (4 in f64, 8 in f32)."""
+    return 8 if precision == "f32" else LANES
 N_STATS = 9                  # per-mesh running reductions, see STAT_*
 (STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
  STAT_SEP_SUM, STAT_BACK_SUM) = range(N_STATS)
@@ -133,7 +139,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     is_f32 = shape.precision == "f32"
     LYAP = shape.lyapunov
     LH, QH = shape.harmonics, shape.subharmonics
-    W = LANES
+    W = lanes_for(shape.precision)
     MW = m * W                 # one number per half-mesh and lane
     NS = N_STATS
     pairs = shape.pairs
@@ -146,7 +152,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     f = mesh_functions(shape, real)
     non_finite, non_finite64, wave_ratio, interval = f.non_finite, f.non_finite64, f.wave_ratio, f.interval
 
-    MW = m * LANES
+    MW = m * W
 
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=3), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
@@ -314,6 +320,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         for i in ti.static(range(n)):
                             vx[i * W + l] = vx[i * W + l] / ti.sqrt(nrm2)
 
+                zero_r = ti.cast(0.0, real)
                 kk = 0
                 live = 1
                 while kk <= max_end and live == 1:
@@ -353,13 +360,13 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     for c in range(n * W):
                         xs[c] = x[c]
                         xds[c] = xd[c]
-                        sx[c] = 0.0
-                        sv[c] = 0.0
+                        sx[c] = zero_r
+                        sv[c] = zero_r
                         if ti.static(LYAP):
                             vxs[c] = vx[c]
                             vxds[c] = vxd[c]
-                            stx[c] = 0.0
-                            stv[c] = 0.0
+                            stx[c] = zero_r
+                            stv[c] = zero_r
                     stage = 0
                     while stage < 4:
                         po = ti.select(stage == 0, 0, ti.select(stage == 3, 2, 1)) * 3 * MW
@@ -562,10 +569,10 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     # A diverged lane goes on from rest so that it never computes with
                                     # infinities; its results are discarded.
                                     for i in ti.static(range(n)):
-                                        x[i * W + l] = 0.0
-                                        xd[i * W + l] = 0.0
-                                        vx[i * W + l] = 0.0
-                                        vxd[i * W + l] = 0.0
+                                        x[i * W + l] = zero_r
+                                        xd[i * W + l] = zero_r
+                                        vx[i * W + l] = zero_r
+                                        vxd[i * W + l] = zero_r
                                 if ti.static(LYAP):
                                     if kk > ly0l[l] and st[l] == STATUS_OK:
                                         s1 = ti.cast(0.0, real)
