@@ -459,7 +459,7 @@ chains(10, out)
 n_iter = 2_000_000
 best = 1e9
 import os
-for _ in range(5):
+for _ in range(10):
     t = time.perf_counter(); chains(n_iter, out); best = min(best, time.perf_counter() - t)
 asm = "\n".join(chains.inspect_asm().values())
 n_sd, n_pd = len(re.findall(r"vfmadd\w*sd", asm)), len(re.findall(r"vfmadd\w*pd", asm))
@@ -578,7 +578,7 @@ def main(argv=None) -> None:
     print(f"# machine: nproc={ncores}, {cpu_model()}; S={S} steps/period, T={T}, P={P}, "
           f"L={L_HARM}, Q={Q_SUB}; load average at start {load0:.1f}", flush=True)
     peak = fma_peak_flops()
-    print(f"# scalar f64 FMA peak (all cores, best of 5): {peak / 1e9:.2f} GFLOP/s", flush=True)
+    print(f"# scalar f64 FMA peak (all cores, best of 10): {peak / 1e9:.2f} GFLOP/s", flush=True)
     if args.quick:
         cold = float("nan")
         cached = taichi_first_call(None)
@@ -649,16 +649,27 @@ def main(argv=None) -> None:
                          rel_agreement(ref.per_mesh["kv_max"], ti_s.per_mesh["kv_max"][0]), float("nan")))
             ratio.setdefault("scipy", rate_ti / r)
 
+    # A neighbour on the shared machine can slow the first probe; the peak is the better of two probes,
+    # before and after the runs, so that a disturbed probe does not inflate the fractions.
+    peak_end = fma_peak_flops()
+    print(f"# scalar f64 FMA peak after the runs: {peak_end / 1e9:.2f} GFLOP/s; used: the larger", flush=True)
+    if peak_end > peak:
+        fma_fraction *= peak / peak_end
+        peak = peak_end
     print()
     print(f"load average at end {os.getloadavg()[0]:.1f}")
+    # "of FMA peak" is issue 3's measure: against the scalar f64 FMA rate measured above. "of 4-lane
+    # bound": against 4 x that, the most packed 256-bit f64 code could issue on the same ports.
     print("| implementation | variants | compile s | wall s | CPU s | variant-steps/s "
-          "| Taichi / impl | max rel. diff kv_max vs Taichi | GFLOP/s | of FMA peak |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| Taichi / impl | max rel. diff kv_max vs Taichi | GFLOP/s | of FMA peak | of 4-lane bound |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for (name, V, tc, wall, cpu, r, rat, agr, fl) in rows:
         fls = f"{fl / 1e9:.2f}" if np.isfinite(fl) else "-"
         frac = f"{fl / peak:.0%}" if np.isfinite(fl) else "-"
+        frac4 = f"{fl / (4.0 * peak):.0%}" if np.isfinite(fl) else "-"
         tcs = f"{tc:.1f}" if np.isfinite(tc) else "-"
-        print(f"| {name} | {V} | {tcs} | {wall:.3f} | {cpu:.3f} | {r:.3g} | {rat:.2f} | {agr:.1e} | {fls} | {frac} |")
+        print(f"| {name} | {V} | {tcs} | {wall:.3f} | {cpu:.3f} | {r:.3g} | {rat:.2f} | {agr:.1e} | {fls} | {frac} "
+              f"| {frac4} |")
     print()
     print(f"taichi_vs_numba={ratio['numba-dense']:.2f} taichi_vs_numpy={ratio['numpy']:.1f} "
           f"taichi_vs_scipy={ratio['scipy']:.0f} fma_fraction={fma_fraction:.2f}")

@@ -11,7 +11,7 @@ Poincare points, harmonics), independent of the number of steps and of the steps
 18 kB for the paper's set with P = 48 (:func:`bytes_per_variant`). The stiffness/TE table of one mesh
 period (3 m (2 S + 1) numbers per lane) and the folded Fourier sums (m S Q (Q + 1) / 2 per lane) are
 work rows of the kernel's worker slots, one slot per thread, reused pack after pack
-(:func:`slot_bytes`: about 0.44 MB per slot at S = 64). :data:`DEFAULT_MEMORY_BUDGET_MB` bounds one
+(:func:`slot_bytes`: about 0.39 MB per slot at S = 64). :data:`DEFAULT_MEMORY_BUDGET_MB` bounds one
 chunk. Time series are stored only for the rows asked for, decimated.
 
 Results are bit-identical whatever the batch size, chunking or order: each variant is integrated in

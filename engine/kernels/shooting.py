@@ -1,6 +1,6 @@
 """Taichi kernel for batched shooting: the orbit over q mesh periods with its variational equations.
 
-For every variant (one parallel loop over variants, the time loop inside, as :mod:`engine.kernels.rk4`)
+For every variant (one parallel loop over variants, the time loop inside)
 the kernel integrates (M3) in the dimensionless physical coordinates of (P12) with fixed-step RK4,
 **the same steps, stage times and excitation evaluation as the ensemble kernel**, so its discrete
 period map is the brute-force integrator's discrete period map, and alongside it a set of tangent
@@ -21,7 +21,7 @@ arithmetic and the reduced monodromy is exact.
 
 The tangents live in an ndarray (V, 2(n-1), 2n) and are advanced in a dynamic loop over vectors within
 each step, with the orbit's per-stage masks and stiffness held in locals: one copy of the tangent code,
-so the cold compile stays near that of the ensemble kernel. The parameter row is exactly
+so the cold compile stays short. The parameter row is exactly
 :func:`engine.kernels.rk4.param_layout` (the ensemble's packing is reused).
 
 Per-mesh reductions over the q periods, samples at the start of every step as :mod:`engine.metrics`:
