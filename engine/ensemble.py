@@ -3,7 +3,8 @@
 The driver assembles every variant (:func:`engine.assembly.assemble`), resolves its run settings
 (:func:`engine.run_settings.resolve_run` with the modal data of :mod:`engine.modes`), packs the
 dimensionless per-variant parameters into numpy arrays, groups variants by kernel shape (topology, N,
-halves), chunks each group to a memory budget, calls the kernel and turns its running reductions into
+halves), chunks each group to a memory budget, packs each chunk's variants into SIMD lanes
+(:func:`lane_packs`, :func:`integrate_rows`), calls the kernel and turns its running reductions into
 the metrics of :mod:`engine.metrics`.
 
 Memory: per variant O(states + P x meshes + meshes x L x Q) numbers (parameters, state, reductions,

@@ -154,6 +154,19 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
 
     MW = m * W
 
+    @ti.func
+    def advance(acc, l, wgt, hc, minv: ti.template(), y: ti.template(), yd: ti.template(), ys: ti.template(),
+                yds: ti.template(), sy: ti.template(), syd: ti.template()):
+        # One RK4 stage of lane l: its share of the weighted sums, and the state for the next stage
+        # (acc holds the stage's forces; dividing by the diagonal mass here is M^-1 of (M3)).
+        for i in ti.static(range(n)):
+            a = acc[i] * minv[i * W + l]
+            v_ = yds[i * W + l]
+            sy[i * W + l] += wgt * v_
+            syd[i * W + l] += wgt * a
+            ys[i * W + l] = y[i * W + l] + hc * v_
+            yds[i * W + l] = yd[i * W + l] + hc * a
+
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=3), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
             lint: ti.types.ndarray(dtype=ti.i32, ndim=3), init: ti.types.ndarray(dtype=ti.f64, ndim=3),
@@ -399,14 +412,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 Fcur[mi * W + l] = F
                                 for j in ti.static(range(len(g_cols[mi]))):
                                     acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * F
-                            hc = cnext * h[l]
-                            for i in ti.static(range(n)):
-                                a = acc[i] * minv[i * W + l]
-                                v_ = xds[i * W + l]
-                                sx[i * W + l] += wgt * v_
-                                sv[i * W + l] += wgt * a
-                                xs[i * W + l] = x[i * W + l] + hc * v_
-                                xds[i * W + l] = xd[i * W + l] + hc * a
+                            advance(acc, l, wgt, cnext * h[l], minv, x, xd, xs, xds, sx, sv)
                         if ti.static(LYAP):
                             if any_ly == 1:
                                 # Variational equations of (M3): dh/ddelta = 1 outside the gap, 0 inside.
@@ -430,14 +436,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                               + ti.select(outside, kb[po + mi * W + l] * dd, ti.cast(0.0, real)))
                                         for j in ti.static(range(len(g_cols[mi]))):
                                             tac[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * dF
-                                    hc = cnext * h[l]
-                                    for i in ti.static(range(n)):
-                                        a = tac[i] * minv[i * W + l]
-                                        v_ = vxds[i * W + l]
-                                        stx[i * W + l] += wgt * v_
-                                        stv[i * W + l] += wgt * a
-                                        vxs[i * W + l] = vx[i * W + l] + hc * v_
-                                        vxds[i * W + l] = vxd[i * W + l] + hc * a
+                                    advance(tac, l, wgt, cnext * h[l], minv, vx, vxd, vxs, vxds, stx, stv)
                         if stage == 0 and n_end > 0:
                             # The end sample of a lane: closes its last contact interval, is its last
                             # section point, and its state is the lane's final state.
