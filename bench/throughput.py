@@ -614,7 +614,7 @@ def main(argv=None) -> None:
         # The worker slots' work rows (a few hundred kB) are kept by the driver between calls, as the
         # numba peers' folded sums are; the best of two repeats leaves their first touch out.
         out_arrays(V, shape.m, P, S)[3].fill(0.0)
-        reps = 2 if V <= 4096 else 1
+        reps = 5 if V <= 256 else (2 if V <= 4096 else 1)     # short calls: more repeats against the noise
         wall, cpu, o = timed(taichi_run, reps)
         kv_ti = o["stats"][:, :, 0]
         rate_ti = V * steps / wall

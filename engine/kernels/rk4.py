@@ -153,6 +153,12 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     non_finite, non_finite64, wave_ratio, interval = f.non_finite, f.non_finite64, f.wave_ratio, f.interval
 
     MW = m * W
+    # The parameters the stiffness/TE table is made of (with the steps per period).
+    TABLE_KEY = tuple(O["km"] + i for i in range(m)) + tuple(
+        O[name] + i for name, ln in (("delay", m), ("wave_code", nk), ("wave_ea", nk), ("wave_eb", nk),
+                                     ("wave_ratio", nk), ("wave_phase", nk), ("te_a", 1), ("te_r", 1),
+                                     ("te_phi", 1)) for i in range(ln))
+    NKEY = len(TABLE_KEY)
 
     @ti.func
     def advance(acc, l, wgt, hc, minv: ti.template(), y: ti.template(), yd: ti.template(), ys: ti.template(),
@@ -180,6 +186,10 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
         # One worker slot per task: without it the CPU backend hands each thread >= 512 iterations.
         ti.loop_config(block_dim=1)
         for slot in range(ktab.shape[0]):
+            # What the slot's table was filled from (steps per period and table parameters per lane):
+            # a pack whose lanes repeat it (a grid over speed, backlash, torque) reuses the table.
+            tkey = ti.Vector.zero(ti.f64, (NKEY + 1) * W)
+            tvalid = 0
             g = ti.atomic_add(queue[0], 1)
             while g < pr.shape[0]:
                 # Step counts per lane: lanes of one pack may differ in steps per period, transient and
@@ -266,9 +276,20 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 # one period: tabulate them once per pack (row t = 2 r + 2 c) in the slot's work rows.
                 # kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so a spur jump
                 # there is always taken from the right and u keeps full precision.
+                same = tvalid
+                for l in range(W):
+                    if ti.cast(Sl[l], ti.f64) != tkey[l]:
+                        same = 0
+                    tkey[l] = ti.cast(Sl[l], ti.f64)
+                    for k in ti.static(range(NKEY)):
+                        v = pr[g, TABLE_KEY[k], l]
+                        if v != tkey[(k + 1) * W + l]:
+                            same = 0
+                        tkey[(k + 1) * W + l] = v
+                tvalid = 1
                 for t in range(2 * Smax + 1):
                     for l in range(W):
-                        if t <= 2 * Sl[l]:
+                        if same == 0 and t <= 2 * Sl[l]:
                             base = ti.cast(t, ti.f64) * 0.5 * (1.0 / ti.cast(Sl[l], ti.f64))
                             te_a = pr[g, O["te_a"], l]
                             for mi in ti.static(range(m)):
