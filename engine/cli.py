@@ -15,9 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, RunFailure
 
 EXIT_INPUT = 2
+EXIT_RUN_FAILED = 1              # a run stopped by something other than its input (finished chunks kept)
 
 
 def _gearset(args):
@@ -234,6 +235,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"herringbone: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except RunFailure as exc:
+        print(f"herringbone: error: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except KeyboardInterrupt:
         print("herringbone: interrupted", file=sys.stderr)
         return 130

@@ -3,9 +3,17 @@
 Every problem with user input (a preset name, a YAML file, a ``--set`` override, a study) is raised as
 :class:`InputError`, whose text is one line naming the source, the key path and what is wrong. The CLI
 prints that line and exits with status 2; nothing else in the engine catches it.
+
+A run that stops for a reason outside the input (a Dask worker lost, a chunk that raised on a worker)
+raises :class:`RunFailure`: one line saying what failed and that the finished chunks are kept; the CLI
+exits with status 1.
 """
 
 from __future__ import annotations
+
+
+class RunFailure(RuntimeError):
+    """A run stopped by a failure that is not the user's input; what was computed before it is kept."""
 
 
 class InputError(ValueError):

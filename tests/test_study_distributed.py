@@ -3,6 +3,7 @@ LocalCluster (``--workers 2``), each giving the same bits as a local run."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -44,31 +45,28 @@ def _stop(proc: subprocess.Popen) -> None:
         proc.wait(timeout=10)
 
 
-@pytest.fixture(scope="module")
-def dask_cluster(tmp_path_factory):
-    """``dask scheduler`` and two ``dask worker`` processes (one thread each); torn down afterwards."""
-    if not DASK.exists():
-        pytest.skip("the dask command is not installed")
-    root = tmp_path_factory.mktemp("dask")
+@contextlib.contextmanager
+def _cluster(root, n_workers: int, env: dict | None = None):
+    """``dask scheduler`` and ``n_workers`` ``dask worker`` processes (one thread each) on 127.0.0.1."""
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     procs: list[subprocess.Popen] = []
     logs = []
 
-    def start(args, name):
+    def start(args, name, extra=None):
         log = open(root / f"{name}.log", "w")
         logs.append(log)
         p = subprocess.Popen([str(DASK), *args], stdout=log, stderr=subprocess.STDOUT, cwd=root,
-                             start_new_session=True)
+                             start_new_session=True, env={**os.environ, **(extra or {})})
         procs.append(p)
         return p
 
     try:
         start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], "scheduler")
-        for k in range(2):
+        for k in range(n_workers):
             start(["worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard",
                    "--host", "127.0.0.1", "--local-directory", str(root / f"w{k}"), "--name", f"w{k}"],
-                  f"worker{k}")
+                  f"worker{k}", env)
         from distributed import Client
 
         deadline = time.monotonic() + 90
@@ -81,11 +79,11 @@ def dask_cluster(tmp_path_factory):
                     raise
                 time.sleep(0.5)
         try:
-            client.wait_for_workers(2, timeout=90)
-            assert len(client.scheduler_info()["workers"]) == 2
+            client.wait_for_workers(n_workers, timeout=90)
+            assert len(client.scheduler_info()["workers"]) == n_workers
         finally:
             client.close()
-        yield address, root
+        yield address
     finally:
         for p in reversed(procs):
             _stop(p)
@@ -93,6 +91,16 @@ def dask_cluster(tmp_path_factory):
             log.close()
     for p in procs:
         assert p.poll() is not None
+
+
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory):
+    """``dask scheduler`` and two ``dask worker`` processes (one thread each); torn down afterwards."""
+    if not DASK.exists():
+        pytest.skip("the dask command is not installed")
+    root = tmp_path_factory.mktemp("dask")
+    with _cluster(root, 2) as address:
+        yield address, root
 
 
 def plain_study() -> dict:
@@ -165,6 +173,26 @@ def test_unreachable_scheduler_is_one_line_exit_2(local_runs, tmp_path):
                timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "cannot reach the Dask scheduler" in one_line(proc.stderr)
+    assert not (tmp_path / "x").exists()             # checked before anything is written
+    bad = cli("run", p, "--out", tmp_path / "y", "--scheduler", "127.0.0.1", "--no-report", timeout=120)
+    assert bad.returncode == 2 and "tcp://HOST:PORT" in one_line(bad.stderr)
+
+
+def test_a_chunk_failing_on_a_worker_is_one_line_exit_1(local_runs, tmp_path):
+    """A worker that cannot run a chunk (here its HERRINGBONE_THREADS is not a number, so the chunk
+    raises there): the run stops with one line naming the chunk and the error, exit status 1, no
+    traceback, and the results directory with its manifest stays for --resume."""
+    if not DASK.exists():
+        pytest.skip("the dask command is not installed")
+    p, _ = local_runs["plain"]
+    out = tmp_path / "broken"
+    (tmp_path / "cluster").mkdir()
+    with _cluster(tmp_path / "cluster", 1, env={"HERRINGBONE_THREADS": "two"}) as address:
+        proc = cli("run", p, "--out", out, "--scheduler", address, "--no-report", timeout=600)
+    assert proc.returncode == 1, proc.stderr
+    line = one_line(proc.stderr)
+    assert "failed on a Dask worker" in line and "ValueError" in line and "--resume" in line
+    assert (out / "manifest.json").exists()
 
 
 def test_workers_must_be_positive(local_runs, tmp_path):

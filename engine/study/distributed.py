@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 import threading
 
-from ..errors import InputError
+from ..errors import InputError, RunFailure
 
 
 try:                                        # distributed refuses duck-typed plugins (TypeError)
@@ -58,6 +58,26 @@ def _run_chunk_here(study, variants, init, series_rows):
 
 def _chunk_task(study, variants, init, series_rows):
     return _on_taichi_thread(_run_chunk_here, study, variants, init, series_rows)
+
+
+def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
+    """A TCP connection to the scheduler's address, before anything is written: an unreachable or
+    malformed ``--scheduler`` is one clear line (InputError), and no output directory is left behind."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if parts.scheme not in ("tcp", "tls") or not host or not port:
+        raise InputError(f"expected tcp://HOST:PORT, got {address!r}", source="--scheduler")
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {address}: {exc}", source="--scheduler") from None
 
 
 def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows, n_coords_of, *,
@@ -115,7 +135,13 @@ def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows
         while in_flight:
             fut = next(ac)
             plan = in_flight.pop(fut.key)
-            out = fut.result()
+            try:
+                out = fut.result()
+            except Exception as exc:       # a worker lost or a chunk that raised there: not the input
+                raise RunFailure(f"chunk {plan.index} failed on a Dask worker ({type(exc).__name__}: "
+                                 f"{str(exc).splitlines()[0] if str(exc) else 'no message'}); the "
+                                 f"{len(finished)} chunks finished are kept in {store.path}: run again "
+                                 f"with --resume") from None
             record_chunk(store, manifest, plan, out, progress)
             finished.add(plan.index)
             if stop.requested:

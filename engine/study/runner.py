@@ -265,6 +265,10 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
               study_text: str = "") -> int:
     """Run (or resume) a study into ``out_dir``; returns the process exit status (0, or 130 if stopped)."""
     out_dir = Path(out_dir)
+    if scheduler:
+        from .distributed import check_scheduler
+
+        check_scheduler(scheduler)
     store, manifest, plans = prepare(study, out_dir, resume=resume, restart=restart, study_text=study_text)
     n = manifest["n_variants"]
     done_chunks = {p.index for p in plans if store.chunk_done(p.index)}
