@@ -39,6 +39,7 @@ from .rk4 import KernelShape, param_layout
 
 TWO_PI = 2.0 * math.pi
 STATUS_OK, STATUS_DIVERGED = 0, 1
+TL = 4                       # tangent vectors per lane group (one 256-bit register of f64)
 # pint columns
 SP_STEPS, SP_PERIODS, SP_TANGENTS = range(3)
 N_SPINT = 3
@@ -80,27 +81,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             F[mi] = damp + kv[mi] * hval
             outside[mi] = ti.select(ti.abs(d) > b, 1.0, 0.0)
         return delta, F, outside
-
-    @ti.func
-    def tangent_accel(vx, vxd, outside, kv, minv, gval, kt, ct, cm, damp_always):
-        """Variational equations: h' = 1 outside the gap, 0 inside (MODEL.md 5)."""
-        acc = ti.Vector.zero(real, n)
-        for p in ti.static(range(NP)):
-            i, j = ti.static(pairs[p][0], pairs[p][1])
-            f = kt[p] * (vx[i] - vx[j]) + ct[p] * (vxd[i] - vxd[j])
-            acc[i] -= f
-            acc[j] += f
-        for mi in ti.static(range(m)):
-            dd = ti.cast(0.0, real)
-            dr = ti.cast(0.0, real)
-            for j in ti.static(range(len(g_cols[mi]))):
-                dd += gval[g_off[mi] + j] * vx[g_cols[mi][j]]
-                dr += gval[g_off[mi] + j] * vxd[g_cols[mi][j]]
-            dmp = ti.select((damp_always != 0) | (outside[mi] > 0.5), cm[mi] * dr, 0.0)
-            dF = dmp + outside[mi] * kv[mi] * dd
-            for j in ti.static(range(len(g_cols[mi]))):
-                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
-        return acc * minv
 
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
@@ -202,14 +182,25 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     xs = xs_new
                 x = x + (h / 6.0) * sum_x
                 xd = xd + (h / 6.0) * sum_v
-                # Tangent vectors: the same RK4 step, each stage with the orbit's stage mask and stiffness.
-                for jt in range(NTAN):
-                    vx = ti.Vector([tan[v, jt, i] for i in ti.static(range(n))], dt=real)
-                    vxd = ti.Vector([tan[v, jt, n + i] for i in ti.static(range(n))], dt=real)
-                    vxs = vx
-                    vxds = vxd
-                    sum_tx = ti.Vector.zero(real, n)
-                    sum_tv = ti.Vector.zero(real, n)
+                # Tangent vectors: the same RK4 step, each stage with the orbit's stage mask and stiffness;
+                # TL of them at a time in lanes (locals indexed c TL + lane, the right-hand side one
+                # loop over the lanes, which the compiler vectorises).
+                for jg in range((NTAN + TL - 1) // TL):
+                    tv = ti.Vector.zero(real, n * TL)
+                    tvd = ti.Vector.zero(real, n * TL)
+                    tvs = ti.Vector.zero(real, n * TL)
+                    tvds = ti.Vector.zero(real, n * TL)
+                    stx = ti.Vector.zero(real, n * TL)
+                    stv = ti.Vector.zero(real, n * TL)
+                    for l in range(TL):
+                        jt = jg * TL + l
+                        if jt < NTAN:
+                            for i in ti.static(range(n)):
+                                tv[i * TL + l] = tan[v, jt, i]
+                                tvd[i * TL + l] = tan[v, jt, n + i]
+                    for c in range(n * TL):
+                        tvs[c] = tv[c]
+                        tvds[c] = tvd[c]
                     for stage in range(4):
                         ks = kh
                         os = o1
@@ -221,18 +212,40 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         elif stage == 3:
                             ks = k1
                             os = o3
-                        tacc = tangent_accel(vxs, vxds, os, ks, minv, gval, kt, ct, cm, damp_always)
                         wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
-                        sum_tx += wgt * vxds
-                        sum_tv += wgt * tacc
                         cnext = ti.select(stage == 2, 1.0, 0.5) * h
-                        vxs = vx + cnext * vxds
-                        vxds = vxd + cnext * tacc
-                    nvx = vx + (h / 6.0) * sum_tx
-                    nvxd = vxd + (h / 6.0) * sum_tv
-                    for i in ti.static(range(n)):
-                        tan[v, jt, i] = nvx[i]
-                        tan[v, jt, n + i] = nvxd[i]
+                        for l in range(TL):
+                            # Variational equations: h' = 1 outside the gap, 0 inside (MODEL.md 5).
+                            acc = ti.Vector.zero(real, n)
+                            for p in ti.static(range(NP)):
+                                i, j = ti.static(pairs[p][0], pairs[p][1])
+                                fp = (kt[p] * (tvs[i * TL + l] - tvs[j * TL + l])
+                                      + ct[p] * (tvds[i * TL + l] - tvds[j * TL + l]))
+                                acc[i] -= fp
+                                acc[j] += fp
+                            for mi in ti.static(range(m)):
+                                dd = ti.cast(0.0, real)
+                                dr = ti.cast(0.0, real)
+                                for j in ti.static(range(len(g_cols[mi]))):
+                                    dd += gval[g_off[mi] + j] * tvs[g_cols[mi][j] * TL + l]
+                                    dr += gval[g_off[mi] + j] * tvds[g_cols[mi][j] * TL + l]
+                                dmp = ti.select((damp_always != 0) | (os[mi] > 0.5), cm[mi] * dr, 0.0)
+                                dF = dmp + os[mi] * ks[mi] * dd
+                                for j in ti.static(range(len(g_cols[mi]))):
+                                    acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
+                            for i in ti.static(range(n)):
+                                a_ = acc[i] * minv[i]
+                                v_ = tvds[i * TL + l]
+                                stx[i * TL + l] += wgt * v_
+                                stv[i * TL + l] += wgt * a_
+                                tvs[i * TL + l] = tv[i * TL + l] + cnext * v_
+                                tvds[i * TL + l] = tvd[i * TL + l] + cnext * a_
+                    for l in range(TL):
+                        jt = jg * TL + l
+                        if jt < NTAN:
+                            for i in ti.static(range(n)):
+                                tan[v, jt, i] = tv[i * TL + l] + (h / 6.0) * stx[i * TL + l]
+                                tan[v, jt, n + i] = tvd[i * TL + l] + (h / 6.0) * stv[i * TL + l]
                 k0, e0, ed0 = k1, e1, ed1
                 kk += 1
                 if kk % S == 0:
