@@ -19,9 +19,10 @@ back with diag(Phi^T M, Phi^T M): the monodromy in the reduced basis. The rigid 
 force (G phi = 0, K_t phi = C_t phi = 0), so the physical tangents keep Phi^T M phi = 0 in exact
 arithmetic and the reduced monodromy is exact.
 
-The tangents live in an ndarray (V, 2(n-1), 2n) and are advanced in a dynamic loop over vectors within
-each step, with the orbit's per-stage masks and stiffness held in locals: one copy of the tangent code,
-so the cold compile stays short. The parameter row is exactly
+The tangents live in an ndarray (V, 2(n-1), 2n) and are advanced in a dynamic loop over groups of
+:data:`TL` vectors within each step, the vectors of a group in SIMD lanes (locals indexed c TL + lane,
+the right-hand side one loop over the lanes), with the orbit's per-stage masks and stiffness held in
+locals: one copy of the tangent code, so the cold compile stays short. The parameter row is exactly
 :func:`engine.kernels.rk4.param_layout` (the ensemble's packing is reused).
 
 Per-mesh reductions over the q periods, samples at the start of every step as :mod:`engine.metrics`:
