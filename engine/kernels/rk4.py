@@ -201,9 +201,16 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 ly0l = ti.Vector.zero(ti.i32, W)
                 rl = ti.Vector.zero(ti.i32, W)               # step within the lane's current mesh period
                 rq = ti.Vector.zero(ti.i32, QH * W)          # record sample index mod q S, per q and lane
+                rowl = ti.Vector.zero(ti.i32, W)             # output row of the lane (-1: padding)
+                serl = ti.Vector.zero(ti.i32, W)             # its time-series slot (-1: none)
+                has_series = 0
                 Smax = 1
                 max_end = 0
                 for l in range(W):
+                    rowl[l] = lint[g, l, LI_ROW]
+                    serl[l] = lint[g, l, LI_SERIES]
+                    if serl[l] >= 0:
+                        has_series = 1
                     Sl[l] = lint[g, l, LI_STEPS]
                     TSl[l] = lint[g, l, LI_TRANSIENT] * Sl[l]
                     NRl[l] = lint[g, l, LI_RECORD] * Sl[l]
@@ -381,6 +388,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     any_ly = 0
                     n_rec = 0
                     n_end = 0
+                    n_edge0 = 0
                     act = ti.Vector.zero(ti.i32, W)          # the lane's record window holds this sample
                     for l in range(W):
                         rk_ = kk - TSl[l]
@@ -391,6 +399,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             n_end += 1
                         if kk >= ly0l[l] and kk < ENDl[l]:
                             any_ly = 1
+                        if rl[l] == 0:
+                            n_edge0 += 1
                     for c in range(n * W):
                         xs[c] = x[c]
                         xds[c] = xd[c]
@@ -463,7 +473,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             # section point, and its state is the lane's final state.
                             for l in range(W):
                                 if kk == ENDl[l]:
-                                    row = lint[g, l, LI_ROW]
+                                    row = rowl[l]
                                     jl = NRl[l] // Sl[l] - 1
                                     for mi in ti.static(range(m)):
                                         dm = ti.cast(dcur[mi * W + l], ti.f64)
@@ -528,21 +538,27 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                                 fold[slot, fr][mi * W + l] = fold[slot, fr][mi * W + l] + dev[mi * W + l]
                             for l in range(W):
                                 if act[l] == 1:
-                                    rk_ = kk - TSl[l]
                                     for qi in ti.static(range(QH)):
                                         nq = rq[qi * W + l] + 1
                                         rq[qi * W + l] = ti.select(nq == (qi + 1) * Sl[l], 0, nq)
-                                    row = lint[g, l, LI_ROW]
-                                    if row >= 0 and rk_ > 0 and rl[l] == 0:
+                            if n_edge0 > 0:
+                                # Section points: the samples at the starts of the record periods.
+                                for l in range(W):
+                                    rk_ = kk - TSl[l]
+                                    if act[l] == 1 and rowl[l] >= 0 and rk_ > 0 and rl[l] == 0:
                                         j = rk_ // Sl[l] - 1
                                         for mi in ti.static(range(m)):
-                                            poinc[row, j, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
-                                            poinc[row, j, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
-                                    sl = lint[g, l, LI_SERIES]
-                                    if sl >= 0 and rk_ % dec == 0 and rk_ // dec < n_series:
-                                        for mi in ti.static(range(m)):
-                                            series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
-                                            series[sl, rk_ // dec, mi, 1] = ti.cast(Fcur[mi * W + l], ti.f64) / f0[l]
+                                            poinc[rowl[l], j, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                                            poinc[rowl[l], j, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+                            if has_series == 1:
+                                for l in range(W):
+                                    rk_ = kk - TSl[l]
+                                    sl = serl[l]
+                                    if act[l] == 1 and sl >= 0:
+                                        if rk_ % dec == 0 and rk_ // dec < n_series:
+                                            for mi in ti.static(range(m)):
+                                                series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                                                series[sl, rk_ // dec, mi, 1] = ti.cast(Fcur[mi * W + l], ti.f64) / f0[l]
                         stage += 1
                     for l in range(W):
                         h6 = h[l] / ti.cast(6.0, real)
