@@ -41,7 +41,7 @@ def main(argv=None) -> None:
     designs = {"grid (64 backlash values per speed)": np.repeat(np.linspace(4000.0, 12000.0, n_speeds), V // n_speeds),
                "random speeds (every variant its own S)": rng.uniform(4000.0, 12000.0, V)}
     run_batch([base], st)                                            # compile / load the kernel
-    print(f"| design | variants | distinct steps per period | kernel s | variant-steps/s |")
+    print("| design | variants | distinct steps per period | kernel s | variant-steps/s |")
     print("|---|---:|---:|---:|---:|")
     rates = {}
     for name, speeds in designs.items():

@@ -243,8 +243,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 bound_x = ti.Vector.zero(ti.f64, W)
                 bound_d = ti.Vector.zero(ti.f64, W)
                 dstat = ti.Vector.zero(ti.f64, m * W)
-                b64m = ti.Vector.zero(ti.f64, m * W)
-                f0m = ti.Vector.zero(ti.f64, m * W)
                 phi = ti.Vector.zero(real, n * W)
                 pw = ti.Vector.zero(real, n * W)
                 x = ti.Vector.zero(real, n * W)
@@ -266,8 +264,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     for mi in ti.static(range(m)):
                         cm[mi * W + l] = ti.cast(pr[g, O["cm"] + mi, l], real)
                         dstat[mi * W + l] = pr[g, O["dstat"] + mi, l]
-                        b64m[mi * W + l] = pr[g, O["b"], l]
-                        f0m[mi * W + l] = pr[g, O["f0"], l]
                     b[l] = ti.cast(pr[g, O["b"], l], real)
                     b64[l] = pr[g, O["b"], l]
                     da[l] = ti.cast(pr[g, O["damp_always"], l], ti.i32)
