@@ -567,7 +567,7 @@ def main(argv=None) -> None:
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
     ncores = os.cpu_count() or 1
 
-    from engine.ensemble import ensure_taichi, integrate_rows, run_batch
+    from engine.ensemble import ensure_taichi, integrate_rows, run_batch, worker_slots
     from engine.kernels.rk4 import N_PINT, get_kernel
     from engine.run_settings import RunSettings
 
@@ -597,7 +597,9 @@ def main(argv=None) -> None:
     run_dense(pr, GP, KR, CR, FR, Y0, S, 1, P, *out_arrays(8, shape.m, P, S))
     t_nb_dense = time.perf_counter() - t0
     fl_sparse, fl_dense = flops_sparse(shape, S, T, P), flops_dense(shape, S, T, P)
-    print(f"# FLOPs per RK4 step: sparse physical {fl_sparse:.0f}, dense reduced {fl_dense:.0f}", flush=True)
+    print(f"# FLOPs per RK4 step: sparse physical {fl_sparse:.0f}, dense reduced {fl_dense:.0f} (the stiffness "
+          f"table {stiff_flops(shape, S, T, P):.0f} of them, filled per variant by the peers, per slot by the "
+          f"engine here)", flush=True)
 
     ratio, fma_fraction = {}, float("nan")
     for V in counts:
@@ -618,8 +620,11 @@ def main(argv=None) -> None:
         wall, cpu, o = timed(taichi_run, reps)
         kv_ti = o["stats"][:, :, 0]
         rate_ti = V * steps / wall
-        rows.append(("taichi-sparse", V, cold, wall, cpu, rate_ti, 1.0, 0.0, rate_ti * fl_sparse))
-        fma_fraction = rate_ti * fl_sparse / peak
+        # The engine fills a worker slot's stiffness table once while the packs repeat its parameters
+        # (all variants here share the geometry and S): count at most one fill per slot, not per variant.
+        fl_ti = fl_sparse - stiff_flops(shape, S, T, P) * (1.0 - min(1.0, worker_slots() / V))
+        rows.append(("taichi-sparse", V, cold, wall, cpu, rate_ti, 1.0, 0.0, rate_ti * fl_ti))
+        fma_fraction = rate_ti * fl_ti / peak
         GP, KR, CR, FR, Y0 = dense_blocks(models, shape, pr, z0)
         for name, tc, fl in (("numba-sparse", t_nb_sparse, fl_sparse), ("numba-dense", t_nb_dense, fl_dense)):
             def nb_run(name=name):
