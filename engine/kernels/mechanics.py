@@ -1,10 +1,12 @@
 """Taichi functions shared by the ensemble and shooting kernels: stiffness, TE, mesh forces, (M3).
 
-The right-hand side of (M3) in physical coordinates, scaled as in (P12): the trapezoid or sinusoidal
-stiffness of each half-mesh (MODEL.md 2, M1), the TE and its rate (MODEL.md 4), the mesh deflections and
-signed forces with the backlash dead zone (P5-P9), the accelerations (diagonal M, twist pairs, sparse
-G) and their variational equations (MODEL.md 5). They are built per kernel shape and precision, so the
-loops over meshes, coordinates and G's nonzeros unroll with ``ti.static``.
+The right-hand side of (M3) in physical coordinates, scaled as in (P12), for one variant: the trapezoid
+or sinusoidal stiffness of each half-mesh (MODEL.md 2, M1), the TE and its rate (MODEL.md 4), the mesh
+deflections and signed forces with the backlash dead zone (P5-P9) and the accelerations (diagonal M,
+twist pairs, sparse G); the contact-interval shares of metrics.py. They are built per kernel shape and
+precision, so the loops over meshes, coordinates and G's nonzeros unroll with ``ti.static``. The
+ensemble kernel uses the stiffness and interval helpers and writes its lane-wise right-hand side out
+(every local an array over lanes); the shooting kernel uses them all for its orbit.
 """
 
 
@@ -19,7 +21,7 @@ SPUR_EPS_BETA = 1e-12        # the same spur switch as engine.stiffness.SPUR_EPS
 
 def mesh_functions(shape, real):
     """The ``ti.func`` helpers of one kernel shape (engine.kernels.rk4.KernelShape) and precision."""
-    n, m = shape.n, shape.m
+    m = shape.m
     NT = shape.n_terms
     g_cols, g_off, pairs, kind_of = shape.g_cols, shape.g_offsets, shape.pairs, shape.kind_of
     NP = len(pairs)
@@ -112,44 +114,11 @@ def mesh_functions(shape, real):
         return acc * minv
 
     @ti.func
-    def tangent_accel(vx, vxd, delta, kv, minv, gval, kt, ct, cm, b, damp_always):
-        """Variational equations of (M3): dh/ddelta = 1 outside the gap, 0 inside (MODEL.md 5)."""
-        acc = ti.Vector.zero(real, n)
-        for p in ti.static(range(NP)):
-            i, j = ti.static(pairs[p][0], pairs[p][1])
-            f = kt[p] * (vx[i] - vx[j]) + ct[p] * (vxd[i] - vxd[j])
-            acc[i] -= f
-            acc[j] += f
-        for mi in ti.static(range(m)):
-            dd = ti.cast(0.0, real)
-            dr = ti.cast(0.0, real)
-            for j in ti.static(range(len(g_cols[mi]))):
-                dd += gval[g_off[mi] + j] * vx[g_cols[mi][j]]
-                dr += gval[g_off[mi] + j] * vxd[g_cols[mi][j]]
-            outside = ti.abs(delta[mi]) > b
-            dF = (ti.select((damp_always != 0) | outside, cm[mi] * dr, ti.cast(0.0, real))
-                  + ti.select(outside, kv[mi] * dd, ti.cast(0.0, real)))
-            for j in ti.static(range(len(g_cols[mi]))):
-                acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
-        return acc * minv
-
-    @ti.func
     def load(pr: ti.template(), v, off: ti.template(), length: ti.template()):
         out = ti.Vector.zero(real, length)
         for i in ti.static(range(length)):
             out[i] = ti.cast(pr[v, off + i], real)
         return out
-
-    @ti.func
-    def load64(pr: ti.template(), v, off: ti.template(), length: ti.template()):
-        out = ti.Vector.zero(ti.f64, length)
-        for i in ti.static(range(length)):
-            out[i] = pr[v, off + i]
-        return out
-
-    @ti.func
-    def project(x, phi, pw):
-        return x - phi * pw.dot(x)
 
     @ti.func
     def interval(d0, d1, b):
@@ -165,4 +134,5 @@ def mesh_functions(shape, real):
         under = ti.select(flat, ti.select(d0 < b, 1.0, 0.0), ti.select(dd > 0.0, tu, 1.0 - tu))
         return ti.max(under - back, 0.0), back
 
-    return SimpleNamespace(non_finite=non_finite, non_finite64=non_finite64, wave_ratio=wave_ratio, excitation=excitation, forces=forces, accel=accel, tangent_accel=tangent_accel, load=load, load64=load64, project=project, interval=interval)
+    return SimpleNamespace(non_finite=non_finite, non_finite64=non_finite64, wave_ratio=wave_ratio,
+                           excitation=excitation, forces=forces, accel=accel, load=load, interval=interval)

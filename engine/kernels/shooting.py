@@ -63,25 +63,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     O = {k: v[0] for k, v in lay.items()}
     NP = len(pairs)
     f = mesh_functions(shape, real)
-    non_finite, excitation, accel, load = f.non_finite, f.excitation, f.accel, f.load
-
-    @ti.func
-    def forces(x, xd, kv, e, ed, gval, cm, b, damp_always):
-        delta = ti.Vector.zero(real, m)
-        F = ti.Vector.zero(real, m)
-        outside = ti.Vector.zero(real, m)
-        for mi in ti.static(range(m)):
-            d = -e[mi]
-            r = -ed[mi]
-            for j in ti.static(range(len(g_cols[mi]))):
-                d += gval[g_off[mi] + j] * x[g_cols[mi][j]]
-                r += gval[g_off[mi] + j] * xd[g_cols[mi][j]]
-            hval = d - ti.min(ti.max(d, -b), b)          # the dead zone h(delta) of (P5)
-            damp = ti.select((damp_always != 0) | (ti.abs(d) > b), cm[mi] * r, 0.0)
-            delta[mi] = d
-            F[mi] = damp + kv[mi] * hval
-            outside[mi] = ti.select(ti.abs(d) > b, 1.0, 0.0)
-        return delta, F, outside
+    non_finite, excitation, forces, accel, load = f.non_finite, f.excitation, f.forces, f.accel, f.load
 
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
@@ -158,7 +140,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         ks, es, eds = k0, e0, ed0
                     elif stage == 3:
                         ks, es, eds = k1, e1, ed1
-                    d1, F1, out1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
+                    d1, _rate, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
+                    out1 = ti.Vector([ti.select(ti.abs(d1[mi]) > b, 1.0, 0.0) for mi in ti.static(range(m))])
                     if stage == 0:
                         o0 = out1
                         for mi in ti.static(range(m)):
