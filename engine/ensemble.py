@@ -65,7 +65,7 @@ def ensure_taichi(threads: int | None = None) -> None:
     Taichi's own IR optimiser is off (``advanced_optimization=False``): its store-to-load forwarding
     took 25 of the 28 s of the old scalar kernel's cold compile, and on the lane kernel it gains
     nothing that LLVM's optimiser (which vectorises the lane loops) does not do anyway: the lane kernel
-    compiles in about 9 s with it off and 87 s with it on, and runs at the same speed.
+    compiles in 10-12.5 s with it off and 87 s with it on, and runs at the same speed.
     """
     global _TI_READY, _TI_THREADS
     with _TI_LOCK:
@@ -291,7 +291,8 @@ def _n_terms_for(models: Sequence[Model]) -> int:
 
 def ktab_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]:
     """The kernel's work table of stiffness, TE and TE rate at the 2 S + 1 stage times of one mesh
-    period, one row of (2 S + 1) x 3 x meshes x lanes numbers per worker slot, refilled for every pack."""
+    period, one row of (2 S + 1) x 3 x meshes x lanes numbers per worker slot, refilled for a pack
+    unless its lanes repeat the table parameters of the slot's previous pack."""
     from .kernels.rk4 import lanes_for
 
     return (slots, 2 * int(steps_per_period) + 1, 3 * shape.m * lanes_for(shape.precision))
