@@ -4,7 +4,7 @@ The kernel integrates four variants per thread in SIMD lanes; a pack's lanes sha
 On a grid over speed, variants of one speed share their steps per period and transient and fill
 packs with one clock; with speeds drawn at random (a Latin-hypercube or Sobol study) every variant has
 its own steps per period (they follow the mesh frequency, MODEL.md 5) and the lanes of a pack keep
-their own clocks. Both runs go through engine.ensemble.run_batch with the resolved default steps.
+their own clocks. Both runs go through herringbone.integrate.ensemble.run_batch with the resolved default steps.
 
 Usage: python bench/lanes.py [--variants 1024] [--transient 20] [--record 12]
 """
@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def main(argv=None) -> None:
@@ -27,9 +26,9 @@ def main(argv=None) -> None:
     ap.add_argument("--record", type=int, default=12)
     args = ap.parse_args(argv)
 
-    from engine.ensemble import ensure_taichi, run_batch
-    from engine.gearset import load_gearset
-    from engine.run_settings import RunSettings
+    from herringbone.integrate.ensemble import ensure_taichi, run_batch
+    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.run_settings import RunSettings
 
     ensure_taichi()
     V = args.variants

@@ -65,7 +65,7 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", metavar="DIR", help="work in DIR instead of a temporary directory")
     a = ap.parse_args(argv)
 
-    from engine.sinks.rerun_sink import record_results
+    from herringbone.sinks.rerun_sink import record_results
 
     n = a.speeds * a.backlash
     step = max(1, n // a.series)
@@ -95,9 +95,9 @@ def main(argv=None) -> int:
         rrd = work / "rec" / "recording.rrd"
         t_plain, t_rec, t_alone = min(plain), min(recorded), min(alone)
 
-        import engine.results
+        import herringbone.results
 
-        res = engine.results.open(work / "plain")
+        res = herringbone.results.open(work / "plain")
         samples = res.time_series(rows[0])["t_s"].size
         meshes = len(res.mesh_names())
         per_variant = (full - bare) / len(rows)

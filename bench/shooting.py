@@ -9,7 +9,7 @@ as the ensemble resolves them; the same steps in both methods.
 
 Accuracy target: peak Kv of every mesh within 1e-6 of the converged orbit. Shooting: Newton from the
 static state after ``--warmup`` periods, to the residual 1e-10 (each Newton iteration integrates one
-period with 2(n-1) = 16 tangent vectors). Brute force: :func:`engine.ensemble.run_batch` from the static
+period with 2(n-1) = 16 tangent vectors). Brute force: :func:`herringbone.integrate.ensemble.run_batch` from the static
 state with transients 25, 50, 100, ... periods until every variant's peak Kv is within 1e-6 of the
 shooting value; its time is that of the first transient that reaches it (record window 12 periods,
 the shortest the ensemble allows with Q = 4), and the table also shows the default transient
@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-from engine.ensemble import ensure_taichi, run_batch
-from engine.gearset import load_gearset
-from engine.run_settings import RunSettings
-from engine.shooting import ShootingBatch, shoot
+from herringbone.integrate.ensemble import ensure_taichi, run_batch
+from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.orbits.shooting import ShootingBatch, shoot
 
 TARGET = 1e-6
 REPEATS = 3            # wall times are the best of REPEATS (the machine is shared)

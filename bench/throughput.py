@@ -31,17 +31,16 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 L_HARM, Q_SUB = 8, 4
 
 
 # ------------------------------------------------------------------------------------------ variants
 def make_variants(V: int, S: int, T: int, P: int):
-    from engine.assembly import assemble
-    from engine.ensemble import kernel_shape_of, pack_variant, resolve_for
-    from engine.gearset import load_gearset
-    from engine.run_settings import RunSettings
+    from herringbone.model.assembly import assemble
+    from herringbone.integrate.ensemble import kernel_shape_of, pack_variant, resolve_for
+    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.run_settings import RunSettings
 
     base = load_gearset("paper2016")
     st = RunSettings(transient_periods=T, record_periods=P, steps_per_period=S)
@@ -60,7 +59,7 @@ def make_variants(V: int, S: int, T: int, P: int):
 
 def dense_blocks(models, shape, pr, z0):
     """Reduced basis in the scaled variables: x = Phi y, Phi^T M Phi = I (MODEL.md 3)."""
-    from engine.kernels.rk4 import param_layout
+    from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)
     V, n, m = len(models), shape.n, shape.m
@@ -86,7 +85,7 @@ def dense_blocks(models, shape, pr, z0):
 # ------------------------------------------------------------------------------------------ numba peers
 def build_numba(shape):
     import numba as nb
-    from engine.kernels.rk4 import param_layout
+    from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)
     n, m = shape.n, shape.m
@@ -339,7 +338,7 @@ def build_numba(shape):
 def out_arrays(V, m, P, S):
     """Outputs (fresh) and the folded-sum work array (reused between calls, as the engine's driver
     does with its own: zeroed per variant inside the kernels)."""
-    from engine.ensemble import scratch
+    from herringbone.integrate.ensemble import scratch
 
     return (np.zeros((V, m, 9)), np.zeros((V, m, L_HARM, Q_SUB, 2)), np.zeros((V, P, m, 2)),
             scratch("numba_fold", (V, S * Q_SUB * (Q_SUB + 1) // 2, m)))
@@ -347,7 +346,7 @@ def out_arrays(V, m, P, S):
 
 # ------------------------------------------------------------------------------------------ numpy peer
 def run_numpy(shape, pr, z0, S, T, P):
-    from engine.kernels.rk4 import param_layout
+    from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)
     g = lambda k: pr[:, lay[k][0]:lay[k][0] + lay[k][1]]   # noqa: E731
@@ -412,7 +411,7 @@ def run_numpy(shape, pr, z0, S, T, P):
             stats[:, :, 5] = np.maximum(stats[:, :, 5], d)
             stats[:, :, 6] = np.minimum(stats[:, :, 6], d)
             if dprev is not None:
-                from engine.metrics import interval_fractions
+                from herringbone.integrate.metrics import interval_fractions
                 sp, bk = interval_fractions(dprev, d, b)   # b per variant broadcasts as (V, 1)
                 stats[:, :, 7] += sp
                 stats[:, :, 8] += bk
@@ -521,8 +520,8 @@ def taichi_first_call(cache_dir) -> float:
 
 
 PROBE = ("import time,sys; sys.path.insert(0, %r)\n"
-         "from engine.gearset import load_gearset; from engine.run_settings import RunSettings\n"
-         "from engine.ensemble import run_batch\n"
+         "from herringbone.parameters.gearset import load_gearset; from herringbone.parameters.run_settings import RunSettings\n"
+         "from herringbone.integrate.ensemble import run_batch\n"
          "gs = load_gearset('paper2016'); st = RunSettings(transient_periods=0, record_periods=12, steps_per_period=8)\n"
          "r = run_batch([gs], st); print(r.timings['kernel'])\n")
 
@@ -567,9 +566,9 @@ def main(argv=None) -> None:
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
     ncores = os.cpu_count() or 1
 
-    from engine.ensemble import ensure_taichi, integrate_rows, run_batch, worker_slots
-    from engine.kernels.rk4 import N_PINT, get_kernel
-    from engine.run_settings import RunSettings
+    from herringbone.integrate.ensemble import ensure_taichi, integrate_rows, run_batch, worker_slots
+    from herringbone.integrate.kernels.rk4 import N_PINT, get_kernel
+    from herringbone.parameters.run_settings import RunSettings
 
     ensure_taichi()
     steps = (T + P) * S
@@ -644,7 +643,7 @@ def main(argv=None) -> None:
             rows.append(("numpy", V, 0.0, wall, cpu, r, rate_ti / r, rel_agreement(stats[:, :, 0], kv_ti), r * fl_sparse))
             ratio.setdefault("numpy", rate_ti / r)
         if V == counts[0]:
-            from engine.reference import simulate_reference
+            from herringbone.integrate.reference import simulate_reference
             st_s = RunSettings(transient_periods=T_scipy, record_periods=P, steps_per_period=S)
             wall, cpu, ref = timed(lambda: simulate_reference(models[0], st_s, method="dop853", rtol=1e-8,
                                                               atol=1e-10), repeats=1)

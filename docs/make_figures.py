@@ -21,12 +21,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from engine import results as results_mod  # noqa: E402
-from engine.assembly import assemble  # noqa: E402
-from engine.gearset import load_gearset  # noqa: E402
-from engine.modes import campbell, modal_analysis, mode_groups  # noqa: E402
-from engine.study.runner import run_study  # noqa: E402
-from engine.study.schema import load_study  # noqa: E402
+from herringbone import results as results_mod  # noqa: E402
+from herringbone.model.assembly import assemble  # noqa: E402
+from herringbone.parameters.gearset import load_gearset  # noqa: E402
+from herringbone.model.modes import campbell, modal_analysis, mode_groups  # noqa: E402
+from herringbone.study.runner import run_study  # noqa: E402
+from herringbone.study.schema import load_study  # noqa: E402
 
 STUDIES = ("paper2016_tw_vs_sw", "helix_cases", "hysteresis_sweep", "hysteresis_continuation", "pair_backlash_sweep",
            "convergence")
@@ -61,7 +61,7 @@ def run_all(results_root: Path, reuse: bool) -> dict:
 
 # ------------------------------------------------------------------------------------------ figures
 def fig_stiffness(out: Path, numbers: dict) -> None:
-    from engine.plots import sinusoid_twin, stiffness_figure
+    from herringbone.sinks.figures import sinusoid_twin, stiffness_figure
     import dataclasses
 
     model = assemble(load_gearset("paper2016"))
@@ -274,10 +274,10 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
     the brute-force sweeps of the same set (the base set and speed range of the continuation study)."""
     import pandas as pd
 
-    from engine.continuation import (ContinuationOptions, bifurcation_diagram, continue_branches,
+    from herringbone.orbits.continuation import (ContinuationOptions, bifurcation_diagram, continue_branches,
                                      switch_period_doubling)
-    from engine.gearset import gearset_from_mapping
-    from engine.shooting import ShootingBatch
+    from herringbone.parameters.gearset import gearset_from_mapping
+    from herringbone.orbits.shooting import ShootingBatch
 
     study = load_study(ROOT / "studies" / "hysteresis_continuation.yaml")
     levels = [f for f in study.factors if f.name == "speed_rpm"][0].levels
@@ -370,9 +370,9 @@ def fig_convergence(res, out: Path, numbers: dict) -> None:
 
 def scipy_agreement(numbers: dict) -> None:
     """Peak Kv of the Taichi ensemble at its default steps against scipy DOP853 at rtol 1e-10."""
-    from engine.ensemble import run_batch
-    from engine.reference import simulate_reference
-    from engine.run_settings import RunSettings
+    from herringbone.integrate.ensemble import run_batch
+    from herringbone.integrate.reference import simulate_reference
+    from herringbone.parameters.run_settings import RunSettings
 
     rows = []
     for wf in ("trapezoid", "sinusoid"):

@@ -15,14 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, RunFailure
+from herringbone.errors import InputError, RunFailure
 
 EXIT_INPUT = 2
 EXIT_RUN_FAILED = 1              # a run stopped by something other than its input (finished chunks kept)
 
 
 def _gearset(args):
-    from .gearset import load_gearset, parse_override
+    from herringbone.parameters.gearset import load_gearset, parse_override
 
     overrides = dict(parse_override(s) for s in (args.set or []))
     speed = getattr(args, "speed_rpm", None)
@@ -76,14 +76,14 @@ def _jsonable(obj):
 
 # ------------------------------------------------------------------------------------------ inspect
 def cmd_inspect(args) -> int:
-    from .derived import derived_quantities
+    from herringbone.model.derived import derived_quantities
 
     gs = _gearset(args)
     d = derived_quantities(gs)
     if args.json:
-        from .assembly import assemble
-        from .reference import resolve_for
-        from .run_settings import RunSettings
+        from herringbone.model.assembly import assemble
+        from herringbone.integrate.reference import resolve_for
+        from herringbone.parameters.run_settings import RunSettings
 
         out = dict(d)
         # The full resolved parameter set: every gear-set name and the run settings of MODEL.md 7, the
@@ -116,8 +116,8 @@ def cmd_inspect(args) -> int:
 
 # ---------------------------------------------------------------------------------------- stiffness
 def cmd_stiffness(args) -> int:
-    from .assembly import assemble
-    from .plots import sinusoid_twin, stiffness_figure
+    from herringbone.model.assembly import assemble
+    from herringbone.sinks.figures import sinusoid_twin, stiffness_figure
 
     gs = _gearset(args)
     model = assemble(gs)
@@ -125,7 +125,7 @@ def cmd_stiffness(args) -> int:
     t = np.linspace(0.0, periods * model.T_m, periods * args.samples + 1)
     tw = model.stiffness(t) if gs.waveform == "trapezoid" else \
         dataclasses.replace(model, waveforms=tuple(
-            __import__("engine.stiffness", fromlist=["make_waveform"]).make_waveform(
+            __import__("herringbone.model.stiffness", fromlist=["make_waveform"]).make_waveform(
                 "trapezoid", model.geometry.meshes[k].eps_alpha, model.geometry.meshes[k].eps_beta, None,
                 "aligned") for k in model.kinds)).stiffness(t)
     sw = dataclasses.replace(model, waveforms=sinusoid_twin(model)).stiffness(t)
@@ -152,8 +152,8 @@ def cmd_stiffness(args) -> int:
 
 # -------------------------------------------------------------------------------------------- modes
 def cmd_modes(args) -> int:
-    from .assembly import assemble
-    from .modes import campbell, modal_analysis, mode_groups
+    from herringbone.model.assembly import assemble
+    from herringbone.model.modes import campbell, modal_analysis, mode_groups
 
     gs = _gearset(args)
     model = assemble(gs)
@@ -211,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # Command groups that live beside the modules they drive: studies, recordings, the browser viewer.
-_COMMAND_MODULES = ("engine.study.cli", "engine.sinks.rerun_cli", "viewer.cli")
+_COMMAND_MODULES = ("herringbone.study.cli", "herringbone.sinks.rerun_cli", "herringbone.herringbone.viewer.cli")
 
 
 def _add_optional_commands(sub) -> None:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from engine.assembly import assemble
-from engine.gearset import load_gearset
+from herringbone.model.assembly import assemble
+from herringbone.parameters.gearset import load_gearset
 
 
 @pytest.fixture(scope="session")

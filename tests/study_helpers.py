@@ -34,8 +34,8 @@ def write_study(path: Path, data: dict) -> Path:
 
 
 def run_inprocess(study_path: Path, out: Path, **kw) -> int:
-    from engine.study.runner import run_study
-    from engine.study.schema import load_study
+    from herringbone.study.runner import run_study
+    from herringbone.study.schema import load_study
 
     study = load_study(study_path)
     return run_study(study, out, stream=io.StringIO(), study_text=study_path.read_text(), **kw)

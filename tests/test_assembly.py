@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from engine.assembly import assemble, static_solution
-from engine.gearset import load_gearset
+from herringbone.model.assembly import assemble, static_solution
+from herringbone.parameters.gearset import load_gearset
 
 VARIANTS = {
     "paper": ("paper2016", {}),

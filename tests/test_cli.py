@@ -108,7 +108,7 @@ def test_set_overrides(tmp_path):
     # a YAML file with the preset's content and one override on the command line
     from importlib import resources
 
-    text = (resources.files("engine") / "presets" / "paper2016.yaml").read_text()
+    text = (resources.files("herringbone.parameters") / "presets" / "paper2016.yaml").read_text()
     f = tmp_path / "mine.yaml"
     f.write_text(text)
     d2 = json.loads(run("inspect", str(f), "--json", "--set", "gamma_rs=0.25",

@@ -1,4 +1,4 @@
-"""Continuation in speed, bifurcation detection and branch switching (engine.continuation; MODEL.md 5).
+"""Continuation in speed, bifurcation detection and branch switching (herringbone.orbits.continuation; MODEL.md 5).
 
 The backlash case is the paper's set at 400 N m (studies/hysteresis_sweep.yaml). What the continuation
 finds there (docs/periodic_orbits.md): the period-1 branch has a fold pair (about 9 070 and 10 900 r/min);
@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.continuation import (ContinuationOptions, continue_branches, detect, switch_period_doubling)
-from engine.ensemble import run_batch
-from engine.run_settings import RunSettings
-from engine.shooting import ShootingBatch
+from herringbone.orbits.continuation import (ContinuationOptions, continue_branches, detect, switch_period_doubling)
+from herringbone.integrate.ensemble import run_batch
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.orbits.shooting import ShootingBatch
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +136,7 @@ def test_period_doubled_upper_branch_and_switch(branch, sweeps):
 
 def test_bifurcation_diagram_is_written(branch, tmp_path):
     """The bifurcation diagram of a branch table is written as a PNG."""
-    from engine.continuation import bifurcation_diagram
+    from herringbone.orbits.continuation import bifurcation_diagram
 
     _, res = branch
     tb = res.table()
@@ -178,9 +178,9 @@ def test_studies_with_shooting_and_continuation(tmp_path):
 
     import pandas as pd
 
-    from engine.errors import InputError
-    from engine.study.runner import run_study
-    from engine.study.schema import study_from_mapping
+    from herringbone.errors import InputError
+    from herringbone.study.runner import run_study
+    from herringbone.study.schema import study_from_mapping
 
     cols = ["orbit_converged", "floquet_max_abs", "floquet_max_arg_deg", "stable", "bifurcation",
             "orbit_amplitude_um", "kv_max_sp", "kv_max_rp"]

@@ -13,15 +13,15 @@ import math
 import numpy as np
 import pytest
 
-from engine.assembly import Model, assemble
-from engine.ensemble import convergence_check, run_batch
-from engine.gearset import load_gearset
-from engine.geometry import beta0_deg
-from engine.kernels.rk4 import get_kernel
-from engine.modes import modal_analysis
-from engine.reference import simulate_reference
-from engine.run_settings import RunSettings
-from engine.simulate import simulate
+from herringbone.model.assembly import Model, assemble
+from herringbone.integrate.ensemble import convergence_check, run_batch
+from herringbone.parameters.gearset import load_gearset
+from herringbone.model.geometry import beta0_deg
+from herringbone.integrate.kernels.rk4 import get_kernel
+from herringbone.model.modes import modal_analysis
+from herringbone.integrate.reference import simulate_reference
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.integrate.simulate import simulate
 
 SHORT = RunSettings(transient_periods=40, record_periods=12, steps_per_period=64)
 
@@ -210,8 +210,8 @@ def test_lanes_with_different_step_counts_do_not_touch_each_other(paper):
     windows, and different S with a padding lane; every variant's results are bit-identical to those
     of a batch of its own, so neither its lane, its pack-mates nor padding touch it. The kernel's
     work memory sits in its worker slots: the memory per variant does not grow with the steps."""
-    from engine.ensemble import bytes_per_variant, kernel_shape_of, lane_packs, slot_bytes
-    from engine.kernels.rk4 import LANES, N_PINT, PI_STEPS, PI_TRANSIENT
+    from herringbone.integrate.ensemble import bytes_per_variant, kernel_shape_of, lane_packs, slot_bytes
+    from herringbone.integrate.kernels.rk4 import LANES, N_PINT, PI_STEPS, PI_TRANSIENT
 
     speeds = (5000.0, 6000.0, 7000.0, 8000.0, 9000.0, 10000.0, 11000.0)
     variants = [paper.replace(speed_rpm=s, backlash_um=5.0 * (i % 3)) for i, s in enumerate(speeds)]
@@ -316,7 +316,7 @@ def test_reused_work_arrays_do_not_carry_over_between_batches(paper):
     """The driver keeps the kernel's work arrays (stiffness table, folded Fourier sums) for the next
     batch: a batch run after another one with other variants (stale table rows and folded sums in the
     arrays) is bit-identical to the same batch run with fresh arrays."""
-    from engine.ensemble import release_scratch
+    from herringbone.integrate.ensemble import release_scratch
 
     variants = [paper.replace(speed_rpm=s, backlash_um=b) for s, b in ((5000.0, 0.0), (9000.0, 10.0))]
     st = RunSettings(transient_periods=10, record_periods=12, steps_per_period=64)

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from engine.geometry import beta0_deg, classify_case, geometry
+from herringbone.model.geometry import beta0_deg, classify_case, geometry
 
 
 # ---------------------------------------------------------------------------- independent helpers
@@ -129,7 +129,7 @@ def test_path_of_contact_from_first_principles(paper, beta):
 
 def test_pair_path_of_contact_from_first_principles():
     """The pair topology's external mesh has the chord length of the line of action in both tip circles."""
-    from engine.gearset import load_gearset
+    from herringbone.parameters.gearset import load_gearset
 
     gs = load_gearset("pair_helical")
     geo = geometry(gs)

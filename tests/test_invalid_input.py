@@ -12,7 +12,7 @@ from conftest import herringbone_exe
 
 
 def _preset_text(name="paper2016"):
-    return (resources.files("engine") / "presets" / f"{name}.yaml").read_text()
+    return (resources.files("herringbone.parameters") / "presets" / f"{name}.yaml").read_text()
 
 
 def _yaml_syntax_error(tmp_path):

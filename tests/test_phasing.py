@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from engine.assembly import assemble
-from engine.errors import InputError
-from engine.geometry import geometry
-from engine.phasing import frac, phasing
+from herringbone.model.assembly import assemble
+from herringbone.errors import InputError
+from herringbone.model.geometry import geometry
+from herringbone.model.phasing import frac, phasing
 
 
 def test_paper_phases_are_thirds(paper):
@@ -62,7 +62,7 @@ def test_stagger_shifts_every_right_half(paper, s):
 
 def test_pair_stagger(paper):
     """For the pair topology the R half is delayed by the stagger and the L half is the delay origin."""
-    from engine.gearset import load_gearset
+    from herringbone.parameters.gearset import load_gearset
 
     gs = load_gearset("pair_helical", {"stagger": 0.5})
     ph = phasing(gs, geometry(gs))

@@ -55,9 +55,9 @@ def study_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def res(study_dir):
-    import engine.results
+    import herringbone.results
 
-    return engine.results.open(study_dir)
+    return herringbone.results.open(study_dir)
 
 
 def read(path: Path) -> dict:
@@ -107,10 +107,10 @@ def test_run_writes_recording_with_blueprint_and_metadata(study_dir, res):
     blueprint_chunks = reader.stream(store=reader.blueprints()[0]).to_chunks()
     assert any("container" in c.entity_path or "view" in c.entity_path for c in blueprint_chunks)
     props = read(path)["/__properties/herringbone"]["static"]
-    import engine
+    import herringbone
 
     assert props["rerun_sdk"] == [rr.__version__]
-    assert props["herringbone"] == [engine.__version__]
+    assert props["herringbone"] == [herringbone.__version__]
     assert props["fingerprint"] == [res.manifest["fingerprint"]]
 
 
@@ -151,9 +151,9 @@ def test_time_series_match_the_arrays(rec, res):
 
 
 def test_stiffness_and_mesh_cycle_timeline(rec, res, study_dir):
-    from engine.assembly import assemble
-    from engine.study.execute import variant
-    from engine.study.schema import load_study
+    from herringbone.model.assembly import assemble
+    from herringbone.study.execute import variant
+    from herringbone.study.schema import load_study
 
     study = load_study(study_dir / "study.source.yaml")
     for v in RECORDED:
@@ -245,9 +245,9 @@ def test_record_rebuilds_without_rerunning(study_dir, rec, tmp_path):
     # the default file in the results directory, and another Poincare mesh
     run("record", str(study_dir), "--mesh", "rp1L", "--out", str(tmp_path / "rp.rrd"))
     pts = np.array(column(read(tmp_path / "rp.rrd")["/study/poincare"], "Points2D:positions", "variant"))
-    import engine.results
+    import herringbone.results
 
-    r = engine.results.open(study_dir)
+    r = herringbone.results.open(study_dir)
     k = r.mesh_names().index("rp1L")
     np.testing.assert_array_equal(pts[..., 0], r.arrays["poincare_defl_um"][:, :, k].astype(np.float32))
 
@@ -269,7 +269,7 @@ def test_open_without_display_says_so(study_dir):
 
 
 def test_in_process_recording_leaves_no_global_state(study_dir, tmp_path):
-    from engine.sinks.rerun_sink import record_results
+    from herringbone.sinks.rerun_sink import record_results
 
     before = rr.get_global_data_recording()
     path = record_results(study_dir, out=tmp_path / "inproc.rrd")
@@ -279,7 +279,7 @@ def test_in_process_recording_leaves_no_global_state(study_dir, tmp_path):
 
 
 def test_record_subset_of_variants(study_dir, tmp_path):
-    from engine.sinks.rerun_sink import record_results
+    from herringbone.sinks.rerun_sink import record_results
 
     only = read(Path(record_results(study_dir, out=tmp_path / "v3.rrd", variants=[3])))
     assert any(p.startswith("/variants/v0000003/") for p in only)
@@ -295,7 +295,7 @@ def test_connect_streams_to_a_running_grpc_server(study_dir, tmp_path):
     import socket
     import signal
 
-    from engine.sinks.rerun_cli import viewer_binary
+    from herringbone.sinks.rerun_cli import viewer_binary
 
     exe = viewer_binary()
     if exe is None:
@@ -341,10 +341,10 @@ outputs: {poincare_points: 4, time_series: {rows: [1]}}
 def test_named_helix_levels_rebuild_the_variant_gear_set(tmp_path):
     """variants.parquet stores a column mixing numbers and named levels as text: the stiffness of a
     beta0_sp variant is rebuilt from it (the level groups are named after the levels)."""
-    from engine.assembly import assemble
-    import engine.results
-    from engine.study.execute import variant
-    from engine.study.schema import load_study
+    from herringbone.model.assembly import assemble
+    import herringbone.results
+    from herringbone.study.execute import variant
+    from herringbone.study.schema import load_study
 
     study = tmp_path / "helix.yaml"
     study.write_text(HELIX_SWEEP)
@@ -354,7 +354,7 @@ def test_named_helix_levels_rebuild_the_variant_gear_set(tmp_path):
     rec = read(out / "recording.rrd")
     assert {"/study/levels/helix_angle_level_16/kv_peak",
             "/study/levels/helix_angle_level_beta0_sp/bifurcation"} <= set(rec)
-    res = engine.results.open(out)
+    res = herringbone.results.open(out)
     model = assemble(variant(load_study(study), 1)[0])
     t = res.time_series(1)["t_s"]
     k = np.array(column(rec["/variants/v0000001/stiffness_gn_m"], "Scalars:scalars", "time"))

@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from engine.assembly import assemble, static_solution
-from engine.gearset import load_gearset
-from engine.modes import modal_analysis
-from engine.reference import simulate_reference
-from engine.run_settings import RunSettings
+from herringbone.model.assembly import assemble, static_solution
+from herringbone.parameters.gearset import load_gearset
+from herringbone.model.modes import modal_analysis
+from herringbone.integrate.reference import simulate_reference
+from herringbone.parameters.run_settings import RunSettings
 
 
 def test_constant_stiffness_settles_to_kv_one():

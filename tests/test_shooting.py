@@ -1,4 +1,4 @@
-"""Batched shooting and Floquet multipliers (engine.shooting, engine.kernels.shooting; MODEL.md 3 and 5).
+"""Batched shooting and Floquet multipliers (herringbone.orbits.shooting, herringbone.integrate.kernels.shooting; MODEL.md 3 and 5).
 
 Each test states the fact it checks. Kept lean: short orbits, few variants, one compile per shape.
 """
@@ -10,12 +10,12 @@ import math
 import numpy as np
 import pytest
 
-from engine.assembly import assemble
-from engine.ensemble import run_batch
-from engine.gearset import load_gearset
-from engine.modes import modal_analysis
-from engine.run_settings import RunSettings
-from engine.shooting import ShootingBatch, linear_multipliers, shoot
+from herringbone.model.assembly import assemble
+from herringbone.integrate.ensemble import run_batch
+from herringbone.parameters.gearset import load_gearset
+from herringbone.model.modes import modal_analysis
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.orbits.shooting import ShootingBatch, linear_multipliers, shoot
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from engine.assembly import assemble
-from engine.geometry import geometry
-from engine.stiffness import (harmonic_coefficients, make_waveform, pairs_in_contact, single_pair_ratio,
+from herringbone.model.assembly import assemble
+from herringbone.model.geometry import geometry
+from herringbone.model.stiffness import (harmonic_coefficients, make_waveform, pairs_in_contact, single_pair_ratio,
                               stiffness_ratio, tw_extremes, tw_first_harmonic_phase)
 
 # (ea, eb) of the three helix cases and the spur limit, plus the paper's two meshes
@@ -85,7 +85,7 @@ def test_spur_tw_is_rectangular_wave(ea):
 def test_spur_from_gearset_is_rectangular():
     """The spur pair preset (beta = 0) gives a stiffness that takes only the two values k_m floor(ea)/ea
     and k_m ceil(ea)/ea over a mesh period."""
-    from engine.gearset import load_gearset
+    from herringbone.parameters.gearset import load_gearset
 
     gs = load_gearset("pair_spur")
     m = assemble(gs)
@@ -114,7 +114,7 @@ def test_single_pair_shapes_and_plateaus(paper, beta, case):
     (ramps of length eps_beta, plateau 1/eps_alpha of k_m, the plateau l = B / cos(beta_b)), a triangle in
     case 2 (peak at x = g) and a trapezoid in case 3 (ramps of length eps_alpha, plateau 1/eps_beta, the
     plateau l = g / sin(beta_b)); plateau length |eps_alpha - eps_beta| base pitches."""
-    from engine.geometry import beta0_deg
+    from herringbone.model.geometry import beta0_deg
 
     gs = paper.replace(face_width_mm=60.0)
     if beta is None:
@@ -166,7 +166,7 @@ def test_tw_is_sum_of_shifted_single_pairs():
 def test_paper_tw_peaks(paper):
     """The paper's k_m = 0.32 / 0.45 GN/m give TW peaks 2 k_m / eps_alpha = 0.407 / 0.498 GN/m (MODEL.md 6;
     the paper reports 0.41 / 0.49)."""
-    from engine.derived import derived_quantities
+    from herringbone.model.derived import derived_quantities
 
     d = derived_quantities(paper)
     assert d["k_peak_sp_gn_m"] == pytest.approx(0.407, abs=1e-3)

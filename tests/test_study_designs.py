@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from engine.assembly import assemble
-from engine.derived import summary_columns
-from engine.study.designs import count_variants, design_table, resolve_row, sobol_indices
-from engine.study.schema import study_from_mapping
-from engine.study.store import new_manifest
+from herringbone.model.assembly import assemble
+from herringbone.model.derived import summary_columns
+from herringbone.study.designs import count_variants, design_table, resolve_row, sobol_indices
+from herringbone.study.schema import study_from_mapping
+from herringbone.results.store import new_manifest
 
 
 def make(factors: dict, design="full_factorial", **extra):

@@ -137,7 +137,7 @@ def test_scheduler_and_two_workers_give_the_local_bits(dask_cluster, local_runs,
     # independent chunks of the plain study are spread over both
     from distributed import Client
 
-    fp = __import__("engine.study.schema", fromlist=["load_study"]).load_study(p).fingerprint()
+    fp = __import__("herringbone.study.schema", fromlist=["load_study"]).load_study(p).fingerprint()
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])     # the workers cannot import this file
@@ -153,7 +153,7 @@ def test_scheduler_and_two_workers_give_the_local_bits(dask_cluster, local_runs,
 
 
 def _ran_study(fingerprint: str) -> bool:
-    from engine.study import execute
+    from herringbone.study import execute
 
     return fingerprint in execute._TABLES
 

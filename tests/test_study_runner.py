@@ -19,10 +19,10 @@ import pandas as pd
 import pytest
 import yaml
 
-import engine.results
-from engine.study.designs import design_table
-from engine.study.execute import run_chunk
-from engine.study.schema import load_study
+import herringbone.results
+from herringbone.study.designs import design_table
+from herringbone.study.execute import run_chunk
+from herringbone.study.schema import load_study
 from study_helpers import (assert_arrays_identical, assert_frames_identical, assert_results_identical, cli,
                            load_npz, one_line, popen, run_inprocess, study_dict, wait_for, write_study)
 
@@ -130,7 +130,7 @@ def test_summary_columns_and_arrays(layout_run):
 
 def test_results_open_and_time_series_rows(layout_run):
     _, out, _ = layout_run
-    res = engine.results.open(out)
+    res = herringbone.results.open(out)
     assert res.complete
     assert_frames_identical(res.summary, pd.read_parquet(out / "summary.parquet"))
     assert_arrays_identical(res.arrays, load_npz(out / "arrays.npz"))
@@ -315,8 +315,8 @@ def test_diverging_variant_is_marked_and_isolated(tmp_path):
         "div", {"speed_rpm": [6000, 11600], "te_amplitude_um": [0]}, **common))
     assert run_inprocess(with_bad, tmp_path / "A") == 0
     assert run_inprocess(without, tmp_path / "B") == 0
-    a = engine.results.open(tmp_path / "A")
-    b = engine.results.open(tmp_path / "B")
+    a = herringbone.results.open(tmp_path / "A")
+    b = herringbone.results.open(tmp_path / "B")
     s = a.summary
     bad = s[(s["speed_rpm"] == 11600.0) & (s["te_amplitude_um"] == 1000.0)]
     assert bad["status"].tolist() == ["diverged"]
@@ -408,7 +408,7 @@ def test_resume_after_kill_9_at_a_random_moment_is_bit_identical(resume_referenc
             assert proc.returncode == -signal.SIGKILL, "the first run ended before the kill"
             m = json.loads((B / "manifest.json").read_text())
             assert not m["complete"] and not (B / "summary.parquet").exists()
-            partial = engine.results.open(B)          # an unfinished run is readable
+            partial = herringbone.results.open(B)          # an unfinished run is readable
             assert not partial.complete and len(partial.summary) == 2 * _done_chunks(B)
             assert 1 <= _done_chunks(B) < 8
     assert kills >= 1

@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from conftest import herringbone_exe
-from engine.errors import InputError
-from engine.study.designs import count_variants
-from engine.study.schema import LARGE_DESIGN, load_study, study_from_mapping
+from herringbone.errors import InputError
+from herringbone.study.designs import count_variants
+from herringbone.study.schema import LARGE_DESIGN, load_study, study_from_mapping
 
 DATA = Path(__file__).parent / "data" / "studies"
 
@@ -183,7 +183,7 @@ def test_error_inside_a_gearset_file_names_that_file_and_line(tmp_path):
 
 def test_huge_design_fails_fast_without_materialising(tmp_path, monkeypatch):
     """10^9 variants: the count comes from the factor sizes; design_table is never called."""
-    import engine.study.designs as designs
+    import herringbone.study.designs as designs
 
     def boom(*a, **k):
         raise AssertionError("design_table called while validating")
@@ -267,7 +267,7 @@ def test_resolved_study_loads_back_to_the_same_study(name, tmp_path):
     can be run again."""
     import yaml
 
-    from engine.study.schema import load_study
+    from herringbone.study.schema import load_study
 
     study = load_study(Path(__file__).resolve().parents[1] / "studies" / name)
     p = tmp_path / "study.yaml"
@@ -282,8 +282,8 @@ def test_resolved_sampling_design_keeps_continuous_ranges(tmp_path):
     it samples the same values, not the linspace levels as categories."""
     import yaml
 
-    from engine.study.designs import design_table
-    from engine.study.schema import load_study, study_from_mapping
+    from herringbone.study.designs import design_table
+    from herringbone.study.schema import load_study, study_from_mapping
 
     study = study_from_mapping({"schema": 1, "name": "lhs-rt", "gearset": "paper2016",
                                 "factors": {"speed_rpm": {"linspace": [2000, 16000, 5]},

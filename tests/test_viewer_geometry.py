@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 from matplotlib.path import Path as MplPath
 
-from engine.assembly import assemble
-from engine.gearset import load_gearset
-from engine.geometry import beta0_deg
-from engine.phasing import derived_gamma_rs
-from engine.stiffness import SPUR_EPS_BETA, pairs_in_contact
-from viewer.animation import Kinematics
-from viewer.teeth import build
+from herringbone.model.assembly import assemble
+from herringbone.parameters.gearset import load_gearset
+from herringbone.model.geometry import beta0_deg
+from herringbone.model.phasing import derived_gamma_rs
+from herringbone.model.stiffness import SPUR_EPS_BETA, pairs_in_contact
+from herringbone.herringbone.viewer.animation import Kinematics
+from herringbone.herringbone.viewer.teeth import build
 
 
 def _world(body, k, angle, centre):

@@ -6,7 +6,7 @@ the carrier, planets spinning clockwise (absolute). Lengths in mm, angles in rad
 
 Placement (from the parameters, MODEL.md 1-2): the sun is turned so that at t = 0 a tooth pair of
 sp1L enters the zone of action at its leading face (t = 0 is the start of a cycle on sp1L, as in
-:mod:`engine.phasing`); every planet is turned to mesh with the sun without backlash, and the ring is
+:mod:`herringbone.model.phasing`); every planet is turned to mesh with the sun without backlash, and the ring is
 turned to mesh with planet 1. Nothing else is imposed: the phases of the other meshes are what the
 drawing gives, and the tests compare them with the engine's delays.
 
@@ -28,10 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.assembly import Model
-from engine.phasing import planet_angles_rad
+from herringbone.model.assembly import Model
+from herringbone.model.phasing import planet_angles_rad
 
-from .teeth import GearSetDrawing, half_z_range, section_twist
+from herringbone.herringbone.viewer.teeth import GearSetDrawing, half_z_range, section_twist
 
 # ------------------------------------------------------------------------------------------ colours
 # viridis at 9 evenly spaced anchors (matplotlib's table), interpolated linearly in numpy

@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.assembly import Model, assemble
-from engine.errors import InputError
-from engine.gearset import GearSet
-from engine.run_settings import RunSettings
+from herringbone.model.assembly import Model, assemble
+from herringbone.errors import InputError
+from herringbone.parameters.gearset import GearSet
+from herringbone.parameters.run_settings import RunSettings
 
-from .animation import (KV_RANGE, Kinematics, legend_html, mesh_colors, quat_z, vibratory_coordinates)
-from .teeth import build, cylinder
+from herringbone.herringbone.viewer.animation import (KV_RANGE, Kinematics, legend_html, mesh_colors, quat_z, vibratory_coordinates)
+from herringbone.herringbone.viewer.teeth import build, cylinder
 
 MM = 1e-3                      # scene units are metres
 COLORS = {"sun": (214, 140, 64), "planet": (52, 96, 168), "ring": (128, 128, 136),
@@ -43,8 +43,8 @@ class Source:
     n_variants: int
     factors: list                    # [(name, [values in table order])]
     summary: object = None           # pandas DataFrame or None
-    results: object = None           # engine.results.Results or None
-    study: object = None             # engine.study.schema.Study or None
+    results: object = None           # herringbone.results.reader.Results or None
+    study: object = None             # herringbone.study.schema.Study or None
     single: GearSet | None = None
     decimate: int = 2
     _factor_cols: dict = field(default_factory=dict)
@@ -52,7 +52,7 @@ class Source:
     def gearset(self, i: int) -> tuple[GearSet, RunSettings]:
         if self.single is not None:
             return self.single, RunSettings(record_periods=24)
-        from engine.study.execute import run_settings_for, variant
+        from herringbone.study.execute import run_settings_for, variant
 
         gs, cols = variant(self.study, i)
         return gs, run_settings_for(self.study, cols)
@@ -114,8 +114,8 @@ def _clean_resolved(o):
 
 def source_from_dir(path: str | Path) -> Source:
     """A results directory; InputError for a missing or foreign directory."""
-    import engine.results as results_mod
-    from engine.study.schema import study_from_mapping
+    import herringbone.results.reader as results_mod
+    from herringbone.study.schema import study_from_mapping
 
     res = results_mod.open(path)
     if res.summary is None or len(res.summary) == 0:
@@ -139,7 +139,7 @@ def source_from_dir(path: str | Path) -> Source:
 
 
 def source_from_gearset(spec: str, overrides: dict | None = None) -> Source:
-    from engine.gearset import load_gearset
+    from herringbone.parameters.gearset import load_gearset
 
     gs = load_gearset(spec, overrides or {})
     if not gs.is_planetary:
@@ -353,7 +353,7 @@ class ViewerApp:
         t0 = time.perf_counter()
 
         def work():
-            from engine.ensemble import run_batch
+            from herringbone.integrate.ensemble import run_batch
 
             try:
                 res = run_batch([data.gearset], settings, time_series_rows=[0], decimate=self.source.decimate)

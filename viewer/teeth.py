@@ -17,7 +17,7 @@ Conventions (inertial frame, ring fixed, sun input turning counter-clockwise, se
   external gear's tooth);
 * the drive flank of the sun is its counter-clockwise-facing flank, of the planet in the sun mesh its
   counter-clockwise-facing flank, of the planet in the ring mesh its clockwise-facing flank, and of
-  the ring the clockwise-facing wall of its tooth space (see :mod:`viewer.animation`).
+  the ring the clockwise-facing wall of its tooth space (see :mod:`herringbone.herringbone.viewer.animation`).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine.gearset import GearSet
-from engine.geometry import Geometry
+from herringbone.parameters.gearset import GearSet
+from herringbone.model.geometry import Geometry
 
 
 def inv(alpha: np.ndarray | float):
@@ -308,7 +308,7 @@ HANDS = {"sun": 1.0, "planet": -1.0, "ring": -1.0}   # mates of an external mesh
 def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | None = None) -> GearSetDrawing:
     """Build the sun, planet, ring (per helix half) and the carrier from the parameters."""
     if not gs.is_planetary:
-        from engine.errors import InputError
+        from herringbone.errors import InputError
 
         raise InputError("the viewer draws planetary sets only", key="topology")
     tr = geo.transverse
@@ -344,7 +344,7 @@ def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | No
     zmax = half_z_range(sides[-1], B, gap, gs.halves)[1]
     pin_r = max(0.25 * forms["planet"].r_f, 2.0 * m_n)
     parts = [cylinder(a + pin_r * 1.6, zmin - 3.0 * m_n - 2.0, zmin - 3.0 * m_n, n=96)]
-    from engine.phasing import planet_angles_rad
+    from herringbone.model.phasing import planet_angles_rad
 
     for psi in planet_angles_rad(gs):
         parts.append(cylinder(pin_r, zmin - 3.0 * m_n, zmax + 2.0 * m_n, n=24,

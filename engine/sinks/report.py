@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import results as results_mod
+import herringbone.results.reader as results_mod
 
 MAX_LINES = 12
 
@@ -198,9 +198,9 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
     if "speed_rpm" not in _factor_names(res) or s.empty:
         notes.append("Campbell diagram: speed_rpm is not a factor of this study")
         return None
-    from ..assembly import assemble
-    from ..gearset import gearset_from_mapping
-    from ..modes import campbell, modal_analysis
+    from herringbone.model.assembly import assemble
+    from herringbone.parameters.gearset import gearset_from_mapping
+    from herringbone.model.modes import campbell, modal_analysis
 
     base = dict(res.study.get("base_parameters") or {})
     gs = gearset_from_mapping(base)
@@ -278,7 +278,7 @@ def fig_branches(res, out: Path, notes: list[str]) -> Path | None:
         return None
     import pandas as pd
 
-    from ..continuation import bifurcation_diagram
+    from herringbone.orbits.continuation import bifurcation_diagram
 
     tb = pd.read_parquet(p)
     sp = Path(res.path) / "special_points.parquet"

@@ -8,13 +8,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..errors import InputError
+from herringbone.errors import InputError
 
 EXIT_NO_VIEWER = 2
 
 
 def _results_dir(arg: str) -> Path:
-    from ..results import is_results_dir
+    from herringbone.results.reader import is_results_dir
 
     p = Path(arg)
     if not p.exists():
@@ -25,7 +25,7 @@ def _results_dir(arg: str) -> Path:
 
 
 def cmd_record(args) -> int:
-    from .rerun_sink import record_results
+    from herringbone.sinks.rerun_sink import record_results
 
     d = _results_dir(args.dir)
     mode = args.mode
@@ -63,7 +63,7 @@ def viewer_binary() -> str | None:
 
 
 def cmd_open(args) -> int:
-    from .rerun_sink import DEFAULT_FILE, has_display, record_results
+    from herringbone.sinks.rerun_sink import DEFAULT_FILE, has_display, record_results
 
     p = Path(args.dir)
     if p.suffix == ".rrd" and p.is_file():

@@ -84,7 +84,7 @@ def _slug(text: str) -> str:
 def _versions() -> dict:
     import rerun as rr
 
-    from .. import __version__
+    from herringbone import __version__
 
     return {"rerun_sdk": rr.__version__, "herringbone": __version__}
 
@@ -168,7 +168,7 @@ def _gearset_of(res, v: int):
     """The GearSet of variant v from the resolved base parameters and the design row (no Study needed)."""
     import pandas as pd
 
-    from ..study.designs import resolve_row
+    from herringbone.study.designs import resolve_row
 
     class _Base:                     # resolve_row reads only .base and .path of the study
         base = dict(res.study.get("base_parameters") or {})
@@ -360,7 +360,7 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
     """Time series, stiffness, Poincare section, phase portrait and parameters of one recorded variant."""
     import rerun as rr
 
-    from ..assembly import assemble
+    from herringbone.model.assembly import assemble
 
     base = variant_path(v)
     names = res.mesh_names()
@@ -470,7 +470,7 @@ def record_results(out_dir, mode: str = "save", *, out: str | Path | None = None
     """
     import rerun as rr
 
-    from .. import results as results_mod
+    import herringbone.results.reader as results_mod
 
     res = results_mod.open(out_dir)
     names = res.mesh_names()

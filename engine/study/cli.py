@@ -5,12 +5,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..errors import InputError
+from herringbone.errors import InputError
 
 
 def cmd_run(args) -> int:
-    from .runner import run_study
-    from .schema import load_study
+    from herringbone.study.runner import run_study
+    from herringbone.study.schema import load_study
 
     study = load_study(args.study)
     if args.workers is not None and args.workers < 1:
@@ -36,14 +36,14 @@ def _with_record(study, mode):
 
 def _after_run(study, out: Path, args) -> None:
     if not args.no_report:
-        from ..sinks.report import write_report
+        from herringbone.sinks.report import write_report
 
         page = write_report(out)
         print(f"report: {page}", file=sys.stderr)
     mode = study.record.get("rerun", "off")
     if mode != "off":
         try:
-            from ..sinks.rerun_sink import record_results
+            from herringbone.sinks.rerun_sink import record_results
         except ImportError:
             return
         path = record_results(out, mode=mode)
@@ -52,7 +52,7 @@ def _after_run(study, out: Path, args) -> None:
 
 
 def cmd_report(args) -> int:
-    from ..sinks.report import write_report
+    from herringbone.sinks.report import write_report
 
     page = write_report(Path(args.dir))
     print(page)

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from ..gearset import GearSet, gearset_from_mapping
-from ..geometry import beta0_deg
-from .schema import Factor, Study
+from herringbone.errors import InputError
+from herringbone.parameters.gearset import GearSet, gearset_from_mapping
+from herringbone.model.geometry import beta0_deg
+from herringbone.study.schema import Factor, Study
 
 SPECIAL_COLUMNS = ("sample_block", "sample_index", "sweep_direction")
 INTEGER_PARAMS = ("n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "halves", "steps_per_period")

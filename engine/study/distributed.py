@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 import threading
 
-from ..errors import InputError, RunFailure
+from herringbone.errors import InputError, RunFailure
 
 
 try:                                        # distributed refuses duck-typed plugins (TypeError)
@@ -26,7 +26,7 @@ class _TaichiSetup(_WorkerPlugin):
         self.threads = threads
 
     def setup(self, worker=None):
-        from ..ensemble import ensure_taichi
+        from herringbone.integrate.ensemble import ensure_taichi
 
         _on_taichi_thread(ensure_taichi, self.threads)
 
@@ -49,8 +49,8 @@ def _on_taichi_thread(fn, *args):
 
 
 def _run_chunk_here(study, variants, init, series_rows):
-    from ..ensemble import ensure_taichi
-    from .execute import run_chunk
+    from herringbone.integrate.ensemble import ensure_taichi
+    from herringbone.study.execute import run_chunk
 
     ensure_taichi(int(os.environ.get("HERRINGBONE_THREADS", "0")) or None)
     return run_chunk(study, list(variants), init, series_rows)
@@ -88,7 +88,7 @@ def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows
     except ImportError:
         raise InputError("distributed execution needs dask[distributed]: pip install 'herringbone[dask]'",
                          source="--workers/--scheduler") from None
-    from .runner import _initial_states, record_chunk
+    from herringbone.study.runner import _initial_states, record_chunk
 
     cluster = None
     if scheduler:

@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..derived import summary_columns
-from ..run_settings import RunSettings
-from .designs import design_table, resolve_row
-from .schema import Study
+from herringbone.model.derived import summary_columns
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.study.designs import design_table, resolve_row
+from herringbone.study.schema import Study
 
 
 @dataclass
@@ -70,10 +70,10 @@ def run_chunk(study: Study, indices: list[int], initial_states: list | None = No
 
     import pandas as pd
 
-    from ..ensemble import run_batch
+    from herringbone.integrate.ensemble import run_batch
 
     if study.solver.method in ("shooting", "continuation"):
-        from ..continuation import run_orbit_chunk
+        from herringbone.orbits.continuation import run_orbit_chunk
 
         return run_orbit_chunk(study, list(indices), initial_states)
 

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from .designs import count_variants, design_table
-from .execute import ChunkOutput, run_chunk
-from .schema import Study
-from .store import ResultsDir, new_manifest, write_npz, write_parquet, atomic_write_text
+from herringbone.errors import InputError
+from herringbone.study.designs import count_variants, design_table
+from herringbone.study.execute import ChunkOutput, run_chunk
+from herringbone.study.schema import Study
+from herringbone.results.store import ResultsDir, new_manifest, write_npz, write_parquet, atomic_write_text
 
 DEFAULT_CHUNK = 1024
 _OWN_FILES = {"study.yaml", "study.source.yaml", "variants.parquet", "manifest.json", "chunks"}
@@ -39,8 +39,8 @@ class ChunkPlan:
 def chunk_size(study: Study) -> int:
     if study.solver.chunk_variants:
         return study.solver.chunk_variants
-    from ..assembly import assemble
-    from ..gearset import gearset_from_mapping
+    from herringbone.model.assembly import assemble
+    from herringbone.parameters.gearset import gearset_from_mapping
 
     gs = gearset_from_mapping(study.base)
     m = len(assemble(gs).mesh_names)
@@ -203,7 +203,7 @@ def _initial_states(store: ResultsDir, plan: ChunkPlan, cache: dict, n_coords_of
 def check_variants(study: Study) -> None:
     """Resolve every variant (named helix angles, physics of the whole gear set); raise InputError,
     located at the factor's line, for the first one that is not a valid gear set."""
-    from .execute import variant
+    from herringbone.study.execute import variant
 
     for i in range(count_variants(study)):
         try:
@@ -266,7 +266,7 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
     """Run (or resume) a study into ``out_dir``; returns the process exit status (0, or 130 if stopped)."""
     out_dir = Path(out_dir)
     if scheduler:
-        from .distributed import check_scheduler
+        from herringbone.study.distributed import check_scheduler
 
         check_scheduler(scheduler)
     store, manifest, plans = prepare(study, out_dir, resume=resume, restart=restart, study_text=study_text)
@@ -280,7 +280,7 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
     if resume and done_chunks:
         progress.message(f"resuming: {len(done_chunks)} of {len(plans)} chunks already done")
     todo = [p for p in plans if p.index not in done_chunks]
-    from .execute import variant
+    from herringbone.study.execute import variant
 
     def n_coords_of(v: int) -> int:
         gs, _ = variant(study, v)
@@ -291,7 +291,7 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
     stopped = False
     with _StopFlag() as stop:
         if scheduler or workers:
-            from .distributed import run_distributed
+            from herringbone.study.distributed import run_distributed
 
             stopped = run_distributed(study, store, todo, done_chunks, progress, stop, series_rows,
                                       n_coords_of, workers=workers, scheduler=scheduler, manifest=manifest)
@@ -377,7 +377,7 @@ def finalize(study: Study, store: ResultsDir, manifest: dict, plans: list[ChunkP
 
 
 def sensitivity_report(study: Study, summary) -> dict:
-    from .designs import sobol_indices
+    from herringbone.study.designs import sobol_indices
 
     d = len(study.factors)
     out = {}
@@ -394,8 +394,8 @@ def sensitivity_report(study: Study, summary) -> dict:
 
 def convergence_report(study: Study, summary, n_probe: int = 8) -> dict:
     """Halve the step on a spread of variants and compare peak Kv (the study's convergence check)."""
-    from ..ensemble import convergence_check
-    from .execute import run_settings_for, variant
+    from herringbone.integrate.ensemble import convergence_check
+    from herringbone.study.execute import run_settings_for, variant
 
     ok = summary.index[summary["status"] == "ok"].to_numpy()
     if ok.size == 0:

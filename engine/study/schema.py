@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError, nearest
-from ..gearset import PARAMETER_NAMES, gearset_from_mapping, gearset_mapping
-from ..yamlio import load_yaml_file
+from herringbone.errors import InputError, nearest
+from herringbone.parameters.gearset import PARAMETER_NAMES, gearset_from_mapping, gearset_mapping
+from herringbone.parameters.yamlio import load_yaml_file
 
 SCHEMA_VERSION = 1
 TOP_KEYS = ("schema", "name", "description", "gearset", "base_parameters", "set", "factors", "design", "solver", "sweep",
@@ -31,7 +31,7 @@ DESIGNS = ("full_factorial", "zip", "lhs", "sobol", "sensitivity")
 NAMED_HELIX = ("beta0_sp", "beta0_rp", "beta0")
 FACTOR_EXTRA = ("steps_per_period",)        # run settings that may also be varied
 LARGE_DESIGN = 1_000_000                    # variants beyond this need confirm_large: true
-METHODS = ("integrate", "shooting", "continuation")   # shooting, continuation: engine.continuation
+METHODS = ("integrate", "shooting", "continuation")   # shooting, continuation: herringbone.orbits.continuation
 
 
 @dataclass(frozen=True)
@@ -177,7 +177,7 @@ class _Ctx:
         self.lines = lines
 
     def error(self, key: str | None, problem: str) -> InputError:
-        from ..errors import lookup_line
+        from herringbone.errors import lookup_line
 
         return InputError(problem, source=self.source, key=key,
                           line=lookup_line(self.lines, key) if key else None)
@@ -310,7 +310,7 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
 
 def _check_levels(ctx: _Ctx, f: Factor, spec: Any) -> None:
     """Type and range of every level on its own (the physics of whole variants is checked before a run)."""
-    from ..gearset import _INT, _coerce
+    from herringbone.parameters.gearset import _INT, _coerce
 
     if f.name == "steps_per_period":
         vals = list(f.levels) if f.levels is not None else [f.low, f.high]
@@ -585,7 +585,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     study = Study(path=source, name=name.strip(), description=description, gearset_spec=spec_used, base=base,
                   overrides=dict(overrides), factors=factors, design=design, solver=solver, sweep=sweep,
                   outputs=outputs, record=record, confirm_large=confirm, lines=dict(ctx.lines))
-    from .designs import count_variants
+    from herringbone.study.designs import count_variants
 
     n = count_variants(study)
     if n == 0:
@@ -603,7 +603,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
 
 
 def _known_output(name: str, planetary: bool) -> bool:
-    from ..metrics import PER_KIND_METRICS
+    from herringbone.integrate.metrics import PER_KIND_METRICS
 
     kinds = ("sp", "rp") if planetary else ("",)
     names = {f"{m}_{k}" if k else m for m in PER_KIND_METRICS for k in kinds}

@@ -3,8 +3,8 @@
 For many variants at once: Newton iterations on P^q(u) - u = 0, u the reduced state (y, y') at a
 section t = n T_m (t = 0 the start of a tooth-pair cycle of mesh sp1L, as the ensemble's Poincare
 section), P the discrete period map of the same fixed-step RK4 (same steps per period, same stage
-times) as :func:`engine.ensemble.run_batch`, and its derivative (the monodromy) from the variational
-equations integrated in the same Taichi kernel (:mod:`engine.kernels.shooting`). The rigid mode is
+times) as :func:`herringbone.integrate.ensemble.run_batch`, and its derivative (the monodromy) from the variational
+equations integrated in the same Taichi kernel (:mod:`herringbone.integrate.kernels.shooting`). The rigid mode is
 removed by the basis q = Phi y (Phi^T M Phi = I, Phi^T M phi = 0), so there are 2(n-1) states and no
 multiplier at +1 from the train's free rotation (checked: ``trivial_multiplier_gap``).
 
@@ -21,9 +21,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .assembly import Model, assemble
-from .gearset import GearSet
-from .run_settings import RunSettings
+from herringbone.model.assembly import Model, assemble
+from herringbone.parameters.gearset import GearSet
+from herringbone.parameters.run_settings import RunSettings
 
 UM = 1e-6
 DEFAULT_TOL = 1e-10            # Newton: |P^q(u) - u|_inf <= tol (1 + |u|_inf)
@@ -34,7 +34,7 @@ STABLE_MARGIN = 1e-9           # |mu| < 1 - margin: stable
 
 
 def _shape_key(model: Model):
-    from .ensemble import _twist_pairs
+    from herringbone.integrate.ensemble import _twist_pairs
 
     return (model.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in model.G), _twist_pairs(model),
             tuple(model.kind_index), len(model.kinds))
@@ -50,7 +50,7 @@ class ShootingBatch:
 
     def __init__(self, items: Sequence[GearSet | Model], steps_per_period: Sequence[int | None] | int | None = None,
                  settings: RunSettings | None = None):
-        from .ensemble import _n_terms_for, ensure_taichi, kernel_shape_of, resolve_for
+        from herringbone.integrate.ensemble import _n_terms_for, ensure_taichi, kernel_shape_of, resolve_for
 
         ensure_taichi()
         self.models = [it if isinstance(it, Model) else assemble(it) for it in items]
@@ -83,7 +83,7 @@ class ShootingBatch:
         self.S = np.array([r.steps_per_period for r in self.runs], dtype=np.int32)
 
     def _pack(self, models, runs=None):
-        from .ensemble import pack_variant
+        from herringbone.integrate.ensemble import pack_variant
 
         rows, z0 = [], []
         for mdl, run in zip(models, runs or self.runs):
@@ -131,7 +131,7 @@ class ShootingBatch:
         Returns (u_end, monodromy (V, nr, nr) or None, stats (V, m, 4), status (V,)). With
         ``full_state`` the start is a full scaled physical state (V, 2n) instead.
         """
-        from .kernels.shooting import N_SPINT, N_SSTATS, SP_PERIODS, SP_STEPS, SP_TANGENTS, get_shooting_kernel
+        from herringbone.integrate.kernels.shooting import N_SPINT, N_SSTATS, SP_PERIODS, SP_STEPS, SP_TANGENTS, get_shooting_kernel
 
         pr = self.pr if pr is None else pr
         S = self.S
@@ -246,7 +246,7 @@ def orbit_row(model: Model, kv_max: np.ndarray, kv_min: np.ndarray, dpp_um: np.n
 
 
 def _metrics(batch: ShootingBatch, stats: np.ndarray, models: Sequence[Model]):
-    from .kernels.shooting import SS_D_MAX, SS_D_MIN, SS_KV_MAX, SS_KV_MIN
+    from herringbone.integrate.kernels.shooting import SS_D_MAX, SS_D_MIN, SS_KV_MAX, SS_KV_MIN
 
     L = np.array([m.length_scale_m for m in models])[:, None]
     return stats[:, :, SS_KV_MAX], stats[:, :, SS_KV_MIN], (stats[:, :, SS_D_MAX] - stats[:, :, SS_D_MIN]) * L / UM

@@ -1,7 +1,7 @@
 """``simulate``: a batch of variants in, one result table out (MODEL.md section 7 column names).
 
 This is the entry point the study runner and users call. It accepts gear-set objects or a table of
-parameter columns, runs them through the Taichi ensemble (:func:`engine.ensemble.run_batch`) or, on
+parameter columns, runs them through the Taichi ensemble (:func:`herringbone.integrate.ensemble.run_batch`) or, on
 request, through the numpy/scipy reference integrator, and returns a pandas DataFrame with one row per
 variant: every parameter, the derived geometry, per-mesh and per-kind metrics, period, regime, dynamics,
 ``lyapunov_1_s`` where computed, ``status`` and ``status_detail``.
@@ -14,10 +14,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import InputError
-from .gearset import PARAMETER_NAMES, GearSet, gearset_from_mapping
-from .run_settings import RunSettings
-from .stiffness import tw_first_harmonic_phase
+from herringbone.errors import InputError
+from herringbone.parameters.gearset import PARAMETER_NAMES, GearSet, gearset_from_mapping
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.model.stiffness import tw_first_harmonic_phase
 
 RUN_SETTING_COLUMNS = ("initial_state", "transient_periods", "record_periods", "steps_per_period", "period_tol")
 OUTPUT_GROUPS = ("summary", "harmonics", "poincare", "final_state")
@@ -109,7 +109,7 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     """
     import pandas as pd
 
-    from .assembly import assemble
+    from herringbone.model.assembly import assemble
 
     opts: dict[str, Any] = {}
     if isinstance(solver, str):
@@ -166,7 +166,7 @@ def _settings_dict(st: RunSettings) -> dict:
 
 
 def _run_taichi(models, settings, ok_idx, rows, want, opts) -> None:
-    from .ensemble import run_batch
+    from herringbone.integrate.ensemble import run_batch
 
     res = run_batch(models, settings, precision=opts.get("precision", "f64"), lyapunov=opts.get("lyapunov", False),
                     initial_states=opts.get("initial_states"), time_series_rows=opts.get("time_series_rows", ()),
@@ -187,7 +187,7 @@ def _run_taichi(models, settings, ok_idx, rows, want, opts) -> None:
 
 
 def _run_reference(models, settings, ok_idx, rows, want, method) -> None:
-    from .reference import simulate_reference
+    from herringbone.integrate.reference import simulate_reference
 
     for k, i in enumerate(ok_idx):
         ref = simulate_reference(models[k], settings[k], method=method)

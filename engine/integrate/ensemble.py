@@ -1,11 +1,11 @@
 """Ensemble driver: many variants through the Taichi RK4 kernel at once (MODEL.md 3 and 5).
 
-The driver assembles every variant (:func:`engine.assembly.assemble`), resolves its run settings
-(:func:`engine.run_settings.resolve_run` with the modal data of :mod:`engine.modes`), packs the
+The driver assembles every variant (:func:`herringbone.model.assembly.assemble`), resolves its run settings
+(:func:`herringbone.parameters.run_settings.resolve_run` with the modal data of :mod:`herringbone.model.modes`), packs the
 dimensionless per-variant parameters into numpy arrays, groups variants by kernel shape (topology, N,
 halves), chunks each group to a memory budget, packs each chunk's variants into SIMD lanes
 (:func:`lane_packs`, :func:`integrate_rows`), calls the kernel and turns its running reductions into
-the metrics of :mod:`engine.metrics`.
+the metrics of :mod:`herringbone.integrate.metrics`.
 
 Memory: per variant O(states + P x meshes + meshes x L x Q) numbers (parameters, state, reductions,
 Poincare points, harmonics), independent of the number of steps and of the steps per period; about
@@ -29,15 +29,15 @@ from typing import Sequence
 
 import numpy as np
 
-from .assembly import Model, assemble, static_solution
-from .gearset import GearSet
-from .metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
-from .modes import modal_analysis, slowest_decay_rate
-from .run_settings import ResolvedRun, RunSettings, resolve_run
-from .stiffness import SPUR_EPS_BETA, n_pair_terms
+from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.parameters.gearset import GearSet
+from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
+from herringbone.model.modes import modal_analysis, slowest_decay_rate
+from herringbone.parameters.run_settings import ResolvedRun, RunSettings, resolve_run
+from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
 
 UM = 1e-6
-DIVERGENCE_FACTOR = 1e4            # as engine.reference: |delta| beyond 1e4 (max static deflection + b)
+DIVERGENCE_FACTOR = 1e4            # as herringbone.integrate.reference: |delta| beyond 1e4 (max static deflection + b)
 DEFAULT_MEMORY_BUDGET_MB = 256.0
 MIN_PAIR_TERMS = 4                 # one compiled trapezoid sum serves every contact ratio up to 3
 # Largest Lyapunov exponent per mesh period above which a non-periodic response is called chaotic; a
@@ -102,7 +102,7 @@ class BatchResult:
     """Raw per-variant arrays of one batch (physical units). Meshes are padded with NaN to the largest
     mesh count of the batch when topologies are mixed; ``mesh_names[v]`` names variant v's meshes.
 
-    per_mesh[metric]: (V, meshes) for metric in engine.metrics.PER_MESH_METRICS;
+    per_mesh[metric]: (V, meshes) for metric in herringbone.integrate.metrics.PER_MESH_METRICS;
     poincare_defl_um, poincare_rate_mm_s: (V, P, meshes), the section at the end of each record period;
     harmonics_um: (V, meshes, L, Q) amplitude 2|c| at l f_m / q; final_q_m, final_qd_m_s: (V, n)
     (padded); status: 'ok' | 'diverged' | 'failed'; diverged_at_s: time of divergence (NaN if none);
@@ -185,8 +185,8 @@ def resolve_for(model: Model, settings: RunSettings) -> ResolvedRun:
 
 def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics: int, precision: str,
                     lyapunov: bool):
-    """The compile-time structure of a model's topology (see engine.kernels.rk4.KernelShape)."""
-    from .kernels.rk4 import KernelShape
+    """The compile-time structure of a model's topology (see herringbone.integrate.kernels.rk4.KernelShape)."""
+    from herringbone.integrate.kernels.rk4 import KernelShape
 
     g_cols = tuple(tuple(int(c) for c in np.flatnonzero(row != 0.0)) for row in model.G)
     pairs = _twist_pairs(model)
@@ -231,7 +231,7 @@ def _initial(model: Model, how: str, previous) -> tuple[np.ndarray, np.ndarray]:
 
 def pack_variant(model: Model, run: ResolvedRun, shape, previous=None) -> tuple[np.ndarray, np.ndarray]:
     """(real parameter row, initial scaled state) of one variant, in the kernel's layout."""
-    from .kernels.rk4 import param_layout
+    from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)
     pr = np.zeros(lay["_size"][0])
@@ -293,7 +293,7 @@ def ktab_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]
     """The kernel's work table of stiffness, TE and TE rate at the 2 S + 1 stage times of one mesh
     period, one row of (2 S + 1) x 3 x meshes x lanes numbers per worker slot, refilled for a pack
     unless its lanes repeat the table parameters of the slot's previous pack."""
-    from .kernels.rk4 import lanes_for
+    from herringbone.integrate.kernels.rk4 import lanes_for
 
     return (slots, 2 * int(steps_per_period) + 1, 3 * shape.m * lanes_for(shape.precision))
 
@@ -301,7 +301,7 @@ def ktab_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]
 def fold_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]:
     """The kernel's folded Fourier sums: for q = 1..Q the sums of delta - static per residue of the
     sample index modulo q S, S Q (Q + 1) / 2 x meshes x lanes numbers per worker slot."""
-    from .kernels.rk4 import lanes_for
+    from herringbone.integrate.kernels.rk4 import lanes_for
 
     Q = shape.subharmonics
     return (slots, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m * lanes_for(shape.precision))
@@ -334,7 +334,7 @@ def release_scratch() -> None:
 def bytes_per_variant(shape, record_periods: int) -> int:
     """Kernel memory of one variant: parameters (in its pack), initial and final state, reductions,
     harmonics and Poincare points. Independent of the steps (per period and in all)."""
-    from .kernels.rk4 import N_LINT, N_PINT, N_STATS, param_layout
+    from herringbone.integrate.kernels.rk4 import N_LINT, N_PINT, N_STATS, param_layout
 
     m, n = shape.m, shape.n
     words = (param_layout(shape)["_size"][0] + 2 * n * 2 + m * N_STATS + m * shape.harmonics * shape.subharmonics * 2
@@ -356,7 +356,7 @@ def lane_packs(pint: np.ndarray, lanes: int = 4) -> np.ndarray:
     equal step counts (one shared clock), a space-filling design (every speed its own steps) packs
     neighbours whose runs differ little. Costlier packs come first so that the worker slots finish
     together. Which rows share a pack never changes a row's results."""
-    from .kernels.rk4 import PI_DECIMATE, PI_RECORD, PI_STEPS, PI_TRANSIENT
+    from herringbone.integrate.kernels.rk4 import PI_DECIMATE, PI_RECORD, PI_STEPS, PI_TRANSIENT
 
     LANES = int(lanes)
     V = pint.shape[0]
@@ -383,7 +383,7 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     """Run the kernel on rows of packed parameters (:func:`pack_variant`), one row per variant: packs
     the rows into lanes, provides the worker slots' work rows and returns the raw per-row outputs
     (dimensionless, the kernel's layout): stats, harm, poinc, final, status, status_tau, lyap, series."""
-    from .kernels.rk4 import (LI_RECORD, LI_ROW, LI_SERIES, LI_STEPS, LI_TRANSIENT, N_LINT, N_STATS, PI_RECORD,
+    from herringbone.integrate.kernels.rk4 import (LI_RECORD, LI_ROW, LI_SERIES, LI_STEPS, LI_TRANSIENT, N_LINT, N_STATS, PI_RECORD,
                               PI_SERIES_SLOT, PI_STEPS, PI_TRANSIENT, lanes_for)
 
     V = pr.shape[0]
@@ -439,7 +439,7 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     if precision not in ("f64", "f32"):
         raise ValueError(f"precision must be 'f64' or 'f32', got {precision!r}")
     ensure_taichi(threads)
-    from .kernels.rk4 import (N_PINT, N_STATS, PI_DECIMATE, PI_RECORD, PI_SERIES_SLOT, PI_STEPS,
+    from herringbone.integrate.kernels.rk4 import (N_PINT, N_STATS, PI_DECIMATE, PI_RECORD, PI_SERIES_SLOT, PI_STEPS,
                               PI_TRANSIENT, STAT_BACK_KV_MIN, STAT_BACK_SUM, STAT_D_MAX, STAT_D_MIN,
                               STAT_KV2_SUM, STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_SEP_SUM, STATUS_OK,
                               get_kernel)
@@ -561,7 +561,7 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     timings["kernel"] += time.perf_counter() - t0
     stats, harm, poinc, final = raw["stats"], raw["harm"], raw["poinc"], raw["final"]
     st, st_tau, ly, ser = raw["status"], raw["status_tau"], raw["lyap"], raw["series"]
-    from .kernels.rk4 import param_layout
+    from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)
     bad_param = {}

@@ -13,7 +13,7 @@ is linear, so the vector field is continuous in the state and piecewise linear i
 terms. Every RK4 stage of a tangent uses the stage state of the orbit (its contact mask and stiffness),
 so the tangents are exactly the derivative of the discrete RK4 map wherever it is differentiable.
 
-The driver (:mod:`engine.shooting`) starts the tangents on the reduced basis (columns of
+The driver (:mod:`herringbone.orbits.shooting`) starts the tangents on the reduced basis (columns of
 diag(Phi, Phi): 2(n-1) of them, in physical coordinates with no rigid content) and maps the results
 back with diag(Phi^T M, Phi^T M): the monodromy in the reduced basis. The rigid coordinate never gets a
 force (G phi = 0, K_t phi = C_t phi = 0), so the physical tangents keep Phi^T M phi = 0 in exact
@@ -23,9 +23,9 @@ The tangents live in an ndarray (V, 2(n-1), 2n) and are advanced in a dynamic lo
 :data:`TL` vectors within each step, the vectors of a group in SIMD lanes (locals indexed c TL + lane,
 the right-hand side one loop over the lanes), with the orbit's per-stage masks and stiffness held in
 locals: one copy of the tangent code, so the cold compile stays short. The parameter row is exactly
-:func:`engine.kernels.rk4.param_layout` (the ensemble's packing is reused).
+:func:`herringbone.integrate.kernels.rk4.param_layout` (the ensemble's packing is reused).
 
-Per-mesh reductions over the q periods, samples at the start of every step as :mod:`engine.metrics`:
+Per-mesh reductions over the q periods, samples at the start of every step as :mod:`herringbone.integrate.metrics`:
 Kv max and min, deflection max and min.
 """
 
@@ -35,8 +35,8 @@ from functools import lru_cache
 
 import taichi as ti
 
-from .mechanics import mesh_functions
-from .rk4 import KernelShape, param_layout
+from herringbone.integrate.kernels.mechanics import mesh_functions
+from herringbone.integrate.kernels.rk4 import KernelShape, param_layout
 
 TWO_PI = 2.0 * math.pi
 STATUS_OK, STATUS_DIVERGED = 0, 1

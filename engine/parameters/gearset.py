@@ -4,8 +4,8 @@ A :class:`GearSet` holds the physical parameters and the operating point of one 
 gear pair, in the user-facing units of MODEL.md section 7 (mm, um, deg, r/min, N*m, GN/m, kg*m^2).
 It is built from a mapping (a preset, a YAML file, ``--set`` overrides, a study row) by
 :func:`gearset_from_mapping`, which checks names, types and ranges and then the physics (concentric
-tooth numbers, equal spacing, contact ratio, tip interference) through :mod:`engine.geometry`.
-Conversion to SI happens in :mod:`engine.geometry` and :mod:`engine.assembly`, never here.
+tooth numbers, equal spacing, contact ratio, tip interference) through :mod:`herringbone.model.geometry`.
+Conversion to SI happens in :mod:`herringbone.model.geometry` and :mod:`herringbone.model.assembly`, never here.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from .errors import InputError, nearest
-from .yamlio import load_yaml_file
+from herringbone.errors import InputError, nearest
+from herringbone.parameters.yamlio import load_yaml_file
 
 TOPOLOGIES = ("planetary", "pair")
 WAVEFORMS = ("trapezoid", "sinusoid", "constant")
@@ -229,7 +229,7 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
 
     Raises :class:`InputError` naming the key for an unknown name (with the nearest valid one), a wrong
     type, a value out of range, a parameter of the other topology, a missing required value, or an
-    unphysical set (checked by :func:`engine.geometry.check_gearset`).
+    unphysical set (checked by :func:`herringbone.model.geometry.check_gearset`).
     """
     try:
         if not isinstance(data, Mapping):
@@ -258,7 +258,7 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
                 raise InputError("required for a double-helical set (halves: 2)", key=key)
         gs = GearSet(**values)
         if check_physics:
-            from .geometry import check_gearset
+            from herringbone.model.geometry import check_gearset
 
             check_gearset(gs)
         return gs
@@ -268,19 +268,19 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
 
 # ---------------------------------------------------------------------------------------- presets
 def preset_names() -> list[str]:
-    folder = resources.files("engine") / "presets"
+    folder = resources.files("herringbone.parameters") / "presets"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
 def _preset_path(name: str):
-    return resources.files("engine") / "presets" / f"{name}.yaml"
+    return resources.files("herringbone.parameters") / "presets" / f"{name}.yaml"
 
 
 def parse_override(text: str) -> tuple[str, Any]:
     """``key=value`` from the command line; the value is read as YAML (numbers, lists, strings)."""
     import yaml
 
-    from .yamlio import parse_scalar
+    from herringbone.parameters.yamlio import parse_scalar
 
     if "=" not in text:
         raise InputError(f"expected key=value, got {text!r}", source="--set")
@@ -309,7 +309,7 @@ def gearset_mapping(spec: str | Mapping[str, Any]) -> tuple[dict[str, Any], str,
                              + (f" (did you mean '{hint}'?)" if hint else "")
                              + f"; presets: {', '.join(preset_names())}", source="GEARSET")
         text = res.read_text(encoding="utf-8")
-        from .yamlio import load_yaml_text
+        from herringbone.parameters.yamlio import load_yaml_text
 
         data, lines = load_yaml_text(text, f"preset {spec}")
         src = f"preset {spec}"

@@ -16,11 +16,11 @@ from types import SimpleNamespace
 import taichi as ti
 
 TWO_PI = 2.0 * math.pi
-SPUR_EPS_BETA = 1e-12        # the same spur switch as engine.stiffness.SPUR_EPS_BETA
+SPUR_EPS_BETA = 1e-12        # the same spur switch as herringbone.model.stiffness.SPUR_EPS_BETA
 
 
 def mesh_functions(shape, real):
-    """The ``ti.func`` helpers of one kernel shape (engine.kernels.rk4.KernelShape) and precision."""
+    """The ``ti.func`` helpers of one kernel shape (herringbone.integrate.kernels.rk4.KernelShape) and precision."""
     m = shape.m
     NT = shape.n_terms
     g_cols, g_off, pairs, kind_of = shape.g_cols, shape.g_offsets, shape.pairs, shape.kind_of
@@ -42,7 +42,7 @@ def mesh_functions(shape, real):
 
     @ti.func
     def wave_ratio(u, code, ea, eb, ratio, phase):
-        """k / k_m at mesh position u (mesh periods); engine.stiffness.Waveform, MODEL.md 2 (M1, P15)."""
+        """k / k_m at mesh position u (mesh periods); herringbone.model.stiffness.Waveform, MODEL.md 2 (M1, P15)."""
         w = u - ti.floor(u)
         res = ti.cast(1.0, ti.f64)
         if code == 0:

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
-from .errors import InputError, nearest
+from herringbone.errors import InputError, nearest
 
 INITIAL_STATES = ("static", "zero", "previous")
 MIN_TRANSIENT_PERIODS = 200        # MODEL.md 5: at least 200 mesh periods ...

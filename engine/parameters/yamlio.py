@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from .errors import InputError
+from herringbone.errors import InputError
 
 
 class Loader(yaml.SafeLoader):

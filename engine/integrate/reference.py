@@ -4,7 +4,7 @@ This is the oracle the Taichi ensemble is tested against, so it favours clarity 
 integrates (M3) in physical coordinates in the dimensionless form of (P12): lengths over b_hat
 (the backlash b, or 1 um without backlash) and time over 1/omega_0 (omega_0 = sqrt(k_m / m_e) of the
 first mesh kind), starting with no momentum along the rigid mode, and reduces the record window
-exactly as :mod:`engine.metrics` defines.
+exactly as :mod:`herringbone.integrate.metrics` defines.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .assembly import Model, assemble, static_solution
-from .gearset import GearSet
-from .metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
-from .modes import modal_analysis, slowest_decay_rate
-from .run_settings import ResolvedRun, RunSettings, resolve_run
+from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.parameters.gearset import GearSet
+from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
+from herringbone.model.modes import modal_analysis, slowest_decay_rate
+from herringbone.parameters.run_settings import ResolvedRun, RunSettings, resolve_run
 
 DIVERGENCE_FACTOR = 1e4   # |delta| beyond this many static deflections (plus b) is divergence
 

@@ -20,10 +20,10 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import null_space
 
-from .gearset import GearSet
-from .geometry import Geometry, check_gearset
-from .phasing import Phasing, mesh_sides, phasing
-from .stiffness import Waveform, make_waveform
+from herringbone.parameters.gearset import GearSet
+from herringbone.model.geometry import Geometry, check_gearset
+from herringbone.model.phasing import Phasing, mesh_sides, phasing
+from herringbone.model.stiffness import Waveform, make_waveform
 
 MM = 1e-3
 UM = 1e-6

@@ -2,8 +2,8 @@
 (MODEL.md 3, 5).
 
 Each variant integrates (M3), M q'' + C_t q' + K_t q + G^T F(t) = F_ext, in physical coordinates and the
-dimensionless form of (P12) (x = q / b_hat, tau = omega_0 t, exactly as :mod:`engine.reference`), with
-its own parameters, and reduces its record window on the fly as :mod:`engine.metrics` defines: nothing
+dimensionless form of (P12) (x = q / b_hat, tau = omega_0 t, exactly as :mod:`herringbone.integrate.reference`), with
+its own parameters, and reduces its record window on the fly as :mod:`herringbone.integrate.metrics` defines: nothing
 of size O(steps) is stored per variant.
 
 Why physical coordinates and not the reduced basis q = Phi y: M is diagonal and every row of G has at
@@ -43,7 +43,7 @@ from functools import lru_cache
 
 import taichi as ti
 
-from .mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
+from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
 STATUS_OK, STATUS_DIVERGED = 0, 1
 LANES = 4                    # variants per pack in f64: one 256-bit register (AVX2)
 
@@ -310,7 +310,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     ed_ = ti.cast(ti.cast(pr[g, O["te_r"], l] * ti.cos(arg), real), ti.f64)
                                 ktab[slot, t][MW + mi * W + l] = e_
                                 ktab[slot, t][2 * MW + mi * W + l] = ed_
-                # Running reductions (engine.metrics) and folded Fourier sums.
+                # Running reductions (herringbone.integrate.metrics) and folded Fourier sums.
                 sts = ti.Vector.zero(ti.f64, NS * MW)            # index stat MW + mesh W + lane
                 for c in range(MW):
                     sts[STAT_KV_MAX * MW + c] = -BIG

@@ -1,4 +1,4 @@
-"""Reading a results directory: ``engine.results.open(DIR)``.
+"""Reading a results directory: ``herringbone.results.open(DIR)``.
 
 Returns the summary table (pandas), the variant-aligned arrays and the time series as numpy arrays,
 the manifest and the resolved study. An unfinished run is readable too: its done chunks are merged.
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from herringbone.errors import InputError
 
 
 @dataclass

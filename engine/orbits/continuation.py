@@ -2,7 +2,7 @@
 
 Each branch is one variant (a gear set; its ``speed_rpm`` is the parameter) and one orbit period q.
 Every continuation step predicts and corrects all active branches at once: one batched shooting
-integration (orbit + monodromy, :mod:`engine.kernels.shooting`) per Newton iteration for all branches,
+integration (orbit + monodromy, :mod:`herringbone.integrate.kernels.shooting`) per Newton iteration for all branches,
 plus one batched integration without tangents at speed + eps for d(P^q)/d(speed).
 
 Methods (``ContinuationOptions.method``):
@@ -43,10 +43,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .assembly import Model
-from .gearset import GearSet
-from .run_settings import RunSettings
-from .shooting import (DEFAULT_TOL, ShootingBatch, _metrics, floquet, newton, orbit_row)
+from herringbone.model.assembly import Model
+from herringbone.parameters.gearset import GearSet
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.orbits.shooting import (DEFAULT_TOL, ShootingBatch, _metrics, floquet, newton, orbit_row)
 
 REAL_TOL = 1e-7
 BIFURCATIONS = ("none", "fold", "period_doubling", "neimark_sacker")
@@ -273,7 +273,7 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
     bids = list(branch_ids) if branch_ids is not None else list(range(V))
     stepper = _Stepper(batch, range(V), o)
     if u0 is None:
-        from .shooting import shoot
+        from herringbone.orbits.shooting import shoot
 
         first = shoot(batch, o.period, initial_states=initial_states, warmup_periods=o.warmup_periods, tol=o.tol,
                       max_iter=2 * o.max_iter)
@@ -476,7 +476,7 @@ class _SubBatch:
 
 # ------------------------------------------------------------------------------------ studies
 def run_orbit_chunk(study, indices: list[int], initial_states: list | None = None):
-    """One chunk of a study with ``solver.method`` shooting or continuation (engine.study.execute).
+    """One chunk of a study with ``solver.method`` shooting or continuation (herringbone.study.execute).
 
     shooting: a periodic orbit of period ``solver.period_q`` per variant (Newton after a warm-up of
     ``transient_periods`` (default 100) mesh periods from the static state or, in a sweep, from the
@@ -494,9 +494,9 @@ def run_orbit_chunk(study, indices: list[int], initial_states: list | None = Non
 
     import pandas as pd
 
-    from .derived import summary_columns
-    from .shooting import DEFAULT_WARMUP_PERIODS, ShootingBatch, shoot
-    from .study.execute import ChunkOutput, chunk_variants
+    from herringbone.model.derived import summary_columns
+    from herringbone.orbits.shooting import DEFAULT_WARMUP_PERIODS, ShootingBatch, shoot
+    from herringbone.study.execute import ChunkOutput, chunk_variants
 
     t0 = time.perf_counter()
     sv = study.solver
@@ -508,8 +508,8 @@ def run_orbit_chunk(study, indices: list[int], initial_states: list | None = Non
     states = [None] * len(indices)
     mults = [None] * len(indices)
     tables: dict = {}
-    from .shooting import _shape_key
-    from .assembly import assemble
+    from herringbone.orbits.shooting import _shape_key
+    from herringbone.model.assembly import assemble
 
     models = [assemble(g) for g in gearsets]
     groups: dict = {}
@@ -578,7 +578,7 @@ def run_orbit_chunk(study, indices: list[int], initial_states: list | None = Non
                     steps.append(settings[k].steps_per_period)
                 else:
                     m_lo = assemble(models[k].gearset.replace(speed_rpm=lo))
-                    from .ensemble import resolve_for
+                    from herringbone.integrate.ensemble import resolve_for
 
                     steps.append(resolve_for(m_lo, settings[k]).steps_per_period)
             batch = ShootingBatch([models[k] for k in ks], steps, settings[ks[0]])
@@ -648,7 +648,7 @@ def _row_at_speed(batch, member, pts, specials, s, spacing, q):
     if cross.size and sp[j + 1] != sp[j]:
         a = (s - sp[j]) / (sp[j + 1] - sp[j])
         u_start = (1 - a) * pts[j].u + a * pts[j + 1].u
-    from .assembly import assemble as _asm
+    from herringbone.model.assembly import assemble as _asm
 
     model = _asm(batch.models[member].gearset.replace(speed_rpm=s))
     _, pr = batch.repack([s], [member])

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .assembly import Model
-from .stiffness import make_waveform, n_pair_terms, single_pair_ratio
+from herringbone.model.assembly import Model
+from herringbone.model.stiffness import make_waveform, n_pair_terms, single_pair_ratio
 
 
 def stiffness_figure(model: Model, t_s: np.ndarray, tw: np.ndarray, sw: np.ndarray, path: Path) -> None:

@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .gearset import GearSet
-from .geometry import Geometry
+from herringbone.parameters.gearset import GearSet
+from herringbone.model.geometry import Geometry
 
 
 def frac(x: float) -> float:

@@ -13,8 +13,8 @@ from functools import lru_cache
 
 from scipy.optimize import brentq
 
-from .errors import InputError
-from .gearset import GearSet
+from herringbone.errors import InputError
+from herringbone.parameters.gearset import GearSet
 
 CASE2_REL_TOL = 1e-9  # MODEL.md 1: case 2 where |eps_beta - eps_alpha| <= 1e-9 eps_alpha
 

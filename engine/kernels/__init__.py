@@ -1,7 +1,0 @@
-"""Taichi kernels of the ensemble integrator (CPU backend).
-
-Only kernel code lives here; the numpy-side driver that packs parameters, calls the kernels and reduces
-their output is :mod:`engine.ensemble`. Importing this package does not initialise Taichi.
-"""
-
-from .rk4 import KernelShape as KernelShape, get_kernel as get_kernel, param_layout as param_layout

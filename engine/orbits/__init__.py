@@ -1,0 +1,1 @@
+"""Periodic orbits: batched shooting with Floquet multipliers, and continuation in speed."""
