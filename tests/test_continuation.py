@@ -203,3 +203,23 @@ def test_studies_with_shooting_and_continuation(tmp_path):
         study_from_mapping(bad)
     plain = _study("integrate")
     assert "period_q" not in study_from_mapping(plain).resolved()["solver"]
+
+
+def test_branches_of_a_mixed_batch_equal_their_lone_continuations(light):
+    """Continuation of several branches in one lock-step batch that mixes inertias, planet mass and helix
+    angle gives every branch the points (speeds, section states, multipliers) of that branch continued
+    alone, to 1e-10: each branch keeps its own reduced basis."""
+    base = light.replace(speed_rpm=9000.0)
+    gss = [base, base.replace(inertia_planet_kgm2=0.004, inertia_sun_kgm2=0.01, helix_angle_deg=35.0),
+           base.replace(mass_planet_kg=2.0, helix_angle_deg=25.0)]
+    opts = ContinuationOptions(step_rpm=100.0, speed_min_rpm=8900.0, speed_max_rpm=9600.0, max_points=4,
+                               warmup_periods=20, locate=False)
+    mixed = continue_branches(gss, opts)
+    for b, gs in enumerate(gss):
+        lone = continue_branches([gs], opts)
+        pm, pl = mixed.branch(b), lone.branch(0)
+        assert len(pm) == len(pl) == 4, (b, len(pm), len(pl))
+        for a, c in zip(pm, pl):
+            assert abs(a.speed_rpm - c.speed_rpm) <= 1e-10 * c.speed_rpm
+            assert np.abs(a.u - c.u).max() <= 1e-10 * (1.0 + np.abs(c.u).max())
+            assert np.abs(a.multipliers - c.multipliers).max() <= 1e-10

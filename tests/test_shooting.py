@@ -129,3 +129,32 @@ def test_newton_reports_failure_per_variant(light):
     assert not res.converged[1] and res.status_detail[1]
     res_ok = shoot(batch, 1, warmup_periods=20)
     assert res_ok.converged.all()
+
+
+def _mixed_variants(light):
+    """Variants of one topology shape whose bases differ: other inertias, planet mass and helix angle
+    (the rigid mode and the mass matrix, hence Phi, change with each)."""
+    base = light.replace(speed_rpm=9000.0)
+    return [base,
+            base.replace(inertia_planet_kgm2=0.004, inertia_sun_kgm2=0.01, helix_angle_deg=35.0),
+            base.replace(mass_planet_kg=2.0, helix_angle_deg=25.0, inertia_carrier_kgm2=0.03)]
+
+
+def test_mixed_batch_gives_every_variant_its_lone_orbit(light):
+    """In a batch that mixes inertias, planet mass and helix angle, every variant's orbit (section state,
+    peak Kv) and multipliers equal those of the variant shot alone to 1e-10, and its orbit start carries
+    no rigid momentum (phi^T M q' below 1e-12 of |M q'|): each variant is reduced with its own basis."""
+    gss = _mixed_variants(light)
+    mixed = shoot(gss, 1, warmup_periods=20)
+    assert mixed.converged.all(), mixed.status_detail
+    for v, gs in enumerate(gss):
+        lone = shoot([gs], 1, warmup_periods=20)
+        assert lone.converged[0]
+        scale = 1.0 + np.abs(lone.u[0]).max()
+        assert np.abs(mixed.u[v] - lone.u[0]).max() <= 1e-10 * scale, v
+        assert np.abs(mixed.floquet.multipliers[v] - lone.floquet.multipliers[0]).max() <= 1e-10, v
+        assert np.abs(mixed.kv_max[v] - lone.kv_max[0]).max() <= 1e-10, v
+        mdl = mixed.batch.models[v]
+        _, qd = mixed.physical_state(v)
+        rigid = abs(mdl.rigid_mode @ (mdl.mass * qd)) / np.linalg.norm(mdl.rigid_mode)
+        assert rigid <= 1e-12 * np.linalg.norm(mdl.mass * qd), (v, rigid)

@@ -173,7 +173,8 @@ class _Stepper:
     def evaluate(self, branches, u, speeds, tangents=True):
         models, pr = self._pr(branches, speeds)
         steps = self.batch.S[self.members[branches]]
-        uE, M, st, status = self.batch.integrate(u, self.opts.period, tangents=tangents, pr=pr, steps=steps)
+        uE, M, st, status = self.batch.integrate(u, self.opts.period, tangents=tangents, pr=pr, steps=steps,
+                                                 members=self.members[branches])
         return models, uE, M, st, status
 
     def correct(self, branches, u_pred, s_pred, tw=None, u_scale=None):
@@ -462,7 +463,7 @@ class _SubBatch:
     """A view of a ShootingBatch for one member at given parameter rows (for newton())."""
 
     def __init__(self, batch: ShootingBatch, member: int, pr: np.ndarray):
-        self._b, self.pr = batch, pr
+        self._b, self.pr, self.member = batch, pr, member
         self.nr, self.shape = batch.nr, batch.shape
         self.S = np.full(pr.shape[0], batch.S[member], dtype=np.int32)
 
@@ -471,7 +472,8 @@ class _SubBatch:
         S = self.S
         if idx is not None:
             pr, S = pr[idx], S[idx]
-        return self._b.integrate(u, periods, tangents=tangents, pr=np.ascontiguousarray(pr), steps=S)
+        return self._b.integrate(u, periods, tangents=tangents, pr=np.ascontiguousarray(pr), steps=S,
+                                 members=np.full(pr.shape[0], self.member))
 
 
 # ------------------------------------------------------------------------------------ studies

@@ -77,8 +77,10 @@ class ShootingBatch:
         m0 = self.models[0]
         self.n = m0.n_coords
         self.nr = 2 * (self.n - 1)
-        self.Phi = m0.basis
-        self.R = self.Phi.T * m0.mass[None, :]           # Phi^T M
+        # The basis is per variant: it depends on the masses and on the rigid mode phi (so on the helix
+        # angle); one topology shape fixes only its size.
+        self.Phi = np.array([m.basis for m in self.models])                    # (V, n, n-1)
+        self.R = np.array([m.basis.T * m.mass[None, :] for m in self.models])  # (V, n-1, n): Phi^T M
         self.pr, self.z_static = self._pack(self.models)
         self.S = np.array([r.steps_per_period for r in self.runs], dtype=np.int32)
 
@@ -103,33 +105,59 @@ class ShootingBatch:
         return models, pr
 
     # ------------------------------------------------------------------ state maps
-    def to_reduced(self, z: np.ndarray) -> np.ndarray:
-        n = self.n
-        return np.concatenate([z[..., :n] @ self.R.T, z[..., n:] @ self.R.T], axis=-1)
+    def _members(self, lead: int, members) -> np.ndarray:
+        """Batch indices of ``lead`` leading rows (default: the whole batch, in order)."""
+        if members is None:
+            if lead != len(self.models):
+                raise ValueError(f"{lead} states for a batch of {len(self.models)}: say which members they are")
+            return np.arange(lead)
+        mem = np.asarray(members, dtype=int).reshape(-1)
+        if mem.size != lead:
+            raise ValueError(f"{lead} states but {mem.size} members")
+        return mem
 
-    def to_full(self, u: np.ndarray) -> np.ndarray:
+    def to_reduced(self, z: np.ndarray, members=None) -> np.ndarray:
+        """Reduced states u = [Phi^T M x, Phi^T M x'] of full scaled states z (V, 2n), each with the basis
+        of its own variant (``members``: the batch index of each row, default the whole batch)."""
+        n = self.n
+        z = np.asarray(z, dtype=float)
+        if z.ndim == 1:
+            R = self.R[0 if members is None else int(members)]
+            return np.concatenate([R @ z[:n], R @ z[n:]])
+        R = self.R[self._members(z.shape[0], members)]
+        return np.concatenate([np.einsum("vkn,vn->vk", R, z[:, :n]), np.einsum("vkn,vn->vk", R, z[:, n:])], axis=-1)
+
+    def to_full(self, u: np.ndarray, members=None) -> np.ndarray:
+        """Full scaled states z = [Phi y, Phi y'] of reduced states u (see :meth:`to_reduced`)."""
         k = self.n - 1
-        return np.concatenate([u[..., :k] @ self.Phi.T, u[..., k:] @ self.Phi.T], axis=-1)
+        u = np.asarray(u, dtype=float)
+        if u.ndim == 1:
+            P = self.Phi[0 if members is None else int(members)]
+            return np.concatenate([P @ u[:k], P @ u[k:]])
+        P = self.Phi[self._members(u.shape[0], members)]
+        return np.concatenate([np.einsum("vnk,vk->vn", P, u[:, :k]), np.einsum("vnk,vk->vn", P, u[:, k:])], axis=-1)
 
     def u_from_physical(self, q_m: np.ndarray, qd_m_s: np.ndarray, v: int = 0) -> np.ndarray:
         mdl = self.models[v]
         L, w = mdl.length_scale_m, mdl.omega_ref
-        return self.to_reduced(np.concatenate([q_m / L, qd_m_s / (L * w)]))
+        return self.to_reduced(np.concatenate([q_m / L, qd_m_s / (L * w)]), v)
 
     def physical_from_u(self, u: np.ndarray, v: int = 0) -> tuple[np.ndarray, np.ndarray]:
         mdl = self.models[v]
         L, w = mdl.length_scale_m, mdl.omega_ref
-        z = self.to_full(u)
+        z = self.to_full(u, v)
         return z[: self.n] * L, z[self.n:] * L * w
 
     # ------------------------------------------------------------------ integration
     def integrate(self, u: np.ndarray, periods: int | Sequence[int], *, tangents: bool = True,
                   pr: np.ndarray | None = None, full_state: bool = False, idx: np.ndarray | None = None,
-                  steps: np.ndarray | None = None):
+                  steps: np.ndarray | None = None, members: np.ndarray | None = None):
         """Integrate every variant over ``periods`` mesh periods from reduced states u (V, nr).
 
         Returns (u_end, monodromy (V, nr, nr) or None, stats (V, m, 4), status (V,)). With
-        ``full_state`` the start is a full scaled physical state (V, 2n) instead.
+        ``full_state`` the start is a full scaled physical state (V, 2n) instead. ``idx`` selects rows of
+        the batch (of ``pr`` and of the bases); ``members`` names the batch variant of each row when
+        ``pr`` holds rows of other parameters (a speed branch: same variant, same basis).
         """
         from herringbone.integrate.kernels.shooting import N_SPINT, N_SSTATS, SP_PERIODS, SP_STEPS, SP_TANGENTS, get_shooting_kernel
 
@@ -137,10 +165,13 @@ class ShootingBatch:
         S = self.S
         if idx is not None:
             pr, S = np.ascontiguousarray(pr[idx]), S[idx]
+            members = np.asarray(idx, dtype=int) if members is None else members
         if steps is not None:
             S = np.asarray(steps, dtype=np.int32)
         V = pr.shape[0]
-        z0 = np.ascontiguousarray(u if full_state else self.to_full(u), dtype=float)
+        mem = self._members(V, members)
+        Phi, R = self.Phi[mem], self.R[mem]
+        z0 = np.ascontiguousarray(u if full_state else self.to_full(u, mem), dtype=float)
         pint = np.zeros((V, N_SPINT), dtype=np.int32)
         pint[:, SP_STEPS] = S
         pint[:, SP_PERIODS] = periods
@@ -149,18 +180,18 @@ class ShootingBatch:
         tan = np.zeros((V, max(nt, 1), 2 * self.n))
         if tangents:
             k = self.n - 1
-            tan[:, :k, : self.n] = self.Phi.T[None]
-            tan[:, k:, self.n:] = self.Phi.T[None]
+            tan[:, :k, : self.n] = np.swapaxes(Phi, 1, 2)
+            tan[:, k:, self.n:] = np.swapaxes(Phi, 1, 2)
         final = np.zeros((V, 2 * self.n))
         stats = np.zeros((V, self.shape.m, N_SSTATS))
         status = np.zeros(V, dtype=np.int32)
         get_shooting_kernel(self.shape)(pr, pint, z0, tan, final, stats, status)
-        u_end = self.to_reduced(final)
+        u_end = self.to_reduced(final, mem)
         mono = None
         if tangents:
-            k = self.n - 1
             # Mono[:, i, j] = reduced component i of tangent j
-            mono = np.concatenate([tan[:, :, : self.n] @ self.R.T, tan[:, :, self.n:] @ self.R.T], axis=-1)
+            Rt = np.swapaxes(R, 1, 2)
+            mono = np.concatenate([tan[:, :, : self.n] @ Rt, tan[:, :, self.n:] @ Rt], axis=-1)
             mono = np.swapaxes(mono, 1, 2)
         return u_end, mono, stats, status
 
