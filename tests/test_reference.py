@@ -205,3 +205,26 @@ def test_start_has_no_rigid_momentum_and_poincare_shapes(paper_model):
     assert r.poincare_defl_um.shape == (12, paper_model.n_meshes)
     qf, qdf = r.final_state
     assert abs(paper_model.rigid_mode @ (paper_model.mass * qdf)) < 1e-9 * np.abs(paper_model.mass * qdf).sum()
+
+
+def test_reference_takes_spur_jumps_at_period_starts_from_the_right():
+    """The spur pair's stiffness jumps exactly at the mesh-period starts. The reference clock is a step
+    count plus a position in the period (never t / T_m), so at every sample on a period start it uses
+    the stiffness just after the jump, as the Taichi kernels do: the user-facing reference and the
+    ensemble agree at equal steps (S = 77) on peak and minimum Kv to 1e-9 and on the regime, without
+    any snapping of the clock."""
+    from herringbone.integrate.ensemble import run_batch
+    from herringbone.model.stiffness import stiffness_ratio
+
+    gs = load_gearset("pair_spur")
+    model = assemble(gs)
+    st = RunSettings(transient_periods=40, record_periods=12, steps_per_period=77)
+    ref = simulate_reference(gs, st, keep_series=True)
+    k_start = ref.series["stiffness_n_m"][::77, 0]
+    wf = model.waveforms[0]
+    right = model.k_mean[0] * stiffness_ratio(np.array([0.0]), wf.ea, wf.eb)[0]
+    assert model.delays[0] == 0.0 and np.all(k_start == right)
+    ens = run_batch([gs], st)
+    for key in ("kv_max", "kv_min"):
+        assert abs(ens.per_mesh[key][0, 0] - ref.per_mesh[key][0]) < 1e-9, key
+    assert ens.rows()[0]["regime"] == ref.row["regime"]

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.model.assembly import Model, assemble, mesh_force, static_solution
 from herringbone.parameters.gearset import GearSet
 from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
@@ -70,16 +70,31 @@ class _Scaled:
         return z[: self.n] * self.L, z[self.n:] * self.L * self.w
 
     def rhs(self, tau, z):
+        """dz/dtau at tau (the adaptive solver's clock, dimensionless time)."""
+        return self.rhs_at_phase(tau / self.w / self.m.T_m, z)
+
+    def rhs_at_phase(self, base, z):
+        """dz/dtau at ``base`` mesh periods after a period start (the fixed-step clock)."""
         q, qd = self.from_state(z)
-        acc = self.m.acceleration(q, qd, tau / self.w)
+        acc = self.m.acceleration_at_phase(q, qd, base)
         return np.concatenate([z[self.n:], acc / (self.L * self.w * self.w)])
 
 
-def _rk4_step(f, tau, z, h):
-    k1 = f(tau, z)
-    k2 = f(tau + 0.5 * h, z + 0.5 * h * k1)
-    k3 = f(tau + 0.5 * h, z + 0.5 * h * k2)
-    k4 = f(tau + h, z + h * k3)
+def grid_phase(t_index, steps_per_period: int):
+    """Position in the mesh period of RK4 stage-grid point ``t_index`` (index 2 r + 2 c for stage time
+    c in {0, 1/2, 1} of step r of a period), exactly as the kernels form it: the clock is an integer
+    count plus a fraction, never t / T_m, so a point on a period start is exactly on it."""
+    return (np.asarray(t_index, dtype=float) * 0.5) * (1.0 / float(steps_per_period))
+
+
+def _rk4_step(f, k, S, z, h):
+    """RK4 step k (global step count) of S per mesh period; f(base, z) at the exact grid positions."""
+    t1 = 2 * (k % S)
+    k1 = f(grid_phase(t1, S), z)
+    half = grid_phase(t1 + 1, S)
+    k2 = f(half, z + 0.5 * h * k1)
+    k3 = f(half, z + 0.5 * h * k2)
+    k4 = f(grid_phase(t1 + 2, S), z + h * k3)
     return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
@@ -109,7 +124,7 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
 
     if method == "rk4":
         for k in range(T * S):
-            z = _rk4_step(sys_.rhs, k * h, z, h)
+            z = _rk4_step(sys_.rhs_at_phase, k, S, z, h)
             if not np.all(np.isfinite(z)) or np.abs(z[: sys_.n]).max() > bound * 10:
                 status, detail = "diverged", f"diverged at t = {(k + 1) * h_t:.6g} s"
                 break
@@ -117,7 +132,7 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
             for k in range(n_rec + 1):
                 samples[k] = z
                 if k < n_rec:
-                    z = _rk4_step(sys_.rhs, (T * S + k) * h, z, h)
+                    z = _rk4_step(sys_.rhs_at_phase, T * S + k, S, z, h)
     elif method == "dop853":
         tau_rec0 = T * S * h
         if T > 0:
@@ -144,16 +159,15 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
 
     q = samples[:, : sys_.n] * sys_.L
     qd = samples[:, sys_.n:] * sys_.L * sys_.w
-    t = (T * S + np.arange(n_rec + 1)) * h_t
-    e, ed = model.transmission_error(t)
+    k_glob = T * S + np.arange(n_rec + 1)
+    t = k_glob * h_t
+    base = grid_phase(2 * (k_glob % S), S)          # the samples' exact positions in their mesh periods
+    e, ed = model.transmission_error_at_phase(base)
     delta = q @ model.G.T - e
     rate = qd @ model.G.T - ed
     b = model.backlash_m
-    hfun = np.where(delta > b, delta - b, np.where(delta < -b, delta + b, 0.0))
-    damp = rate * model.c_mesh
-    if not model.damping_always:
-        damp = np.where(np.abs(delta) > b, damp, 0.0)
-    force = damp + model.stiffness(t) * hfun
+    k_t = model.stiffness_at_phase(base)
+    force = mesh_force(delta, rate, k_t, b, model.c_mesh, model.damping_always)
     if np.abs(delta).max() > bound * sys_.L:
         return _failed(model, run, "diverged", "deflection grew beyond the divergence bound")
     kv = force[:-1] / model.F0
@@ -185,7 +199,7 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     series = {}
     if keep_series:
         series = {"t_s": t, "delta_um": delta / 1e-6, "force_n": force, "kv": force / model.F0,
-                  "stiffness_n_m": model.stiffness(t)}
+                  "stiffness_n_m": k_t}
     return ReferenceResult(row=row, per_mesh=per_mesh, poincare_defl_um=pdefl, poincare_rate_mm_s=prate,
                            harmonics_um=harm, final_state=(q[-1], qd[-1]), run=run, series=series)
 

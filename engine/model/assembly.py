@@ -156,7 +156,14 @@ class Model:
 
     def stiffness(self, t: float | np.ndarray) -> np.ndarray:
         """k_m(t) of every half-mesh, N/m (shape (..., m))."""
-        u = self.mesh_phase(t)
+        return self.stiffness_at_phase(np.asarray(t, dtype=float) / self.T_m)
+
+    def stiffness_at_phase(self, base: float | np.ndarray) -> np.ndarray:
+        """k_m at ``base`` mesh periods after a period start (u_m = base - gamma_m), N/m (shape (..., m)).
+
+        The integrators carry their clock as (period, position within it) and call this with the exact
+        position, so that a spur stiffness jump at a period start is always taken from the right."""
+        u = np.asarray(base, dtype=float)[..., None] - self.delays
         out = np.empty(u.shape)
         for k, wf in enumerate(self.waveforms):
             sel = self.kind_index == k
@@ -165,26 +172,53 @@ class Model:
 
     def transmission_error(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(e, de/dt) of every half-mesh (MODEL.md 4), m and m/s."""
-        u = self.mesh_phase(t)
+        return self.transmission_error_at_phase(np.asarray(t, dtype=float) / self.T_m)
+
+    def transmission_error_at_phase(self, base: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(e, de/dt) at ``base`` mesh periods after a period start (see :meth:`stiffness_at_phase`)."""
+        u = np.asarray(base, dtype=float)[..., None] - self.delays
         arg = 2.0 * np.pi * u + self.te_phase_rad
         return self.te_amplitude_m * np.sin(arg), self.te_amplitude_m * self.omega_m * np.cos(arg)
 
     def mesh_forces(self, q: np.ndarray, qd: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(delta, F) of every half-mesh at one instant (P5-P9)."""
-        e, ed = self.transmission_error(t)
+        return self.mesh_forces_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
+
+    def mesh_forces_at_phase(self, q: np.ndarray, qd: np.ndarray, base) -> tuple[np.ndarray, np.ndarray]:
+        """(delta, F) of every half-mesh at ``base`` mesh periods after a period start (P5-P9)."""
+        e, ed = self.transmission_error_at_phase(base)
         delta = self.G @ q - e
         rate = self.G @ qd - ed
-        b = self.backlash_m
-        h = np.where(delta > b, delta - b, np.where(delta < -b, delta + b, 0.0))
-        damp = self.c_mesh * rate
-        if not self.damping_always:
-            damp = np.where(np.abs(delta) > b, damp, 0.0)
-        return delta, damp + self.stiffness(t) * h
+        return delta, mesh_force(delta, rate, self.stiffness_at_phase(base), self.backlash_m, self.c_mesh,
+                                 self.damping_always)
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         """q'' from (M3)."""
-        _, F = self.mesh_forces(q, qd, t)
+        return self.acceleration_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
+
+    def acceleration_at_phase(self, q: np.ndarray, qd: np.ndarray, base) -> np.ndarray:
+        """q'' from (M3) at ``base`` mesh periods after a period start."""
+        _, F = self.mesh_forces_at_phase(q, qd, base)
         return (self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ F) / self.mass
+
+
+def backlash_function(delta, b):
+    """The dead zone h(delta) of (P5): delta - b beyond the drive-side gap, delta + b beyond the back
+    side, 0 inside |delta| <= b."""
+    delta = np.asarray(delta, dtype=float)
+    return delta - np.minimum(np.maximum(delta, -b), b)
+
+
+def mesh_force(delta, rate, k, b, c, damping_always: bool):
+    """The signed force of a half-mesh (P5-P7): F = c d' + k h(delta), the damper acting everywhere
+    (``mesh_damping: always``, Kelvin-Voigt) or only in contact (|delta| > b). Broadcasts over meshes
+    and samples; the one numpy statement of the law (the kernels' is
+    :func:`herringbone.integrate.kernels.mechanics.mesh_force_func`)."""
+    delta = np.asarray(delta, dtype=float)
+    damp = c * np.asarray(rate, dtype=float)
+    if not damping_always:
+        damp = np.where(np.abs(delta) > b, damp, 0.0)
+    return damp + k * backlash_function(delta, b)
 
 
 def _twist(n: int, i: int, j: int, value: float, mat: np.ndarray) -> None:
