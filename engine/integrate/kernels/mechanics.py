@@ -11,12 +11,29 @@ ensemble kernel uses the stiffness and interval helpers and writes its lane-wise
 
 
 import math
+from functools import lru_cache
 from types import SimpleNamespace
 
 import taichi as ti
 
 TWO_PI = 2.0 * math.pi
 SPUR_EPS_BETA = 1e-12        # the same spur switch as herringbone.model.stiffness.SPUR_EPS_BETA
+
+
+@lru_cache(maxsize=None)
+def mesh_force_func(real):
+    """The mesh-force law of (P5-P7) as a ``ti.func`` in precision ``real``: (deflection delta, its rate,
+    stiffness k, half backlash b, damping c, damp_always) -> F = c delta' + k h(delta), the damper in
+    contact only (|delta| > b) unless damp_always != 0. The kernels' one statement of the law (numpy's:
+    :func:`herringbone.model.assembly.mesh_force`)."""
+
+    @ti.func
+    def mesh_force(d, r, k, b, c, damp_always):
+        hval = d - ti.min(ti.max(d, -b), b)          # the dead zone h(delta) of (P5)
+        damp = ti.select((damp_always != 0) | (ti.abs(d) > b), c * r, ti.cast(0.0, real))
+        return damp + k * hval
+
+    return mesh_force
 
 
 def mesh_functions(shape, real):
@@ -28,6 +45,7 @@ def mesh_functions(shape, real):
     is_f32 = real == ti.f32
     EXP_SHIFT, EXP_MASK = (23, 0xFF) if is_f32 else (52, 0x7FF)
     UINT = ti.u32 if is_f32 else ti.u64
+    mesh_force = mesh_force_func(real)
 
     @ti.func
     def non_finite(val):
@@ -92,11 +110,9 @@ def mesh_functions(shape, real):
             for j in ti.static(range(len(g_cols[mi]))):
                 d += gval[g_off[mi] + j] * x[g_cols[mi][j]]
                 r += gval[g_off[mi] + j] * xd[g_cols[mi][j]]
-            hval = d - ti.min(ti.max(d, -b), b)          # the dead zone h(delta) of (P5)
-            damp = ti.select((damp_always != 0) | (ti.abs(d) > b), cm[mi] * r, ti.cast(0.0, real))
             delta[mi] = d
             rate[mi] = r
-            F[mi] = damp + kv[mi] * hval
+            F[mi] = mesh_force(d, r, kv[mi], b, cm[mi], damp_always)
         return delta, rate, F
 
     @ti.func
@@ -134,5 +150,5 @@ def mesh_functions(shape, real):
         under = ti.select(flat, ti.select(d0 < b, 1.0, 0.0), ti.select(dd > 0.0, tu, 1.0 - tu))
         return ti.max(under - back, 0.0), back
 
-    return SimpleNamespace(non_finite=non_finite, non_finite64=non_finite64, wave_ratio=wave_ratio,
+    return SimpleNamespace(mesh_force=mesh_force, non_finite=non_finite, non_finite64=non_finite64, wave_ratio=wave_ratio,
                            excitation=excitation, forces=forces, accel=accel, load=load, interval=interval)

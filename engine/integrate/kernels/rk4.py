@@ -151,6 +151,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     O = {k: v[0] for k, v in lay.items()}
     f = mesh_functions(shape, real)
     non_finite, non_finite64, wave_ratio, interval = f.non_finite, f.non_finite64, f.wave_ratio, f.interval
+    mesh_force = f.mesh_force
 
     MW = m * W
     # The parameters the stiffness/TE table is made of (with the steps per period).
@@ -430,10 +431,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 for j in ti.static(range(len(g_cols[mi]))):
                                     d += gval[(g_off[mi] + j) * W + l] * xs[g_cols[mi][j] * W + l]
                                     r += gval[(g_off[mi] + j) * W + l] * xds[g_cols[mi][j] * W + l]
-                                hval = d - ti.min(ti.max(d, -b[l]), b[l])
-                                damp = ti.select((da[l] != 0) | (ti.abs(d) > b[l]), cm[mi * W + l] * r,
-                                                 ti.cast(0.0, real))
-                                F = damp + kb[po + mi * W + l] * hval
+                                F = mesh_force(d, r, kb[po + mi * W + l], b[l], cm[mi * W + l], da[l])
                                 dcur[mi * W + l] = d
                                 rcur[mi * W + l] = r
                                 Fcur[mi * W + l] = F
