@@ -274,7 +274,8 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
     the brute-force sweeps of the same set (the base set and speed range of the continuation study)."""
     import pandas as pd
 
-    from herringbone.orbits.continuation import (ContinuationOptions, bifurcation_diagram, continue_branches,
+    from herringbone.sinks.figures import bifurcation_diagram
+    from herringbone.orbits.continuation import (ContinuationOptions, continue_branches,
                                      switch_period_doubling)
     from herringbone.parameters.gearset import gearset_from_mapping
     from herringbone.orbits.shooting import ShootingBatch

@@ -136,7 +136,7 @@ def test_period_doubled_upper_branch_and_switch(branch, sweeps):
 
 def test_bifurcation_diagram_is_written(branch, tmp_path):
     """The bifurcation diagram of a branch table is written as a PNG."""
-    from herringbone.orbits.continuation import bifurcation_diagram
+    from herringbone.sinks.figures import bifurcation_diagram
 
     _, res = branch
     tb = res.table()
@@ -223,3 +223,19 @@ def test_branches_of_a_mixed_batch_equal_their_lone_continuations(light):
             assert abs(a.speed_rpm - c.speed_rpm) <= 1e-10 * c.speed_rpm
             assert np.abs(a.u - c.u).max() <= 1e-10 * (1.0 + np.abs(c.u).max())
             assert np.abs(a.multipliers - c.multipliers).max() <= 1e-10
+
+
+def test_orbit_algorithms_do_not_import_the_study_layer():
+    """The orbit algorithms are a layer below the studies: importing herringbone.orbits.continuation (and
+    shooting) loads no herringbone.study or herringbone.sinks module, and the study adapter imports them
+    at module level (no cycle)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, herringbone.orbits.continuation, herringbone.orbits.shooting; "
+            "print(sorted(m for m in sys.modules if m.startswith(('herringbone.study', 'herringbone.sinks'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "[]", out
+    code = "import herringbone.study.execute as e, herringbone.study.orbit_chunks as o; print(e.run_orbit_chunk is o.run_orbit_chunk)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "True"

@@ -189,14 +189,14 @@ def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics:
     from herringbone.integrate.kernels.rk4 import KernelShape
 
     g_cols = tuple(tuple(int(c) for c in np.flatnonzero(row != 0.0)) for row in model.G)
-    pairs = _twist_pairs(model)
+    pairs = twist_pairs(model)
     return KernelShape(n=model.n_coords, g_cols=g_cols, pairs=pairs,
                        kind_of=tuple(int(k) for k in model.kind_index), n_kinds=len(model.kinds),
                        n_terms=n_terms, harmonics=harmonics, subharmonics=subharmonics,
                        precision=precision, lyapunov=bool(lyapunov))
 
 
-def _twist_pairs(model: Model) -> tuple[tuple[int, int], ...]:
+def twist_pairs(model: Model) -> tuple[tuple[int, int], ...]:
     n = model.n_coords
     pat = (model.K_t != 0.0) | (model.C_t != 0.0)
     pairs = tuple((i, j) for i in range(n) for j in range(i + 1, n) if pat[i, j])
@@ -279,7 +279,7 @@ def pack_variant(model: Model, run: ResolvedRun, shape, previous=None) -> tuple[
     return pr, np.concatenate([q0 / L, qd0 / (L * w)])
 
 
-def _n_terms_for(models: Sequence[Model]) -> int:
+def n_terms_for(models: Sequence[Model]) -> int:
     need = MIN_PAIR_TERMS
     for mdl in models:
         for wf in mdl.waveforms:
@@ -485,13 +485,13 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     # Group by kernel shape: same topology, N, halves, L, Q -> one compiled kernel.
     groups: dict = {}
     for v, (mdl, run) in enumerate(zip(models, runs)):
-        key = (mdl.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in mdl.G), _twist_pairs(mdl),
+        key = (mdl.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in mdl.G), twist_pairs(mdl),
                tuple(mdl.kind_index), len(mdl.kinds), run.harmonics, run.subharmonics)
         groups.setdefault(key, []).append(v)
 
     for key, members in groups.items():
         gm = [models[v] for v in members]
-        shape = kernel_shape_of(gm[0], n_terms=_n_terms_for(gm), harmonics=key[5], subharmonics=key[6],
+        shape = kernel_shape_of(gm[0], n_terms=n_terms_for(gm), harmonics=key[5], subharmonics=key[6],
                                 precision=precision, lyapunov=lyapunov)
         kernel = get_kernel(shape)
         P_g = max(runs[v].record_periods for v in members)

@@ -33,10 +33,11 @@ TRIVIAL_TOL = 1e-6             # no multiplier this close to +1 on a hyperbolic 
 STABLE_MARGIN = 1e-9           # |mu| < 1 - margin: stable
 
 
-def _shape_key(model: Model):
-    from herringbone.integrate.ensemble import _twist_pairs
+def shape_key(model: Model):
+    """What variants of one shooting batch must share: coordinates, G's sparsity, twist pairs, mesh kinds."""
+    from herringbone.integrate.ensemble import twist_pairs
 
-    return (model.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in model.G), _twist_pairs(model),
+    return (model.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in model.G), twist_pairs(model),
             tuple(model.kind_index), len(model.kinds))
 
 
@@ -50,13 +51,13 @@ class ShootingBatch:
 
     def __init__(self, items: Sequence[GearSet | Model], steps_per_period: Sequence[int | None] | int | None = None,
                  settings: RunSettings | None = None):
-        from herringbone.integrate.ensemble import _n_terms_for, ensure_taichi, kernel_shape_of, resolve_for
+        from herringbone.integrate.ensemble import ensure_taichi, kernel_shape_of, n_terms_for, resolve_for
 
         ensure_taichi()
         self.models = [it if isinstance(it, Model) else assemble(it) for it in items]
         if not self.models:
             raise ValueError("no variants")
-        keys = {_shape_key(m) for m in self.models}
+        keys = {shape_key(m) for m in self.models}
         if len(keys) != 1:
             raise ValueError("a shooting batch needs variants of one topology shape (topology, planets, halves)")
         self.settings = settings or RunSettings()
@@ -71,7 +72,7 @@ class ShootingBatch:
 
                 run = replace(run, steps_per_period=int(s))
             self.runs.append(run)
-        self.n_terms = _n_terms_for(self.models)
+        self.n_terms = n_terms_for(self.models)
         self.shape = kernel_shape_of(self.models[0], n_terms=max(self.n_terms, 4), harmonics=1, subharmonics=1,
                                      precision="f64", lyapunov=False)
         m0 = self.models[0]
@@ -276,7 +277,8 @@ def orbit_row(model: Model, kv_max: np.ndarray, kv_min: np.ndarray, dpp_um: np.n
     return row
 
 
-def _metrics(batch: ShootingBatch, stats: np.ndarray, models: Sequence[Model]):
+def orbit_metrics(stats: np.ndarray, models: Sequence[Model]):
+    """(kv_max, kv_min, dpp_um) per mesh from the shooting kernel's per-mesh reductions ``stats``."""
     from herringbone.integrate.kernels.shooting import SS_D_MAX, SS_D_MIN, SS_KV_MAX, SS_KV_MIN
 
     L = np.array([m.length_scale_m for m in models])[:, None]
@@ -368,7 +370,7 @@ def shoot(items: Sequence[GearSet | Model] | ShootingBatch, period: int = 1, *, 
             detail[v] = ("mesh_damping contact: the monodromy has no saltation terms (the force jumps at "
                          "|delta| = b), multipliers are approximate")
     fl = floquet(np.where(np.isfinite(mono), mono, 0.0))
-    kvmax, kvmin, dpp = _metrics(batch, stats, batch.models)
+    kvmax, kvmin, dpp = orbit_metrics(stats, batch.models)
     return ShootingResult(batch=batch, period=int(period), u=u, converged=conv, iterations=iters, residual=res,
                           status_detail=detail, monodromy=mono, floquet=fl, kv_max=kvmax, kv_min=kvmin,
                           dpp_um=dpp)

@@ -1,4 +1,5 @@
-"""Stiffness figures (the paper's Figs. 5-7) with matplotlib, written to PNG without a display."""
+"""Figures with matplotlib, written to PNG without a display: the stiffness figures (the paper's Figs. 5-7)
+and the bifurcation diagram of continuation branches."""
 
 from __future__ import annotations
 
@@ -64,3 +65,49 @@ def sinusoid_twin(model: Model):
         ratio = {"sp": gs.sinusoid_ratio_sp, "rp": gs.sinusoid_ratio_rp, "": gs.sinusoid_ratio}[kind]
         out.append(make_waveform("sinusoid", mg.eps_alpha, mg.eps_beta, ratio, gs.sinusoid_phase))
     return tuple(out)
+
+
+MARKERS = {"fold": ("o", "tab:red"), "period_doubling": ("s", "tab:purple"), "neimark_sacker": ("^", "tab:green")}
+
+
+def bifurcation_diagram(tables, path, *, y: str = "kv_max_rp", labels=None, brute=None, title: str = "") -> None:
+    """Bifurcation diagram (PNG): each branch table (``ContinuationResult.table()`` or branches.parquet
+    rows of one branch) against speed, stable parts solid and unstable parts dashed, special points
+    marked by type; ``brute`` optional {label: (speeds, values)} of brute-force sweeps as dots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 5))
+    colors = ["tab:blue", "tab:orange", "tab:brown", "tab:gray"]
+    for i, tb in enumerate(tables):
+        tb = tb[~tb["special"]] if "special" in tb else tb
+        x, v, st = tb["speed_rpm"].to_numpy(), tb[y].to_numpy(), tb["stable"].to_numpy(bool)
+        c = colors[i % len(colors)]
+        lab = labels[i] if labels else f"branch {i}"
+        for j in range(len(x) - 1):
+            ax.plot(x[j:j + 2], v[j:j + 2], "-" if (st[j] and st[j + 1]) else "--", color=c, lw=1.8 if st[j] else 1.0,
+                    label=lab if j == 0 else None)
+    for i, tb in enumerate(tables):
+        if "special" not in tb:
+            continue
+        for kind, (mk, col) in MARKERS.items():
+            s = tb[tb["special"] & (tb["bifurcation"] == kind)]
+            if len(s):
+                ax.plot(s["speed_rpm"], s[y], mk, color=col, ms=7, mfc="none", mew=1.5,
+                        label=kind.replace("_", " ") if i == 0 or kind not in ax.get_legend_handles_labels()[1] else None)
+    for lab, (xs, ys) in (brute or {}).items():
+        ax.plot(xs, ys, "." if "up" in lab else "x", ms=6, label=lab)
+    ax.set_xlabel("speed_rpm (sun, r/min)")
+    ax.set_ylabel(y)
+    ax.set_title(title or "stable: solid, unstable: dashed")
+    handles, names = ax.get_legend_handles_labels()
+    seen = {}
+    for h, n in zip(handles, names):
+        seen.setdefault(n, h)
+    ax.legend(seen.values(), seen.keys(), fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

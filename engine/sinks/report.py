@@ -278,7 +278,7 @@ def fig_branches(res, out: Path, notes: list[str]) -> Path | None:
         return None
     import pandas as pd
 
-    from herringbone.orbits.continuation import bifurcation_diagram
+    from herringbone.sinks.figures import bifurcation_diagram
 
     tb = pd.read_parquet(p)
     sp = Path(res.path) / "special_points.parquet"

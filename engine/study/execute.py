@@ -13,6 +13,7 @@ import numpy as np
 from herringbone.model.derived import summary_columns
 from herringbone.parameters.run_settings import RunSettings
 from herringbone.study.designs import design_table, resolve_row
+from herringbone.study.orbit_chunks import run_orbit_chunk
 from herringbone.study.schema import Study
 
 
@@ -73,9 +74,10 @@ def run_chunk(study: Study, indices: list[int], initial_states: list | None = No
     from herringbone.integrate.ensemble import run_batch
 
     if study.solver.method in ("shooting", "continuation"):
-        from herringbone.orbits.continuation import run_orbit_chunk
-
-        return run_orbit_chunk(study, list(indices), initial_states)
+        t0 = time.perf_counter()
+        gearsets, factor_cols, settings = chunk_variants(study, indices)
+        orb = run_orbit_chunk(study, list(indices), gearsets, factor_cols, settings, initial_states)
+        return ChunkOutput(frame=orb.frame, arrays=orb.arrays, compute_s=time.perf_counter() - t0, tables=orb.tables)
 
     t0 = time.perf_counter()
     gearsets, factor_cols, settings = chunk_variants(study, indices)
