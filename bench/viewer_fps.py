@@ -34,8 +34,8 @@ def main() -> None:
     ap.add_argument("--port", type=int, default=8190)
     args = ap.parse_args()
 
-    from herringbone.herringbone.viewer.app import ViewerApp, source_from_dir, source_from_gearset
-    from herringbone.herringbone.viewer.cli import free_port
+    from herringbone.viewer.app import ViewerApp, source_from_dir, source_from_gearset
+    from herringbone.viewer.cli import free_port
 
     src = source_from_dir(args.dir) if args.dir else source_from_gearset("paper2016")
     app = ViewerApp(src, port=free_port("127.0.0.1", args.port), start_loop=False)

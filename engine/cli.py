@@ -211,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # Command groups that live beside the modules they drive: studies, recordings, the browser viewer.
-_COMMAND_MODULES = ("herringbone.study.cli", "herringbone.sinks.rerun_cli", "herringbone.herringbone.viewer.cli")
+_COMMAND_MODULES = ("herringbone.study.cli", "herringbone.sinks.rerun_cli", "herringbone.viewer.cli")
 
 
 def _add_optional_commands(sub) -> None:

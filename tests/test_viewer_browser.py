@@ -69,8 +69,8 @@ def session(results_dir):
     _need_browser()
     from playwright.sync_api import sync_playwright
 
-    from herringbone.herringbone.viewer.app import ViewerApp, source_from_dir
-    from herringbone.herringbone.viewer.cli import free_port
+    from herringbone.viewer.app import ViewerApp, source_from_dir
+    from herringbone.viewer.cli import free_port
 
     # 10 scene updates/s: SwiftShader draws only a few, a backlog would only slow the GUI down
     app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8471), fps=10.0)
@@ -246,7 +246,7 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session):
     assert d.series["kv"][k, hi] - d.series["kv"][k, lo] > 0.2
     img = _still_screenshot(page)
     kin = d.kin
-    from herringbone.herringbone.viewer.animation import MARKER_PROTRUSION_MM
+    from herringbone.viewer.animation import MARKER_PROTRUSION_MM
 
     z_top = (kin.gap / 2 + kin.B + MARKER_PROTRUSION_MM) * 1e-3
     centres = app.last_centres
@@ -292,7 +292,7 @@ def test_view_refuses_a_missing_or_foreign_directory(tmp_path):
 def test_view_takes_the_next_free_port_and_prints_the_url(results_dir):
     import socket
 
-    from herringbone.herringbone.viewer.cli import free_port
+    from herringbone.viewer.cli import free_port
 
     port = free_port("127.0.0.1", 8571)
     with socket.socket() as s:

@@ -22,8 +22,8 @@ from herringbone.parameters.gearset import load_gearset
 from herringbone.model.geometry import beta0_deg
 from herringbone.model.phasing import derived_gamma_rs
 from herringbone.model.stiffness import SPUR_EPS_BETA, pairs_in_contact
-from herringbone.herringbone.viewer.animation import Kinematics
-from herringbone.herringbone.viewer.teeth import build
+from herringbone.viewer.animation import Kinematics
+from herringbone.viewer.teeth import build
 
 
 def _world(body, k, angle, centre):

@@ -31,7 +31,7 @@ import numpy as np
 from herringbone.model.assembly import Model
 from herringbone.model.phasing import planet_angles_rad
 
-from herringbone.herringbone.viewer.teeth import GearSetDrawing, half_z_range, section_twist
+from herringbone.viewer.teeth import GearSetDrawing, half_z_range, section_twist
 
 # ------------------------------------------------------------------------------------------ colours
 # viridis at 9 evenly spaced anchors (matplotlib's table), interpolated linearly in numpy

@@ -22,8 +22,8 @@ from herringbone.errors import InputError
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
 
-from herringbone.herringbone.viewer.animation import (KV_RANGE, Kinematics, legend_html, mesh_colors, quat_z, vibratory_coordinates)
-from herringbone.herringbone.viewer.teeth import build, cylinder
+from herringbone.viewer.animation import (KV_RANGE, Kinematics, legend_html, mesh_colors, quat_z, vibratory_coordinates)
+from herringbone.viewer.teeth import build, cylinder
 
 MM = 1e-3                      # scene units are metres
 COLORS = {"sun": (214, 140, 64), "planet": (52, 96, 168), "ring": (128, 128, 136),

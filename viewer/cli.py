@@ -28,7 +28,7 @@ def free_port(host: str, port: int, tries: int = 100) -> int:
 
 def open_source(target: str, overrides: dict | None = None):
     """A results directory if TARGET is a directory (or looks like a path), else a gear set."""
-    from herringbone.herringbone.viewer.app import source_from_dir, source_from_gearset
+    from herringbone.viewer.app import source_from_dir, source_from_gearset
 
     p = Path(target)
     if p.is_dir():
@@ -41,7 +41,7 @@ def open_source(target: str, overrides: dict | None = None):
 def cmd_view(args) -> int:
     from herringbone.parameters.gearset import parse_override
 
-    from herringbone.herringbone.viewer.app import ViewerApp
+    from herringbone.viewer.app import ViewerApp
 
     overrides = dict(parse_override(s) for s in (args.set or []))
     source = open_source(args.target, overrides)

@@ -17,7 +17,7 @@ Conventions (inertial frame, ring fixed, sun input turning counter-clockwise, se
   external gear's tooth);
 * the drive flank of the sun is its counter-clockwise-facing flank, of the planet in the sun mesh its
   counter-clockwise-facing flank, of the planet in the ring mesh its clockwise-facing flank, and of
-  the ring the clockwise-facing wall of its tooth space (see :mod:`herringbone.herringbone.viewer.animation`).
+  the ring the clockwise-facing wall of its tooth space (see :mod:`herringbone.viewer.animation`).
 """
 
 from __future__ import annotations
