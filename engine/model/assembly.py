@@ -195,7 +195,15 @@ def _twist(n: int, i: int, j: int, value: float, mat: np.ndarray) -> None:
 
 
 def assemble(gs: GearSet, geo: Geometry | None = None) -> Model:
-    """Assemble M, G, K_t, C_t, F_ext, the mesh data and the rigid mode of a gear set (MODEL.md 3)."""
+    """Assemble M, G, K_t, C_t, F_ext, the mesh data and the rigid mode of a gear set (MODEL.md 3).
+
+    ``model: translational`` returns a :class:`herringbone.model.translational.TranslationalModel`
+    (docs/model.md, "Translational model") with the same kind of data.
+    """
+    if gs.is_translational:
+        from herringbone.model.translational import assemble_translational
+
+        return assemble_translational(gs, geo or check_gearset(gs))
     geo = geo or check_gearset(gs)
     ph = phasing(gs, geo)
     tr = geo.transverse
@@ -311,8 +319,13 @@ def static_solution(model: Model) -> np.ndarray:
     """Static equilibrium q with mean stiffness and every mesh in drive-side contact (MODEL.md 3).
 
     (K_t + G^T K_m G) q = F_ext + G^T K_m b, solved in the reduced basis (the full matrix is singular
-    along the rigid mode) and returned with no rigid-mode content (Phi^T M phi = 0).
+    along the rigid mode) and returned with no rigid-mode content (Phi^T M phi = 0). A translational
+    model adds its pin-error offsets (docs/model.md (T13)).
     """
+    if getattr(model, "model_kind", "rotational") == "translational":
+        from herringbone.model.translational import static_solution_translational
+
+        return static_solution_translational(model)
     Phi = model.basis
     rhs = model.f_ext + model.G.T @ (model.k_mean * model.backlash_m)
     K_red = Phi.T @ model.K_mean @ Phi

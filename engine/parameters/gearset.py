@@ -87,6 +87,30 @@ class GearSet:
     sinusoid_phase: str = "aligned"
     stagger: float = 0.0
     gamma_rs: float | None = None
+    # --- translational model (docs/model.md, "Translational model"). Support stiffnesses in N/m (the
+    # ring's torsional one in N*m/rad) or "rigid" (the coordinate is removed); 0 = floating.
+    model: str = "rotational"
+    bearing_stiffness_sun_n_m: float | str = "rigid"
+    bearing_stiffness_carrier_n_m: float | str = "rigid"
+    bearing_stiffness_planet_n_m: float | str = "rigid"
+    bearing_stiffness_ring_n_m: float | str = "rigid"
+    axial_stiffness_sun_n_m: float | str = "rigid"
+    axial_stiffness_planet_n_m: float | str = "rigid"
+    axial_stiffness_ring_n_m: float | str = "rigid"
+    torsional_stiffness_ring_nm_rad: float | str = "rigid"
+    damping_ratio_bearing: float = 0.02
+    mass_sun_kg: float | None = None
+    mass_carrier_kg: float | None = None
+    mass_ring_kg: float | None = None
+    inertia_ring_kgm2: float | None = None
+    planet_pin_error_radial_um: tuple[float, ...] | None = None
+    planet_pin_error_tangential_um: tuple[float, ...] | None = None
+    # lumped overrides of the derived geometry (None: derived from the teeth)
+    base_radius_sun_mm: float | None = None
+    base_radius_planet_mm: float | None = None
+    base_radius_ring_mm: float | None = None
+    carrier_radius_mm: float | None = None
+    operating_pressure_angle_deg: float | None = None
 
     # ------------------------------------------------------------------ convenience
     def replace(self, **changes: Any) -> "GearSet":
@@ -109,6 +133,10 @@ class GearSet:
     @property
     def is_planetary(self) -> bool:
         return self.topology == "planetary"
+
+    @property
+    def is_translational(self) -> bool:
+        return self.model == "translational"
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -203,6 +231,8 @@ def _check_number(name: str, value: Any) -> float | int:
 def _coerce(name: str, value: Any) -> Any:
     if value is None:
         return None
+    if name in TRANSLATIONAL_NAMES:
+        return _coerce_translational(name, value)
     if name in _CHOICE:
         if not isinstance(value, str) or value not in _CHOICE[name]:
             raise InputError(f"must be one of {', '.join(_CHOICE[name])}, got {value!r}", key=name)
@@ -221,6 +251,83 @@ def _coerce(name: str, value: Any) -> Any:
             out.append(float(v))
         return tuple(out)
     return _check_number(name, value)
+
+# ------------------------------------------------------------------ translational model parameters
+# docs/model.md, "Translational model". Kept apart from the rotational names above: each support
+# stiffness takes a number (N/m; the ring's torsional support N*m/rad) >= 0 or "rigid".
+MODELS = ("rotational", "translational")
+SUPPORT_STIFFNESS_NAMES = (
+    "bearing_stiffness_sun_n_m", "bearing_stiffness_carrier_n_m", "bearing_stiffness_planet_n_m",
+    "bearing_stiffness_ring_n_m", "axial_stiffness_sun_n_m", "axial_stiffness_planet_n_m",
+    "axial_stiffness_ring_n_m", "torsional_stiffness_ring_nm_rad",
+)
+PIN_ERROR_NAMES = ("planet_pin_error_radial_um", "planet_pin_error_tangential_um")
+LUMPED_NAMES = ("base_radius_sun_mm", "base_radius_planet_mm", "base_radius_ring_mm", "carrier_radius_mm",
+                "operating_pressure_angle_deg")
+_TR_POSITIVE = ("mass_sun_kg", "mass_carrier_kg", "mass_ring_kg", "inertia_ring_kgm2",
+                "base_radius_sun_mm", "base_radius_planet_mm", "base_radius_ring_mm", "carrier_radius_mm")
+TRANSLATIONAL_NAMES = frozenset(("model", "damping_ratio_bearing", "operating_pressure_angle_deg")
+                                + SUPPORT_STIFFNESS_NAMES + PIN_ERROR_NAMES + _TR_POSITIVE)
+
+
+def _tr_number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"expected a finite number, got {value!r}", key=name)
+    return float(value)
+
+
+def _coerce_translational(name: str, value: Any) -> Any:
+    if name == "model":
+        if not isinstance(value, str) or value not in MODELS:
+            raise InputError(f"must be one of {', '.join(MODELS)}, got {value!r}", key=name)
+        return value
+    if name in SUPPORT_STIFFNESS_NAMES:
+        if isinstance(value, str):
+            if value != "rigid":
+                raise InputError(f"expected a stiffness >= 0 or 'rigid', got {value!r}", key=name)
+            return value
+        v = _tr_number(name, value)
+        if v < 0.0:
+            raise InputError(f"a support stiffness must be >= 0 (0 = floating) or 'rigid', got {v:g}", key=name)
+        return v
+    if name in PIN_ERROR_NAMES:
+        if not isinstance(value, (list, tuple)):
+            raise InputError(f"expected a list of one error per planet (um), got {value!r}", key=name)
+        return tuple(_tr_number(f"{name}[{i}]", v) for i, v in enumerate(value))
+    v = _tr_number(name, value)
+    if name == "damping_ratio_bearing" and not 0.0 <= v < 1.0:
+        raise InputError(f"must be >= 0 and < 1, got {v:g}", key=name)
+    if name == "operating_pressure_angle_deg" and not 0.0 < v < 60.0:
+        raise InputError(f"must be > 0 and < 60, got {v:g}", key=name)
+    if name in _TR_POSITIVE and v <= 0.0:
+        raise InputError(f"must be > 0, got {v:g}", key=name)
+    return v
+
+
+def _check_translational(values: dict[str, Any], topology: str) -> None:
+    """Names of the translational model that the chosen model or topology cannot use."""
+    model = values.get("model", "rotational")
+    given = [k for k in TRANSLATIONAL_NAMES if k != "model" and values.get(k) is not None]
+    if topology == "pair":
+        if model == "translational":
+            raise InputError("model 'translational' is implemented for topology 'planetary' only", key="model")
+        for key in sorted(given):
+            if key != "damping_ratio_bearing" and key not in SUPPORT_STIFFNESS_NAMES:
+                raise InputError(f"not a parameter of topology '{topology}'", key=key)
+    if model == "rotational":
+        # Support stiffnesses and masses describe the hardware and may sit in a preset unused; pin errors
+        # and lumped geometry would change the answer, so they are refused rather than silently ignored.
+        for key in PIN_ERROR_NAMES + LUMPED_NAMES:
+            if values.get(key) is not None:
+                raise InputError("used only by model: translational (the rotational model has rigid pins "
+                                 "and the tooth geometry)", key=key)
+        return
+    n = values.get("n_planets", 3)
+    for key in PIN_ERROR_NAMES:
+        errs = values.get(key)
+        if errs is not None and len(errs) != n:
+            raise InputError(f"expected {n} values (one per planet, n_planets), got {len(errs)}", key=key)
+
 
 
 def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
@@ -256,11 +363,16 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
         for key in _TWIST[topology]:
             if halves == 2 and values.get(key) is None:
                 raise InputError("required for a double-helical set (halves: 2)", key=key)
+        _check_translational(values, topology)
         gs = GearSet(**values)
         if check_physics:
             from herringbone.model.geometry import check_gearset
 
             check_gearset(gs)
+            if gs.is_translational:
+                from herringbone.model.translational import check_translational
+
+                check_translational(gs)
         return gs
     except InputError as exc:
         raise exc.located(source=source, lines=lines) from None

@@ -1,0 +1,632 @@
+"""Translational-rotational model of a planetary set (docs/model.md, "Translational model", (T1)-(T14)).
+
+The rotational model (docs/model.md section 3) holds every centre fixed. Here the sun, the carrier and
+the ring may translate in their plane (x, y), each planet moves radially and tangentially on its pin
+(zeta, eta, in the frame rotating with the carrier), every helical body has one axial coordinate z, and
+each helix half of the sun and of each planet keeps its own u = r_b theta, as in section 3. Lin & Parker
+(1999) is the spur, one-half special case.
+
+Every support is a spring (stiffness > 0), floating (0: no spring) or ``rigid``: a rigid support removes
+its coordinate as an exact constraint, q_full = T q + q0 (T1), never a stiff spring. A rigid pin ties the
+planet's zeta, eta to the carrier (and to the pin position error, which goes into q0). So the model keeps
+the data the rotational one gives, with a mass matrix M = T^T M_full T (diagonal unless rigid pins sit on
+a floating carrier with unequally spaced planets), mesh rows G = G_full T with up to ten nonzeros, and a
+constant mesh offset ``delta0`` = G_full q0 from rigid-pin errors (T9).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy.linalg import cholesky, null_space, solve_triangular
+
+from herringbone.errors import InputError
+from herringbone.model.geometry import Geometry, geometry
+from herringbone.model.phasing import Phasing, mesh_sides, phasing
+from herringbone.model.stiffness import Waveform, make_waveform
+from herringbone.parameters.gearset import GearSet
+
+MM = 1e-3
+UM = 1e-6
+GN = 1e9
+RIGID = "rigid"
+# A candidate rigid-body mode is accepted when every constraint row annihilates it to this relative size.
+NULL_TOL = 1e-10
+
+
+# ------------------------------------------------------------------------------ lumped geometry
+@dataclass(frozen=True)
+class Lumped:
+    """The five numbers the translational equations use from the geometry, SI (T3)."""
+
+    r_bs: float        # base radius of the sun, m
+    r_bp: float        # base radius of the planet, m
+    r_br: float        # base radius of the ring, m
+    r_c: float         # carrier radius (centre distance), m
+    alpha: float       # transverse operating pressure angle, rad (both meshes)
+
+
+def lumped_geometry(gs: GearSet, geo: Geometry) -> Lumped:
+    """Derived base radii, carrier radius and pressure angle, each replaced by its override if given."""
+    def pick(override, derived_mm):
+        return (override if override is not None else derived_mm) * MM
+
+    alpha = (math.radians(gs.operating_pressure_angle_deg) if gs.operating_pressure_angle_deg is not None
+             else geo.transverse.alpha_t)
+    return Lumped(r_bs=pick(gs.base_radius_sun_mm, geo.gears["sun"].r_b),
+                  r_bp=pick(gs.base_radius_planet_mm, geo.gears["planet"].r_b),
+                  r_br=pick(gs.base_radius_ring_mm, geo.gears["ring"].r_b),
+                  r_c=pick(gs.carrier_radius_mm, geo.center_distance), alpha=alpha)
+
+
+def _is_rigid(value) -> bool:
+    return isinstance(value, str) and value == RIGID
+
+
+def _free(value) -> bool:
+    """The support leaves its coordinate in the model (a spring or floating)."""
+    return not _is_rigid(value)
+
+
+def _k(value) -> float:
+    return 0.0 if _is_rigid(value) else float(value)
+
+
+def check_translational(gs: GearSet) -> None:
+    """Physics checks of a translational gear set that need its geometry (docs/model.md T-checks).
+
+    Lumped overrides that contradict each other (or the derived values they replace), a missing mass of
+    a body that can move, and single-helical bodies left axially floating (their thrust has nothing to
+    react it: the body screws along its helix, a mechanism) are InputErrors naming the key.
+    """
+    geo = geometry(gs)
+    lp = lumped_geometry(gs, geo)
+    given = {k: getattr(gs, k) is not None for k in
+             ("base_radius_sun_mm", "base_radius_planet_mm", "base_radius_ring_mm", "carrier_radius_mm")}
+
+    def key_of(*names):
+        for n in names:
+            if given[n]:
+                return n
+        return names[0]
+
+    mm = lambda v: f"{v / MM:.4g} mm"  # noqa: E731
+    order = [
+        (lp.r_bs < lp.r_c, ("base_radius_sun_mm", "carrier_radius_mm"),
+         f"the sun base radius {mm(lp.r_bs)} must be below the carrier radius {mm(lp.r_c)}"),
+        (lp.r_bp < lp.r_c, ("base_radius_planet_mm", "carrier_radius_mm"),
+         f"the planet base radius {mm(lp.r_bp)} must be below the carrier radius {mm(lp.r_c)}"),
+        (lp.r_br > lp.r_bs and lp.r_br > lp.r_bp, ("base_radius_ring_mm", "base_radius_sun_mm", "base_radius_planet_mm"),
+         f"the ring base radius {mm(lp.r_br)} must exceed the sun's {mm(lp.r_bs)} and the planet's {mm(lp.r_bp)}"),
+        (lp.r_br - lp.r_bp < lp.r_c, ("base_radius_ring_mm", "base_radius_planet_mm", "carrier_radius_mm"),
+         f"ring minus planet base radius {mm(lp.r_br - lp.r_bp)} must be below the carrier radius "
+         f"{mm(lp.r_c)} (internal mesh: r_br - r_bp = r_c cos(alpha))"),
+    ]
+    for ok, keys, what in order:
+        if not ok:
+            raise InputError(what, key=key_of(*keys))
+    helical = gs.helix_angle_deg > 0.0
+    sun_moves = _free(gs.bearing_stiffness_sun_n_m) or (helical and _free(gs.axial_stiffness_sun_n_m))
+    if sun_moves and gs.mass_sun_kg is None:
+        raise InputError("required: the sun can translate (a bearing or axial support is not rigid)",
+                         key="mass_sun_kg")
+    if _free(gs.bearing_stiffness_carrier_n_m) and gs.mass_carrier_kg is None:
+        raise InputError("required: the carrier can translate (bearing_stiffness_carrier_n_m is not rigid)",
+                         key="mass_carrier_kg")
+    ring_moves = _free(gs.bearing_stiffness_ring_n_m) or (helical and _free(gs.axial_stiffness_ring_n_m))
+    if ring_moves and gs.mass_ring_kg is None:
+        raise InputError("required: the ring can translate (a bearing or axial support is not rigid)",
+                         key="mass_ring_kg")
+    if _free(gs.torsional_stiffness_ring_nm_rad) and gs.inertia_ring_kgm2 is None:
+        raise InputError("required: the ring can rotate (torsional_stiffness_ring_nm_rad is not rigid)",
+                         key="inertia_ring_kgm2")
+    planet_moves = _free(gs.bearing_stiffness_planet_n_m) or (helical and _free(gs.axial_stiffness_planet_n_m))
+    if planet_moves and not gs.mass_planet_kg:
+        raise InputError("must be > 0: the planets can translate on their pins", key="mass_planet_kg")
+    if helical and gs.halves == 1:
+        for key, body in (("axial_stiffness_sun_n_m", "sun"), ("axial_stiffness_planet_n_m", "planet"),
+                          ("axial_stiffness_ring_n_m", "ring")):
+            if not _is_rigid(getattr(gs, key)) and float(getattr(gs, key)) == 0.0:
+                raise InputError(f"a single-helical {body} cannot float axially: nothing reacts its thrust "
+                                 f"(it would screw along its helix); give an axial stiffness or 'rigid'", key=key)
+
+
+# ------------------------------------------------------------------------------ the model
+@dataclass(frozen=True, eq=False)
+class TranslationalModel:
+    """Assembled translational model of one planetary set, SI units (docs/model.md (T1)-(T14)).
+
+    The same kind of data as the rotational :class:`herringbone.model.assembly.Model`: M (``M``, with
+    ``mass`` its diagonal), the support and twist springs and dampers (``K_t``, ``C_t``), the mesh rows
+    (``G`` for the drive flank, ``G_coast`` for the coast flank), per-mesh stiffness, damping and delays,
+    F_ext, the rigid-body modes (``rigid_modes``, one column each) and the reduced basis. ``delta0`` is
+    the constant mesh deflection of rigid-pin position errors: delta = G q + delta0 - e(t).
+    """
+
+    gearset: GearSet
+    geometry: Geometry
+    phasing: Phasing
+    lumped: Lumped
+    coord_names: tuple[str, ...]
+    M: np.ndarray               # (n, n) kg
+    K_t: np.ndarray             # (n, n) N/m: supports and twist springs (everything but the meshes)
+    C_t: np.ndarray             # (n, n) N s/m: support and twist dampers
+    G: np.ndarray               # (m, n) drive-flank mesh rows
+    G_coast: np.ndarray         # (m, n) coast-flank mesh rows (same sign convention: contact at < -b)
+    delta0: np.ndarray          # (m,) m, constant mesh deflection from rigid-pin errors
+    k_mean: np.ndarray
+    c_mesh: np.ndarray
+    kind_index: np.ndarray
+    delays: np.ndarray
+    kinds: tuple[str, ...]
+    waveforms: tuple[Waveform, ...]
+    backlash_m: float
+    te_amplitude_m: float
+    te_phase_rad: float
+    damping_always: bool
+    f_ext: np.ndarray           # (n,) N: torques and the pin-spring forces of pin errors
+    F0: float                   # static force of one half-mesh with equal sharing, N
+    T1: float                   # carrier torque balancing the set, N m
+    rigid_modes: np.ndarray     # (n, r)
+    rigid_mode_names: tuple[str, ...]
+    omega_m: float
+    length_scale_m: float
+    omega_ref: float
+    full_names: tuple[str, ...]
+    T: np.ndarray               # (n_full, n): q_full = T q + q0
+    q0: np.ndarray              # (n_full,)
+    G_full: np.ndarray          # (m, n_full)
+    supports: tuple = ()        # (name, row over full coordinates, k, c, offset) per support spring
+    base_radius_m: dict = field(default_factory=dict)
+
+    model_kind = "translational"
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_coords(self) -> int:
+        return self.M.shape[0]
+
+    @property
+    def n_rigid(self) -> int:
+        return self.rigid_modes.shape[1]
+
+    @property
+    def n_dof(self) -> int:
+        """Vibratory degrees of freedom: coordinates less every rigid-body mode."""
+        return self.n_coords - self.n_rigid
+
+    @property
+    def n_meshes(self) -> int:
+        return self.G.shape[0]
+
+    @property
+    def mesh_names(self) -> tuple[str, ...]:
+        return self.phasing.names
+
+    @property
+    def T_m(self) -> float:
+        return 2.0 * math.pi / self.omega_m
+
+    @cached_property
+    def mass(self) -> np.ndarray:
+        """Diagonal of M (M itself is diagonal iff ``mass_is_diagonal``)."""
+        return np.diag(self.M).copy()
+
+    @cached_property
+    def mass_is_diagonal(self) -> bool:
+        off = self.M - np.diag(self.mass)
+        return bool(np.abs(off).max() <= 1e-14 * np.abs(self.mass).max())
+
+    @property
+    def rigid_mode(self) -> np.ndarray:
+        """The train's rotation (the first rigid mode), as the rotational model's ``rigid_mode``."""
+        return self.rigid_modes[:, 0]
+
+    # ------------------------------------------------------------------ rigid modes and reduced basis
+    @cached_property
+    def projector(self) -> np.ndarray:
+        """P = I - R (R^T M R)^-1 R^T M: removes all rigid-mode content of q or q' (T12)."""
+        R = self.rigid_modes
+        MR = self.M @ R
+        return np.eye(self.n_coords) - R @ np.linalg.solve(R.T @ MR, MR.T)
+
+    @cached_property
+    def basis(self) -> np.ndarray:
+        """Phi (n, n - r): Phi^T M Phi = I, Phi^T M R = 0."""
+        W = null_space((self.M @ self.rigid_modes).T)
+        L = cholesky(W.T @ self.M @ W, lower=True)
+        return solve_triangular(L, W.T, lower=True).T
+
+    def reduce(self, q: np.ndarray) -> np.ndarray:
+        return self.basis.T @ (self.M @ q)
+
+    # ------------------------------------------------------------------ linear mean-stiffness system
+    @cached_property
+    def K_mean(self) -> np.ndarray:
+        return self.K_t + self.G.T @ (self.k_mean[:, None] * self.G)
+
+    @cached_property
+    def C_mean(self) -> np.ndarray:
+        return self.C_t + self.G.T @ (self.c_mesh[:, None] * self.G)
+
+    def reduced_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        Phi = self.basis
+        return Phi.T @ self.K_mean @ Phi, Phi.T @ self.C_mean @ Phi
+
+    # ------------------------------------------------------------------ time-varying parts
+    def mesh_phase(self, t):
+        t = np.asarray(t, dtype=float)
+        return t[..., None] / self.T_m - self.delays
+
+    def stiffness(self, t):
+        u = self.mesh_phase(t)
+        out = np.empty(u.shape)
+        for k, wf in enumerate(self.waveforms):
+            sel = self.kind_index == k
+            out[..., sel] = wf(u[..., sel]) * self.k_mean[sel]
+        return out
+
+    def transmission_error(self, t):
+        u = self.mesh_phase(t)
+        arg = 2.0 * np.pi * u + self.te_phase_rad
+        return self.te_amplitude_m * np.sin(arg), self.te_amplitude_m * self.omega_m * np.cos(arg)
+
+    def flank_forces(self, q, qd, t):
+        """(d_drive, d_coast, F_drive, F_coast) of every half-mesh (T10): each flank along its own line.
+
+        Drive contact where d_drive > b, coast contact where d_coast < -b (F_coast <= 0). The mesh damper
+        acts along the drive line at every deflection (``mesh_damping: always``), or along the flank in
+        contact (``contact``); with fixed centres G_coast = G and this is (P5) exactly.
+        """
+        e, ed = self.transmission_error(t)
+        d = self.G @ q + self.delta0 - e
+        dc = self.G_coast @ q + self.delta0 - e
+        b = self.backlash_m
+        k = self.stiffness(t)
+        rate, rate_c = self.G @ qd - ed, self.G_coast @ qd - ed
+        Fd = np.where(d > b, k * (d - b), 0.0)
+        Fc = np.where(dc < -b, k * (dc + b), 0.0)
+        if self.damping_always:
+            Fd = Fd + self.c_mesh * rate
+        else:
+            Fd = Fd + np.where(d > b, self.c_mesh * rate, 0.0)
+            Fc = Fc + np.where(dc < -b, self.c_mesh * rate_c, 0.0)
+        return d, dc, Fd, Fc
+
+    def acceleration(self, q, qd, t):
+        """q'' of (T11)."""
+        _, _, Fd, Fc = self.flank_forces(q, qd, t)
+        rhs = self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ Fd - self.G_coast.T @ Fc
+        return np.linalg.solve(self.M, rhs) if not self.mass_is_diagonal else rhs / self.mass
+
+    # ------------------------------------------------------------------ support forces
+    def support_forces(self, q: np.ndarray) -> dict[str, float]:
+        """Spring force of every elastic support at state q, N (N m / r_b for the ring's torsion)."""
+        qf = self.T @ q + self.q0
+        return {name: float(k * (row @ qf + off)) for name, row, k, c, off in self.supports}
+
+
+def _hands(sides: tuple[str, ...]) -> dict[str, int]:
+    """h^j: +1 for a right-hand sun half, -1 for left. The L half of the sun is right-hand (T6)."""
+    return {"L": +1, "R": -1}
+
+
+def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> TranslationalModel:
+    """Assemble the translational model of a planetary set (docs/model.md (T1)-(T12))."""
+    from herringbone.model.assembly import iso_mesh_stiffness_n_m, mesh_frequency_rad_s
+
+    if not gs.is_planetary:
+        raise InputError("model 'translational' is implemented for topology 'planetary' only", key="model")
+    geo = geo or geometry(gs)
+    ph = phasing(gs, geo)
+    lp = lumped_geometry(gs, geo)
+    tr = geo.transverse
+    bb = tr.beta_b
+    cb, sb = math.cos(bb), math.sin(bb)
+    helical = bb > 0.0
+    H = gs.halves
+    sides = mesh_sides(gs)
+    hand = _hands(sides)
+    N = gs.n_planets
+    psi = ph.psi_rad
+    a = lp.alpha
+    sa, ca = math.sin(a), math.cos(a)
+
+    # ---- full coordinate set and which supports remove which coordinates (T1)
+    full: list[str] = []
+    mass_full: list[float] = []
+    ms = gs.mass_sun_kg or 0.0
+    mp = gs.mass_planet_kg or 0.0
+    mc = gs.mass_carrier_kg or 0.0
+    mr = gs.mass_ring_kg or 0.0
+    m_s_half = gs.inertia_sun_kgm2 / lp.r_bs ** 2
+    m_p_half = gs.inertia_planet_kgm2 / lp.r_bp ** 2
+
+    def add(name, m):
+        full.append(name)
+        mass_full.append(m)
+
+    add("sun_x", ms); add("sun_y", ms)  # noqa: E702
+    if helical:
+        add("sun_z", ms)
+    for s in sides:
+        add(f"sun_{s}", m_s_half)
+    for i in range(N):
+        add(f"p{i + 1}_zeta", mp); add(f"p{i + 1}_eta", mp)  # noqa: E702
+        if helical:
+            add(f"p{i + 1}_z", mp)
+        for s in sides:
+            add(f"p{i + 1}_{s}", m_p_half)
+    add("carrier_x", mc); add("carrier_y", mc)  # noqa: E702
+    add("carrier", gs.inertia_carrier_kgm2 / lp.r_c ** 2)
+    add("ring_x", mr); add("ring_y", mr)  # noqa: E702
+    if helical:
+        add("ring_z", mr)
+    add("ring_u", (gs.inertia_ring_kgm2 or 0.0) / lp.r_br ** 2)
+    fi = {nm: k for k, nm in enumerate(full)}
+    nf = len(full)
+
+    support_of = {"sun_x": gs.bearing_stiffness_sun_n_m, "sun_y": gs.bearing_stiffness_sun_n_m,
+                  "sun_z": gs.axial_stiffness_sun_n_m,
+                  "carrier_x": gs.bearing_stiffness_carrier_n_m, "carrier_y": gs.bearing_stiffness_carrier_n_m,
+                  "ring_x": gs.bearing_stiffness_ring_n_m, "ring_y": gs.bearing_stiffness_ring_n_m,
+                  "ring_z": gs.axial_stiffness_ring_n_m, "ring_u": gs.torsional_stiffness_ring_nm_rad}
+    for i in range(N):
+        support_of[f"p{i + 1}_zeta"] = gs.bearing_stiffness_planet_n_m
+        support_of[f"p{i + 1}_eta"] = gs.bearing_stiffness_planet_n_m
+        support_of[f"p{i + 1}_z"] = gs.axial_stiffness_planet_n_m
+    kept = [nm for nm in full if not _is_rigid(support_of.get(nm, 0.0))]
+    col = {nm: k for k, nm in enumerate(kept)}
+    n = len(kept)
+    T = np.zeros((nf, n))
+    q0 = np.zeros(nf)
+    for nm in kept:
+        T[fi[nm], col[nm]] = 1.0
+    e_r = np.array(gs.planet_pin_error_radial_um or [0.0] * N) * UM
+    e_t = np.array(gs.planet_pin_error_tangential_um or [0.0] * N) * UM
+    pins_rigid = _is_rigid(gs.bearing_stiffness_planet_n_m)
+    if pins_rigid:
+        # A rigid pin carries the planet with the carrier: zeta = x_c cos psi + y_c sin psi + e_r,
+        # eta = -x_c sin psi + y_c cos psi + u_c + e_t (T2).
+        for i in range(N):
+            z_, e_ = fi[f"p{i + 1}_zeta"], fi[f"p{i + 1}_eta"]
+            c, s_ = math.cos(psi[i]), math.sin(psi[i])
+            if "carrier_x" in col:
+                T[z_, col["carrier_x"]] = c
+                T[e_, col["carrier_x"]] = -s_
+                T[z_, col["carrier_y"]] = s_
+                T[e_, col["carrier_y"]] = c
+            T[e_, col["carrier"]] = 1.0
+            q0[z_], q0[e_] = e_r[i], e_t[i]
+
+    # ---- support springs and dampers over the full coordinates (T7)
+    zb = gs.damping_ratio_bearing
+    supports = []
+
+    def unit(nm):
+        r = np.zeros(nf)
+        r[fi[nm]] = 1.0
+        return r
+
+    def spring(name, row, k, m_body, offset=0.0):
+        if k > 0.0:
+            supports.append((name, row, k, 2.0 * zb * math.sqrt(k * m_body), offset))
+
+    for nm, body_m in (("sun_x", ms), ("sun_y", ms), ("sun_z", ms), ("carrier_x", mc), ("carrier_y", mc),
+                       ("ring_x", mr), ("ring_y", mr), ("ring_z", mr)):
+        if nm in col:
+            spring(nm, unit(nm), _k(support_of[nm]), body_m)
+    if "ring_u" in col:
+        kt = _k(gs.torsional_stiffness_ring_nm_rad) / lp.r_br ** 2
+        spring("ring_u", unit("ring_u"), kt, mass_full[fi["ring_u"]])
+    for i in range(N):
+        p = f"p{i + 1}"
+        if not pins_rigid:
+            c, s_ = math.cos(psi[i]), math.sin(psi[i])
+            rad = -unit(f"{p}_zeta")
+            tan = -unit(f"{p}_eta") + unit("carrier")
+            rad[fi["carrier_x"]] += c
+            rad[fi["carrier_y"]] += s_
+            tan[fi["carrier_x"]] -= s_
+            tan[fi["carrier_y"]] += c
+            kp = _k(gs.bearing_stiffness_planet_n_m)
+            spring(f"{p}_radial", rad, kp, mp, e_r[i])
+            spring(f"{p}_tangential", tan, kp, mp, e_t[i])
+        if f"{p}_z" in col:
+            spring(f"{p}_z", unit(f"{p}_z"), _k(gs.axial_stiffness_planet_n_m), mp)
+    # Twist springs of section 3 between the halves of the sun and of each planet.
+    twists = []
+    if H == 2:
+        for body, rb, I, kt in (("sun", lp.r_bs, gs.inertia_sun_kgm2, gs.twist_stiffness_sun_nm_rad),
+                                ("planet", lp.r_bp, gs.inertia_planet_kgm2, gs.twist_stiffness_planet_nm_rad)):
+            ct = 2.0 * gs.damping_ratio_twist * math.sqrt(kt * I / 2.0)
+            names = ["sun"] if body == "sun" else [f"p{i + 1}" for i in range(N)]
+            for b_ in names:
+                row = unit(f"{b_}_L") - unit(f"{b_}_R")
+                twists.append((f"{b_}_twist", row, kt / rb ** 2, ct / rb ** 2, 0.0))
+
+    # ---- mesh rows, drive and coast flank (T4)-(T6)
+    rows, rows_c, kind_idx = [], [], []
+    kinds = ("sp", "rp")
+    for kind in kinds:
+        for i in range(N):
+            p = f"p{i + 1}"
+            for s in sides:
+                chi = -hand[s] if kind == "sp" else hand[s]
+                r, rc = np.zeros(nf), np.zeros(nf)
+                c_ = "sun" if kind == "sp" else "ring"
+                sgn = -1.0 if kind == "sp" else 1.0     # psi_sn = psi - alpha, psi_rn = psi + alpha
+                for row, flank in ((r, 1.0), (rc, -1.0)):
+                    ang = psi[i] + sgn * flank * a
+                    row[fi[f"{c_}_x"]] = -cb * math.sin(ang)
+                    row[fi[f"{c_}_y"]] = cb * math.cos(ang)
+                    row[fi[f"{p}_zeta"]] = sgn * flank * cb * sa
+                    row[fi[f"{p}_eta"]] = -cb * ca
+                    if kind == "sp":
+                        row[fi[f"sun_{s}"]] = cb
+                        row[fi[f"{p}_{s}"]] = -cb
+                    else:
+                        row[fi["ring_u"]] = cb
+                        row[fi[f"{p}_{s}"]] = cb
+                    if helical:
+                        row[fi[f"{c_}_z"]] = chi * sb
+                        row[fi[f"{p}_z"]] = -chi * sb
+                rows.append(r)
+                rows_c.append(rc)
+                kind_idx.append(kinds.index(kind))
+    G_full = np.array(rows)
+    G = G_full @ T
+    G_coast = np.array(rows_c) @ T
+    delta0 = G_full @ q0
+    delta0[np.abs(delta0) < 1e-300] = 0.0
+
+    K_t, C_t = np.zeros((n, n)), np.zeros((n, n))
+    f_ext = np.zeros(n)
+    for name, row, k, c, off in supports + twists:
+        rt = row @ T
+        K_t += k * np.outer(rt, rt)
+        C_t += c * np.outer(rt, rt)
+        f_ext -= k * rt * (row @ q0 + off)
+    M = T.T @ (np.array(mass_full)[:, None] * T)
+
+    # ---- external torques (T8): T_1 from the rigid rotation, F_ext . phi = 0
+    T0 = gs.torque_nm
+    T1 = 2.0 * T0 * lp.r_c * ca / lp.r_bs
+    f_full = np.zeros(nf)
+    for s in sides:
+        f_full[fi[f"sun_{s}"]] = T0 / (H * lp.r_bs)
+    f_full[fi["carrier"]] = -T1 / lp.r_c
+    f_ext += T.T @ f_full
+
+    # ---- mesh stiffness and damping as in section 3
+    k_spec = {"sp": gs.k_mean_sp_gn_m, "rp": gs.k_mean_rp_gn_m}
+    k_of_kind = {kd: (iso_mesh_stiffness_n_m(gs, geo.meshes[kd].eps_alpha, bb) if k_spec[kd] == "iso"
+                      else float(k_spec[kd]) * GN) for kd in kinds}
+    kind_index = np.array(kind_idx, dtype=np.int64)
+    k_mean = np.array([k_of_kind[kinds[k]] for k in kind_idx])
+    m_e = {"sp": 1.0 / (1.0 / m_s_half + 1.0 / m_p_half), "rp": m_p_half}
+    c_kind = {kd: 2.0 * gs.damping_ratio_mesh * math.sqrt(k_of_kind[kd] * m_e[kd]) for kd in kinds}
+    c_mesh = np.array([c_kind[kinds[k]] for k in kind_idx])
+    ratios = {"sp": gs.sinusoid_ratio_sp, "rp": gs.sinusoid_ratio_rp}
+    waveforms = tuple(make_waveform(gs.waveform, geo.meshes[kd].eps_alpha, geo.meshes[kd].eps_beta,
+                                    ratios[kd], gs.sinusoid_phase) for kd in kinds)
+
+    # ---- rigid-body modes (T12): analytic candidates, checked against the numerical null space
+    constraint_rows = [G] + [np.sqrt(k) * (row @ T)[None, :] for _, row, k, _, _ in supports + twists]
+    A = np.vstack(constraint_rows)
+    A = A / np.maximum(np.abs(A).max(axis=1, keepdims=True), 1e-300)
+    cands = {}
+    rot = np.zeros(nf)
+    for s in sides:
+        rot[fi[f"sun_{s}"]] = 2.0 * ca
+    for i in range(N):
+        rot[fi[f"p{i + 1}_eta"]] = 1.0
+        for s in sides:
+            rot[fi[f"p{i + 1}_{s}"]] = ca
+    rot[fi["carrier"]] = 1.0
+    cands["rotation"] = rot
+    if helical:
+        ax = np.zeros(nf)
+        for nm in full:
+            if nm.endswith("_z"):
+                ax[fi[nm]] = 1.0
+        cands["axial"] = ax
+    for lab, (cx, cy) in (("lateral_x", (1.0, 0.0)), ("lateral_y", (0.0, 1.0))):
+        v = np.zeros(nf)
+        for b_ in ("sun", "carrier", "ring"):
+            v[fi[f"{b_}_x"]], v[fi[f"{b_}_y"]] = cx, cy
+        for i in range(N):
+            c, s_ = math.cos(psi[i]), math.sin(psi[i])
+            v[fi[f"p{i + 1}_zeta"]] = cx * c + cy * s_
+            v[fi[f"p{i + 1}_eta"]] = -cx * s_ + cy * c
+        cands[lab] = v
+    accepted, names_ok = [], []
+    sel = np.array([fi[nm] for nm in kept])
+    for lab, v in cands.items():
+        qv = v[sel]
+        if np.abs(T @ qv - v).max() > 1e-12:
+            continue                    # it would move a coordinate a rigid support holds
+        if np.abs(A @ qv).max() <= NULL_TOL * np.abs(qv).max():
+            accepted.append(qv)
+            names_ok.append(lab)
+    sv = np.linalg.svd(A, compute_uv=False)
+    nullity = n - int(np.sum(sv > NULL_TOL * sv.max() * max(A.shape)))
+    if nullity != len(accepted):
+        raise InputError(f"the supports leave {nullity - len(accepted)} mechanism(s) besides the rigid-body "
+                         f"modes ({', '.join(names_ok) or 'none'}): a body floats with nothing to hold it; "
+                         f"give it a support stiffness", key="model")
+    R = np.array(accepted).T if accepted else np.zeros((n, 0))
+    if "rotation" not in names_ok:
+        raise InputError("the train cannot turn: a torsional support holds it (no rigid rotation)", key="model")
+
+    b = gs.backlash_um * UM
+    return TranslationalModel(
+        gearset=gs, geometry=geo, phasing=ph, lumped=lp, coord_names=tuple(kept), M=M, K_t=K_t, C_t=C_t,
+        G=G, G_coast=G_coast, delta0=delta0, k_mean=k_mean, c_mesh=c_mesh, kind_index=kind_index,
+        delays=np.array(ph.delays), kinds=kinds, waveforms=waveforms, backlash_m=b,
+        te_amplitude_m=gs.te_amplitude_um * UM, te_phase_rad=math.radians(gs.te_phase_deg),
+        damping_always=(gs.mesh_damping == "always"), f_ext=f_ext, F0=T0 / (H * N * lp.r_bs * cb), T1=T1,
+        rigid_modes=R, rigid_mode_names=tuple(names_ok), omega_m=mesh_frequency_rad_s(gs),
+        length_scale_m=b if b > 0.0 else UM, omega_ref=math.sqrt(k_of_kind["sp"] / m_e["sp"]),
+        full_names=tuple(full), T=T, q0=q0, G_full=G_full, supports=tuple(supports),
+        base_radius_m={"sun": lp.r_bs, "planet": lp.r_bp, "ring": lp.r_br, "carrier": lp.r_c})
+
+
+# ------------------------------------------------------------------------------ static state, load sharing
+def static_solution_translational(model: TranslationalModel) -> np.ndarray:
+    """Static q with mean stiffness, every mesh in drive-side contact, pin errors included (T13).
+
+    (K_t + G^T K_m G) q = F_ext + G^T K_m (b - delta0), solved in the reduced basis, no rigid content.
+    """
+    Phi = model.basis
+    rhs = model.f_ext + model.G.T @ (model.k_mean * (model.backlash_m - model.delta0))
+    K_red = Phi.T @ model.K_mean @ Phi
+    return Phi @ np.linalg.solve(K_red, Phi.T @ rhs)
+
+
+def static_mesh_forces(model, q: np.ndarray | None = None) -> np.ndarray:
+    """Drive-flank force of every half-mesh in the static state (mean stiffness, in contact), N."""
+    from herringbone.model.assembly import static_solution
+
+    q = static_solution(model) if q is None else q
+    d0 = getattr(model, "delta0", 0.0)
+    return model.k_mean * (model.G @ q + d0 - model.backlash_m)
+
+
+def _planet_sums(model, forces: np.ndarray, kind: str) -> np.ndarray:
+    """(..., N): per planet, the forces of ``kind`` summed over the helix halves."""
+    ph = model.phasing
+    N = model.gearset.n_planets
+    out = np.zeros(forces.shape[:-1] + (N,))
+    for m, (kd, p) in enumerate(zip(ph.kinds, ph.planets)):
+        if kd == kind:
+            out[..., p - 1] += forces[..., m]
+    return out
+
+
+def load_sharing_factor(model, forces: np.ndarray, kind: str = "sp") -> float:
+    """k_gamma (T14): N times the largest planet's share of the time-mean total force of ``kind``.
+
+    ``forces`` is (m,) (one state, e.g. the static one) or (n_t, m) (a record window, time-averaged
+    first). 1 = equal sharing; AGMA 6123 / ISO 6336-1's K_gamma.
+    """
+    f = np.asarray(forces, dtype=float)
+    mean = f.mean(axis=0) if f.ndim == 2 else f
+    per = _planet_sums(model, mean, kind)
+    return float(per.size * per.max() / per.sum())
+
+
+def dynamic_load_sharing_factor(model, forces: np.ndarray, kind: str = "sp") -> float:
+    """k_gamma_dyn (T14): max over planets and time of N F_n(t) / sum_n mean(F_n), forces (n_t, m)."""
+    f = np.atleast_2d(np.asarray(forces, dtype=float))
+    per = _planet_sums(model, f, kind)
+    return float(per.shape[-1] * per.max() / per.mean(axis=0).sum())
+
+
+def static_load_sharing(model) -> dict[str, float]:
+    """k_gamma of both mesh kinds in the static state (mean stiffness)."""
+    F = static_mesh_forces(model)
+    return {kind: load_sharing_factor(model, F, kind) for kind in model.kinds}
