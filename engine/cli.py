@@ -80,6 +80,8 @@ def cmd_inspect(args) -> int:
 
     gs = _gearset(args)
     d = derived_quantities(gs)
+    if gs.is_translational:
+        d.update(_translational_quantities(gs))
     if args.json:
         from herringbone.model.assembly import assemble
         from herringbone.integrate.reference import resolve_for
@@ -112,6 +114,27 @@ def cmd_inspect(args) -> int:
     print()
     print(d["dof_note"])
     return 0
+
+
+def _translational_quantities(gs) -> dict:
+    """What ``inspect`` adds for ``model: translational`` (docs/model.md, "Translational model")."""
+    from herringbone.model.assembly import assemble
+    from herringbone.model.translational import static_load_sharing
+
+    model = assemble(gs)
+    lp = model.lumped
+    kg = static_load_sharing(model)
+    rigid = ", ".join(model.rigid_mode_names)
+    return {
+        "model": "translational",
+        "lumped_base_radius_mm_sun": lp.r_bs * 1e3, "lumped_base_radius_mm_planet": lp.r_bp * 1e3,
+        "lumped_base_radius_mm_ring": lp.r_br * 1e3, "lumped_carrier_radius_mm": lp.r_c * 1e3,
+        "operating_pressure_angle_deg": math.degrees(lp.alpha),
+        "rigid_modes": list(model.rigid_mode_names),
+        "k_gamma_sp": kg["sp"], "k_gamma_rp": kg["rp"],
+        "dof_note": (f"{model.n_coords} coordinates (translational model) less {model.n_rigid} rigid-body "
+                     f"mode(s) ({rigid}): {model.n_dof} vibratory DOF"),
+    }
 
 
 # ---------------------------------------------------------------------------------------- stiffness
@@ -160,13 +183,20 @@ def cmd_modes(args) -> int:
     modes = modal_analysis(model)
     camp = campbell(model, modes, harmonics=args.harmonics)
     groups = mode_groups(modes)
+    translational = getattr(model, "model_kind", "rotational") == "translational"
     if args.json:
-        print(json.dumps(_jsonable({
-            "dof": model.n_dof,
-            "modes": [g[0].to_dict() for g in groups],
-            "campbell": [c.to_dict() for c in camp]}), indent=2))
+        out = {"dof": model.n_dof, "modes": [g[0].to_dict() for g in groups],
+               "campbell": [c.to_dict() for c in camp]}
+        if translational:
+            out = {"model": "translational", "n_coords": model.n_coords,
+                   "rigid_modes": list(model.rigid_mode_names), **out}
+        print(json.dumps(_jsonable(out), indent=2))
         return 0
-    print(f"{model.n_dof} vibratory DOF ({model.n_coords} coordinates less the rigid-body rotation)")
+    if translational:
+        print(f"{model.n_dof} vibratory DOF ({model.n_coords} coordinates of the translational model less "
+              f"the rigid-body mode(s): {', '.join(model.rigid_mode_names)})")
+    else:
+        print(f"{model.n_dof} vibratory DOF ({model.n_coords} coordinates less the rigid-body rotation)")
     print()
     _print_table([(m[0].frequency_hz, m[0].kind, m[0].family, m[0].multiplicity, m[0].damping_ratio)
                   for m in groups], ("frequency_hz", "kind", "family", "multiplicity", "damping_ratio"))

@@ -69,6 +69,8 @@ def _label(model: Model, shape: np.ndarray) -> tuple[str, str]:
 
 def modal_analysis(model: Model) -> list[Mode]:
     """Natural frequencies (Hz), damping ratios, labels and multiplicities, sorted by frequency."""
+    if getattr(model, "model_kind", "rotational") == "translational":
+        return _modal_analysis_translational(model)
     K_red, C_red = model.reduced_matrices()
     lam, Y = eigh(K_red)
     lam = np.maximum(lam, 0.0)
@@ -107,6 +109,80 @@ def modal_analysis(model: Model) -> list[Mode]:
             modes = [Mode(m.frequency_hz, m.damping_ratio, kind, fam, m.multiplicity, m.shape, m.group)
                      if m.group == gi else m for m in modes]
     return modes
+
+
+# ------------------------------------------------------------------ translational model (docs/model.md T15)
+_CENTRAL_LATERAL = ("sun_x", "sun_y", "carrier_x", "carrier_y", "ring_x", "ring_y")
+_CENTRAL_TURN = ("sun_L", "sun_R", "sun_z", "carrier", "ring_u", "ring_z")
+LABEL_REL_TOL = 1e-8
+
+
+def _reflection(model) -> np.ndarray:
+    """S: the mirror that swaps the helix halves (u^L <-> u^R) and reverses every axial z.
+
+    With identical, opposite-handed halves it commutes with M^-1 K; in-phase modes are even under it
+    (halves together, no axial motion), twist/axial modes odd.
+    """
+    names = model.coord_names
+    idx = {nm: i for i, nm in enumerate(names)}
+    n = len(names)
+    S = np.zeros((n, n))
+    for i, nm in enumerate(names):
+        if nm.endswith("_L") and nm[:-2] + "_R" in idx:
+            S[i, idx[nm[:-2] + "_R"]] = 1.0
+        elif nm.endswith("_R") and nm[:-2] + "_L" in idx:
+            S[i, idx[nm[:-2] + "_L"]] = 1.0
+        elif nm.endswith("_z"):
+            S[i, i] = -1.0
+        else:
+            S[i, i] = 1.0
+    return S
+
+
+def _modal_analysis_translational(model) -> list[Mode]:
+    """Modes of the translational model, labelled by LP99's structure (docs/model.md T15).
+
+    kind: ``translational`` where the central members (sun, carrier, ring) translate, ``rotational``
+    where they only turn (or move axially), ``planet`` where they are at rest; family from the half
+    mirror S. A degenerate group is labelled as a whole (its eigenvectors are an arbitrary basis).
+    """
+    K_red, C_red = model.reduced_matrices()
+    lam, Y = eigh(K_red)
+    omega = np.sqrt(np.maximum(lam, 0.0))
+    shapes = model.basis @ Y
+    n = K_red.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K_red, -C_red]])
+    ev = eig(A, right=False)
+    ev = ev[np.imag(ev) > 0]
+    zetas = np.array([float(-ev[k].real / abs(ev[k])) if ev.size else 0.0
+                      for k in (np.argmin(np.abs(np.abs(ev) - w)) if ev.size else 0 for w in omega)])
+    freqs = omega / (2.0 * math.pi)
+    groups = np.zeros(n, dtype=int)
+    for j in range(1, n):
+        new = abs(freqs[j] - freqs[j - 1]) > MULTIPLICITY_REL_TOL * max(freqs[j], 1.0)
+        groups[j] = groups[j - 1] + int(new)
+    mult = np.bincount(groups)
+    names = model.coord_names
+    lat = [i for i, nm in enumerate(names) if nm in _CENTRAL_LATERAL]
+    turn = [i for i, nm in enumerate(names) if nm in _CENTRAL_TURN]
+    w = np.sqrt(model.mass)[:, None] * shapes
+    MS = model.M @ _reflection(model)
+    two = model.gearset.halves == 2
+    labels = {}
+    for gi in range(int(groups.max()) + 1 if n else 0):
+        cols = np.flatnonzero(groups == gi)
+        total = float(np.sum(w[:, cols] ** 2))
+        e_lat = float(np.sum(w[lat][:, cols] ** 2))
+        e_turn = float(np.sum(w[turn][:, cols] ** 2))
+        if max(e_lat, e_turn) <= LABEL_REL_TOL * total:
+            kind = "planet"
+        else:
+            kind = "translational" if e_lat >= e_turn else "rotational"
+        parity = float(np.trace(shapes[:, cols].T @ MS @ shapes[:, cols]))
+        labels[gi] = (kind, "twist" if two and parity < 0.0 else "in_phase")
+    return [Mode(frequency_hz=float(freqs[j]), damping_ratio=float(zetas[j]), kind=labels[groups[j]][0],
+                 family=labels[groups[j]][1], multiplicity=int(mult[groups[j]]), shape=shapes[:, j],
+                 group=int(groups[j])) for j in range(n)]
 
 
 def mode_groups(modes: list[Mode]) -> list[list[Mode]]:

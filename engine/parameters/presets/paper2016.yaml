@@ -45,3 +45,28 @@ te_phase_deg: 0.0
 waveform: trapezoid            # the paper's TW (compare: waveform: sinusoid)
 sinusoid_phase: aligned        # SW shares mean, range and fundamental phase with the TW (MODEL.md 2)
 stagger: 0.0                   # assumed: aligned apex
+# --- translational model (docs/model.md, "Translational model"). The paper's model is rotational, and
+# so is this preset's default; the values below are used only with `--set model=translational`.
+model: rotational
+# Assumed: the floating sun of a herringbone planetary set: no radial bearing (it centres itself on the
+# planets, which is what equalises the load of three planets) and no axial bearing (it finds its axial
+# position between the opposite thrusts of its two helix halves).
+bearing_stiffness_sun_n_m: 0.0
+axial_stiffness_sun_n_m: 0.0
+# Assumed: rolling bearings of this size (bores of 80-180 mm) are 0.5-2 GN/m radially. The planet
+# bearing, two roller rows in the 182 mm planet bore, 1 GN/m radially and tangentially on the pin; the
+# carrier's two support bearings 0.5 GN/m; axial stiffness of the planet bearings (ribs or thrust
+# washers) lower, 0.2 GN/m.
+bearing_stiffness_planet_n_m: 1.0e9
+bearing_stiffness_carrier_n_m: 5.0e8
+axial_stiffness_planet_n_m: 2.0e8
+# Assumed: the ring is bolted into the housing: rigid laterally, axially and in rotation (as in the
+# rotational model). Its mass and inertia are given for studies that free it.
+bearing_stiffness_ring_n_m: rigid
+axial_stiffness_ring_n_m: rigid
+torsional_stiffness_ring_nm_rad: rigid
+mass_ring_kg: 25.8             # assumed: steel rim, 266.5-290 mm radius, 80 mm wide (two halves and the gap)
+inertia_ring_kgm2: 2.0         # assumed: the same rim, whole ring
+damping_ratio_bearing: 0.02    # assumed: as the paper's mesh and twist damping
+mass_sun_kg: 3.12              # assumed: the two steel discs of inertia_sun_kgm2 (1.56 kg per half)
+mass_carrier_kg: 29.6          # assumed: two steel plates, 200 mm radius, 15 mm thick (as inertia_carrier_kgm2's note)
