@@ -96,14 +96,18 @@ def check_translational(gs: GearSet) -> None:
     mm = lambda v: f"{v / MM:.4g} mm"  # noqa: E731
     order = [
         (lp.r_bs < lp.r_c, ("base_radius_sun_mm", "carrier_radius_mm"),
-         f"the sun base radius {mm(lp.r_bs)} must be below the carrier radius {mm(lp.r_c)}"),
+         f"the sun base radius {mm(lp.r_bs)} must be below the carrier radius {mm(lp.r_c)} "
+         f"(base_radius_sun_mm, carrier_radius_mm)"),
         (lp.r_bp < lp.r_c, ("base_radius_planet_mm", "carrier_radius_mm"),
-         f"the planet base radius {mm(lp.r_bp)} must be below the carrier radius {mm(lp.r_c)}"),
+         f"the planet base radius {mm(lp.r_bp)} must be below the carrier radius {mm(lp.r_c)} "
+         f"(base_radius_planet_mm, carrier_radius_mm)"),
         (lp.r_br > lp.r_bs and lp.r_br > lp.r_bp, ("base_radius_ring_mm", "base_radius_sun_mm", "base_radius_planet_mm"),
-         f"the ring base radius {mm(lp.r_br)} must exceed the sun's {mm(lp.r_bs)} and the planet's {mm(lp.r_bp)}"),
+         f"the ring base radius {mm(lp.r_br)} must exceed the sun's {mm(lp.r_bs)} and the planet's "
+         f"{mm(lp.r_bp)} (base_radius_ring_mm, base_radius_sun_mm, base_radius_planet_mm)"),
         (lp.r_br - lp.r_bp < lp.r_c, ("base_radius_ring_mm", "base_radius_planet_mm", "carrier_radius_mm"),
          f"ring minus planet base radius {mm(lp.r_br - lp.r_bp)} must be below the carrier radius "
-         f"{mm(lp.r_c)} (internal mesh: r_br - r_bp = r_c cos(alpha))"),
+         f"{mm(lp.r_c)} (internal mesh: r_br - r_bp = r_c cos(alpha); base_radius_ring_mm, "
+         f"base_radius_planet_mm, carrier_radius_mm)"),
     ]
     for ok, keys, what in order:
         if not ok:
@@ -126,6 +130,15 @@ def check_translational(gs: GearSet) -> None:
     planet_moves = _free(gs.bearing_stiffness_planet_n_m) or (helical and _free(gs.axial_stiffness_planet_n_m))
     if planet_moves and not gs.mass_planet_kg:
         raise InputError("must be > 0: the planets can translate on their pins", key="mass_planet_kg")
+    # Each planet's two meshes hold the central members' relative lateral position through first
+    # harmonics of psi_n only (rank <= 2 for any N), so two laterally floating central members leave two
+    # zero-stiffness mechanisms (their relative translation, planets rolling). At most one may float.
+    floating = [k for k in ("bearing_stiffness_sun_n_m", "bearing_stiffness_carrier_n_m",
+                            "bearing_stiffness_ring_n_m") if not _is_rigid(getattr(gs, k)) and _k(getattr(gs, k)) == 0.0]
+    if len(floating) > 1:
+        raise InputError(f"only one central member may float laterally ({', '.join(floating)} are 0): two "
+                         f"floating members leave their relative translation unheld (two mechanisms)",
+                         key=floating[-1])
     if helical and gs.halves == 1:
         for key, body in (("axial_stiffness_sun_n_m", "sun"), ("axial_stiffness_planet_n_m", "planet"),
                           ("axial_stiffness_ring_n_m", "ring")):
@@ -534,15 +547,6 @@ def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> Translat
             if nm.endswith("_z"):
                 ax[fi[nm]] = 1.0
         cands["axial"] = ax
-    for lab, (cx, cy) in (("lateral_x", (1.0, 0.0)), ("lateral_y", (0.0, 1.0))):
-        v = np.zeros(nf)
-        for b_ in ("sun", "carrier", "ring"):
-            v[fi[f"{b_}_x"]], v[fi[f"{b_}_y"]] = cx, cy
-        for i in range(N):
-            c, s_ = math.cos(psi[i]), math.sin(psi[i])
-            v[fi[f"p{i + 1}_zeta"]] = cx * c + cy * s_
-            v[fi[f"p{i + 1}_eta"]] = -cx * s_ + cy * c
-        cands[lab] = v
     accepted, names_ok = [], []
     sel = np.array([fi[nm] for nm in kept])
     for lab, v in cands.items():
