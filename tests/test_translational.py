@@ -385,3 +385,27 @@ def test_bad_translational_input_is_one_line_naming_the_key(argv, key):
     assert p.returncode == 2, (p.returncode, p.stdout[-500:], p.stderr)
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in p.stderr, p.stderr
+
+
+# ------------------------------------------------------------------------------ neglected rotating-frame terms
+def test_rotating_frame_terms_split_translational_pairs_in_proportion_to_carrier_speed():
+    """The neglected Coriolis terms are skew: at zero carrier speed they change nothing, and at small
+    speed each translational pair splits by an amount proportional to the speed (first order), while the
+    single rotational modes move only at second order."""
+    from herringbone.model.translational import rotating_frame_frequencies_hz
+
+    model = assemble(load_gearset("lin_parker_1999"))
+    f0 = np.array([m.frequency_hz for m in modal_analysis(model)])
+    assert np.allclose(rotating_frame_frequencies_hz(model, 0.0), f0, rtol=1e-9)
+    pair = 743.16                          # near the lowest translational pair, Hz
+    rot = f0[np.argmin(np.abs(f0 - 1475.75))]   # the lowest rotational mode
+
+    def split_and_shift(omega):
+        f = rotating_frame_frequencies_hz(model, omega)
+        near = np.sort(f[np.argsort(np.abs(f - pair))[:2]])
+        return near[1] - near[0], abs(f[np.argmin(np.abs(f - rot))] - rot)
+
+    s1, r1 = split_and_shift(2.0)
+    s2, r2 = split_and_shift(4.0)
+    assert s1 > 0.1 and abs(s2 / s1 - 2.0) < 0.01
+    assert abs(r2 / r1 - 4.0) < 0.05

@@ -634,3 +634,47 @@ def static_load_sharing(model) -> dict[str, float]:
     """k_gamma of both mesh kinds in the static state (mean stiffness)."""
     F = static_mesh_forces(model)
     return {kind: load_sharing_factor(model, F, kind) for kind in model.kinds}
+
+
+# ------------------------------------------------------------------------------ rotating-frame terms
+def rotating_frame_matrices(model: TranslationalModel, carrier_speed_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(G_gyro, K_centripetal) of the carrier frame, neglected by the model (docs/model.md (T16)).
+
+    Every lateral pair (x, y) of the sun, carrier and ring, and (zeta, eta) of each planet, is measured in
+    the frame turning at Omega_c: m (x'' - 2 Omega y' - Omega^2 x), m (y'' + 2 Omega x' - Omega^2 y). So
+    M q'' + (C + G_gyro) q' + (K + K_centripetal) q = ... with G_gyro skew and K_centripetal = -Omega^2
+    m on the lateral coordinates, both mapped through T. Used to state the size of what is neglected.
+    """
+    names = model.full_names
+    idx = {nm: i for i, nm in enumerate(names)}
+    nf = len(names)
+    mf = np.zeros(nf)
+    # Masses of the full lateral coordinates: T^T diag(m) T gives back M, so read them from the
+    # assembled model's parts by rebuilding from the gear set.
+    gs = model.gearset
+    body_mass = {"sun": gs.mass_sun_kg or 0.0, "carrier": gs.mass_carrier_kg or 0.0,
+                 "ring": gs.mass_ring_kg or 0.0}
+    pairs = []
+    for b in ("sun", "carrier", "ring"):
+        pairs.append((idx[f"{b}_x"], idx[f"{b}_y"], body_mass[b]))
+    for n in range(1, gs.n_planets + 1):
+        pairs.append((idx[f"p{n}_zeta"], idx[f"p{n}_eta"], gs.mass_planet_kg or 0.0))
+    Gf = np.zeros((nf, nf))
+    for i, j, m in pairs:
+        Gf[i, j] -= 2.0 * m * carrier_speed_rad_s
+        Gf[j, i] += 2.0 * m * carrier_speed_rad_s
+        mf[i] = mf[j] = m
+    T = model.T
+    return T.T @ Gf @ T, -carrier_speed_rad_s ** 2 * (T.T @ (mf[:, None] * T))
+
+
+def rotating_frame_frequencies_hz(model: TranslationalModel, carrier_speed_rad_s: float) -> np.ndarray:
+    """Undamped natural frequencies with the carrier-frame terms included (sorted, Hz)."""
+    Gg, Kc = rotating_frame_matrices(model, carrier_speed_rad_s)
+    Phi = model.basis
+    K = Phi.T @ (model.K_mean + Kc) @ Phi
+    G = Phi.T @ Gg @ Phi
+    n = K.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -G]])
+    ev = np.linalg.eigvals(A)
+    return np.sort(np.abs(ev[ev.imag > 0].imag)) / (2.0 * math.pi)
