@@ -76,7 +76,7 @@ def _k(value) -> float:
 
 
 def check_translational(gs: GearSet) -> None:
-    """Physics checks of a translational gear set that need its geometry (docs/model.md T-checks).
+    """Physics checks of a translational gear set that need its geometry (docs/model.md, (T3), (T12)).
 
     Lumped overrides that contradict each other (or the derived values they replace), a missing mass of
     a body that can move, and single-helical bodies left axially floating (their thrust has nothing to
