@@ -409,3 +409,15 @@ def test_rotating_frame_terms_split_translational_pairs_in_proportion_to_carrier
     s2, r2 = split_and_shift(4.0)
     assert s1 > 0.1 and abs(s2 / s1 - 2.0) < 0.01
     assert abs(r2 / r1 - 4.0) < 0.05
+
+
+def test_single_rigid_mode_integrators_are_refused_for_the_translational_model():
+    """The rotational integrators remove one rigid mode through ``rigid_mode`` and read neither the
+    pin-error offsets nor the coast-flank rows, so a translational model refuses them with an input
+    error naming ``model`` instead of giving numbers of the wrong physics."""
+    from herringbone.errors import InputError
+
+    model = assemble(load_gearset("lin_parker_1999"))
+    with pytest.raises(InputError, match="model"):
+        model.rigid_mode  # noqa: B018
+    assert model.rigid_modes.shape == (model.n_coords, 1)

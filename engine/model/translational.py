@@ -235,8 +235,11 @@ class TranslationalModel:
 
     @property
     def rigid_mode(self) -> np.ndarray:
-        """The train's rotation (the first rigid mode), as the rotational model's ``rigid_mode``."""
-        return self.rigid_modes[:, 0]
+        """Refused: the rotational integrators remove one rigid mode through this and read neither
+        ``delta0`` nor ``G_coast`` nor a full M, so they must not run this model; use ``rigid_modes``."""
+        raise InputError("time integration is not available for model 'translational' yet (inspect and "
+                         "modes are); the integrators would ignore its pin errors, coast flank and "
+                         "further rigid modes", key="model")
 
     # ------------------------------------------------------------------ rigid modes and reduced basis
     @cached_property
