@@ -122,18 +122,20 @@ def _translational_quantities(gs) -> dict:
     from herringbone.model.translational import static_load_sharing
 
     model = assemble(gs)
+    rigid = ", ".join(model.rigid_mode_names)
+    note = (f"{model.n_coords} coordinates (translational model) less {model.n_rigid} rigid-body "
+            f"mode(s) ({rigid}): {model.n_dof} vibratory DOF")
+    if not gs.is_planetary:
+        return {"model": "translational", "rigid_modes": list(model.rigid_mode_names), "dof_note": note}
     lp = model.lumped
     kg = static_load_sharing(model)
-    rigid = ", ".join(model.rigid_mode_names)
     return {
         "model": "translational",
         "lumped_base_radius_mm_sun": lp.r_bs * 1e3, "lumped_base_radius_mm_planet": lp.r_bp * 1e3,
         "lumped_base_radius_mm_ring": lp.r_br * 1e3, "lumped_carrier_radius_mm": lp.r_c * 1e3,
         "operating_pressure_angle_deg": math.degrees(lp.alpha),
         "rigid_modes": list(model.rigid_mode_names),
-        "k_gamma_sp": kg["sp"], "k_gamma_rp": kg["rp"],
-        "dof_note": (f"{model.n_coords} coordinates (translational model) less {model.n_rigid} rigid-body "
-                     f"mode(s) ({rigid}): {model.n_dof} vibratory DOF"),
+        "k_gamma_sp": kg["sp"], "k_gamma_rp": kg["rp"], "dof_note": note,
     }
 
 

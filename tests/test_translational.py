@@ -369,7 +369,8 @@ BAD = [
     (["inspect", "paper2016", "--set", "carrier_radius_mm=170"], "carrier_radius_mm"),
     (["inspect", "paper2016", "--set", "planet_pin_error_tangential_um=[1, 0, 0]"],
      "planet_pin_error_tangential_um"),
-    (["inspect", "pair_helical", "--set", "model=translational"], "model"),
+    (["inspect", "pair_helical", "--set", "model=translational", "--set", "mass_sun_kg=3"], "mass_sun_kg"),
+    (["inspect", "paper2016", "--set", "mass_pinion_kg=3"], "mass_pinion_kg"),
     (["inspect", "paper2016", "--set", "model=translational", "--set", "halves=1"], "axial_stiffness_sun_n_m"),
     (["inspect", "paper2016", "--set", "model=translational", "--set", "mass_sun_kg=0"], "mass_sun_kg"),
     (["inspect", "paper2016", "--set", "model=transitional"], "model"),
@@ -379,7 +380,7 @@ BAD = [
 @pytest.mark.parametrize("argv,key", BAD, ids=[b[1] + str(i) for i, b in enumerate(BAD)])
 def test_bad_translational_input_is_one_line_naming_the_key(argv, key):
     """Negative or non-numeric stiffness, a pin-error list of the wrong length, contradicting lumped
-    radii, rotational-only or pair sets given translational parameters, a single-helical sun left
+    radii, rotational-only parameters or those of the other topology, a single-helical sun left
     axially floating: exit 2, one line on stderr naming the key, no traceback."""
     p = cli(*argv)
     assert p.returncode == 2, (p.returncode, p.stdout[-500:], p.stderr)
@@ -421,3 +422,77 @@ def test_single_rigid_mode_integrators_are_refused_for_the_translational_model()
     with pytest.raises(InputError, match="model"):
         model.rigid_mode  # noqa: B018
     assert model.rigid_modes.shape == (model.n_coords, 1)
+
+
+# ------------------------------------------------------------------------------ the translational pair
+PAIR_SUPPORTS = ("bearing_stiffness_pinion_n_m", "bearing_stiffness_gear_n_m", "axial_stiffness_pinion_n_m",
+                 "axial_stiffness_gear_n_m")
+
+
+def _pair(value, **extra):
+    return load_gearset("pair_helical", {"model": "translational", "mass_pinion_kg": 8.8, "mass_gear_kg": 41.0,
+                                         **{k: value for k in PAIR_SUPPORTS}, **extra})
+
+
+def test_pair_with_rigid_supports_is_the_rotational_pair():
+    """Every support of the pair rigid: section 7's pair (coordinates, M, G, F_ext, frequencies)."""
+    rot = assemble(load_gearset("pair_helical"))
+    tr = assemble(_pair("rigid"))
+    assert tr.coord_names == rot.coord_names
+    assert np.allclose(tr.M, np.diag(rot.mass), rtol=1e-13, atol=0)
+    assert np.allclose(tr.G, rot.G, atol=1e-14) and np.allclose(tr.f_ext, rot.f_ext, rtol=1e-12)
+    f_rot = np.array([m.frequency_hz for m in modal_analysis(rot)])
+    f_tr = np.array([m.frequency_hz for m in modal_analysis(tr)])
+    assert np.abs(f_tr / f_rot - 1.0).max() < 1e-9
+
+
+def test_pair_with_stiff_bearings_gives_the_rotational_frequencies_to_1e_5():
+    """Bearings and axial supports of 1e14 N/m: each of the rotational pair's frequencies is matched."""
+    f_rot = np.array([m.frequency_hz for m in modal_analysis(assemble(load_gearset("pair_helical")))])
+    f_tr = np.array([m.frequency_hz for m in modal_analysis(assemble(_pair(1e14)))])
+    nearest = np.array([f_tr[np.argmin(np.abs(f_tr - f))] for f in f_rot])
+    assert np.abs(nearest / f_rot - 1.0).max() < 1e-5
+
+
+def test_single_helical_pair_thrust_is_equal_and_opposite():
+    """One helix half: the mesh puts T_0 tan(beta_b) / r_b1 axially on the pinion and the opposite on
+    the gear; the static mesh force is F_0 = T_0 / (r_b1 cos(beta_b))."""
+    gs = _pair(5e8, halves=1)
+    model = assemble(gs)
+    F = static_mesh_forces(model)
+    assert np.allclose(F, model.F0, rtol=1e-9)
+    gen = -model.G_full.T @ F
+    idx = {nm: i for i, nm in enumerate(model.full_names)}
+    thrust = gs.torque_nm * math.tan(math.radians(model.geometry.beta_b_deg)) / model.base_radius_m["pinion"]
+    assert abs(abs(gen[idx["pinion_z"]]) / thrust - 1.0) < 1e-9
+    assert abs(gen[idx["pinion_z"]] + gen[idx["gear_z"]]) < 1e-9 * thrust
+
+
+def test_double_helical_pair_floating_axially_has_the_axial_rigid_mode():
+    """Herringbone pair with neither body held axially: the axial shift of both is a rigid mode; one
+    axially floating pinion is not (its axial shift is a twist of its halves, which the twist spring
+    resists)."""
+    both = assemble(_pair(5e8, axial_stiffness_pinion_n_m=0.0, axial_stiffness_gear_n_m=0.0))
+    assert both.rigid_mode_names == ("rotation", "axial")
+    one = assemble(_pair(5e8, axial_stiffness_pinion_n_m=0.0))
+    assert one.rigid_mode_names == ("rotation",) and one.n_dof == one.n_coords - 1
+
+
+def test_pair_floating_laterally_is_refused_through_the_cli():
+    """A pair member with no bearing slides across the line of action (a mechanism): exit 2, one line."""
+    p = cli("modes", "pair_helical", "--set", "model=translational", "--set", "bearing_stiffness_gear_n_m=0",
+            "--set", "mass_gear_kg=40")
+    assert p.returncode == 2 and "bearing_stiffness_gear_n_m" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_translational_set_from_a_yaml_file(tmp_path):
+    """model: translational and 'rigid' supports are read from a YAML file like any parameter."""
+    from importlib import resources
+
+    text = (resources.files("herringbone.parameters") / "presets" / "lin_parker_1999.yaml").read_text()
+    f = tmp_path / "lp_rigid_ring.yaml"
+    f.write_text(text.replace("bearing_stiffness_ring_n_m: 1.0e8", "bearing_stiffness_ring_n_m: rigid"))
+    p = cli("modes", str(f), "--json")
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert d["n_coords"] == 16 and d["dof"] == 15

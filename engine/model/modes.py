@@ -112,8 +112,10 @@ def modal_analysis(model: Model) -> list[Mode]:
 
 
 # ------------------------------------------------------------------ translational model (docs/model.md T15)
-_CENTRAL_LATERAL = ("sun_x", "sun_y", "carrier_x", "carrier_y", "ring_x", "ring_y")
-_CENTRAL_TURN = ("sun_L", "sun_R", "sun_z", "carrier", "ring_u", "ring_z")
+_CENTRAL_LATERAL = ("sun_x", "sun_y", "carrier_x", "carrier_y", "ring_x", "ring_y",
+                    "pinion_x", "pinion_y", "gear_x", "gear_y")
+_CENTRAL_TURN = ("sun_L", "sun_R", "sun_z", "carrier", "ring_u", "ring_z",
+                 "pinion_L", "pinion_R", "pinion_z", "gear_L", "gear_R", "gear_z")
 LABEL_REL_TOL = 1e-8
 
 

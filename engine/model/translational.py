@@ -82,6 +82,9 @@ def check_translational(gs: GearSet) -> None:
     a body that can move, and single-helical bodies left axially floating (their thrust has nothing to
     react it: the body screws along its helix, a mechanism) are InputErrors naming the key.
     """
+    if not gs.is_planetary:
+        _check_pair(gs)
+        return
     geo = geometry(gs)
     lp = lumped_geometry(gs, geo)
     given = {k: getattr(gs, k) is not None for k in
@@ -147,6 +150,23 @@ def check_translational(gs: GearSet) -> None:
                                  f"(it would screw along its helix); give an axial stiffness or 'rigid'", key=key)
 
 
+def _check_pair(gs: GearSet) -> None:
+    """Checks of a translational pair (docs/model.md, "The translational pair")."""
+    helical = gs.helix_angle_deg > 0.0
+    for body in ("pinion", "gear"):
+        bearing = getattr(gs, f"bearing_stiffness_{body}_n_m")
+        axial = getattr(gs, f"axial_stiffness_{body}_n_m")
+        if not _is_rigid(bearing) and float(bearing) == 0.0:
+            # one mesh line holds a gear's centre in one direction only: it would slide across it
+            raise InputError(f"the {body} of a pair cannot float laterally (it would slide across the line "
+                             f"of action); give a bearing stiffness or 'rigid'", key=f"bearing_stiffness_{body}_n_m")
+        if (_free(bearing) or (helical and _free(axial))) and getattr(gs, f"mass_{body}_kg") is None:
+            raise InputError(f"required: the {body} can translate", key=f"mass_{body}_kg")
+        if helical and gs.halves == 1 and not _is_rigid(axial) and float(axial) == 0.0:
+            raise InputError(f"a single-helical {body} cannot float axially: nothing reacts its thrust; give "
+                             f"an axial stiffness or 'rigid'", key=f"axial_stiffness_{body}_n_m")
+
+
 # ------------------------------------------------------------------------------ the model
 @dataclass(frozen=True, eq=False)
 class TranslationalModel:
@@ -162,7 +182,7 @@ class TranslationalModel:
     gearset: GearSet
     geometry: Geometry
     phasing: Phasing
-    lumped: Lumped
+    lumped: Lumped | None       # None for a pair
     coord_names: tuple[str, ...]
     M: np.ndarray               # (n, n) kg
     K_t: np.ndarray             # (n, n) N/m: supports and twist springs (everything but the meshes)
@@ -335,7 +355,7 @@ def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> Translat
     from herringbone.model.assembly import iso_mesh_stiffness_n_m, mesh_frequency_rad_s
 
     if not gs.is_planetary:
-        raise InputError("model 'translational' is implemented for topology 'planetary' only", key="model")
+        return assemble_pair_translational(gs, geo)
     geo = geo or geometry(gs)
     ph = phasing(gs, geo)
     lp = lumped_geometry(gs, geo)
@@ -580,6 +600,131 @@ def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> Translat
         length_scale_m=b if b > 0.0 else UM, omega_ref=math.sqrt(k_of_kind["sp"] / m_e["sp"]),
         full_names=tuple(full), T=T, q0=q0, G_full=G_full, supports=tuple(supports),
         base_radius_m={"sun": lp.r_bs, "planet": lp.r_bp, "ring": lp.r_br, "carrier": lp.r_c})
+
+
+def assemble_pair_translational(gs: GearSet, geo: Geometry | None = None) -> TranslationalModel:
+    """The translational gear pair (docs/model.md (T17)): pinion at the origin, gear at +x.
+
+    Coordinates per body x, y, z (helical) and u of each half; per half j, with n = (sin alpha,
+    cos alpha) the drive line of action: delta^j = cos(beta_b) ((r_1 - r_2) . n + u_1^j - u_2^j)
+    - h^j sin(beta_b) (z_1 - z_2) - e^j(t); the coast line mirrors n (alpha -> -alpha).
+    """
+    from herringbone.model.assembly import iso_mesh_stiffness_n_m, mesh_frequency_rad_s
+
+    geo = geo or geometry(gs)
+    ph = phasing(gs, geo)
+    tr = geo.transverse
+    bb = tr.beta_b
+    cb, sb = math.cos(bb), math.sin(bb)
+    helical = bb > 0.0
+    H = gs.halves
+    sides = mesh_sides(gs)
+    hand = _hands(sides)
+    a = tr.alpha_t
+    r1, r2 = geo.gears["pinion"].r_b * MM, geo.gears["gear"].r_b * MM
+    bodies = {"pinion": (r1, gs.inertia_pinion_kgm2, gs.mass_pinion_kg or 0.0, gs.bearing_stiffness_pinion_n_m,
+                         gs.axial_stiffness_pinion_n_m, gs.twist_stiffness_pinion_nm_rad),
+              "gear": (r2, gs.inertia_gear_kgm2, gs.mass_gear_kg or 0.0, gs.bearing_stiffness_gear_n_m,
+                       gs.axial_stiffness_gear_n_m, gs.twist_stiffness_gear_nm_rad)}
+    full, mass_full, support_of = [], [], {}
+    for b_, (rb, I, m, kb, kz, _) in bodies.items():
+        for c in ("x", "y") + (("z",) if helical else ()):
+            full.append(f"{b_}_{c}")
+            mass_full.append(m)
+            support_of[f"{b_}_{c}"] = kz if c == "z" else kb
+        for s_ in sides:
+            full.append(f"{b_}_{s_}")
+            mass_full.append(I / rb ** 2)
+    fi = {nm: k for k, nm in enumerate(full)}
+    nf = len(full)
+    kept = [nm for nm in full if not _is_rigid(support_of.get(nm, 0.0))]
+    col = {nm: k for k, nm in enumerate(kept)}
+    n = len(kept)
+    T = np.zeros((nf, n))
+    for nm in kept:
+        T[fi[nm], col[nm]] = 1.0
+    q0 = np.zeros(nf)
+
+    def unit(nm):
+        r = np.zeros(nf)
+        r[fi[nm]] = 1.0
+        return r
+
+    zb = gs.damping_ratio_bearing
+    supports, twists = [], []
+    for b_, (rb, I, m, kb, kz, kt) in bodies.items():
+        for c in ("x", "y", "z"):
+            nm = f"{b_}_{c}"
+            if nm in col and _k(support_of[nm]) > 0.0:
+                k = _k(support_of[nm])
+                supports.append((nm, unit(nm), k, 2.0 * zb * math.sqrt(k * m), 0.0))
+        if H == 2:
+            ct = 2.0 * gs.damping_ratio_twist * math.sqrt(kt * I / 2.0)
+            twists.append((f"{b_}_twist", unit(f"{b_}_L") - unit(f"{b_}_R"), kt / rb ** 2, ct / rb ** 2, 0.0))
+    rows, rows_c = [], []
+    for s_ in sides:
+        for flank, out in ((1.0, rows), (-1.0, rows_c)):
+            r = np.zeros(nf)
+            sa = math.sin(flank * a)
+            for b_, sgn in (("pinion", 1.0), ("gear", -1.0)):
+                r[fi[f"{b_}_x"]] = sgn * cb * sa
+                r[fi[f"{b_}_y"]] = sgn * cb * math.cos(a)
+                r[fi[f"{b_}_{s_}"]] = sgn * cb
+                if helical:
+                    r[fi[f"{b_}_z"]] = -sgn * hand[s_] * sb
+            out.append(r)
+    G_full = np.array(rows)
+    G, G_coast = G_full @ T, np.array(rows_c) @ T
+    K_t, C_t = np.zeros((n, n)), np.zeros((n, n))
+    for _, row, k, c, _ in supports + twists:
+        rt = row @ T
+        K_t += k * np.outer(rt, rt)
+        C_t += c * np.outer(rt, rt)
+    M = T.T @ (np.array(mass_full)[:, None] * T)
+    T0 = gs.torque_nm
+    T1 = T0 * gs.z_gear / gs.z_pinion
+    f_full = np.zeros(nf)
+    for s_ in sides:
+        f_full[fi[f"pinion_{s_}"]] = T0 / (H * r1)
+        f_full[fi[f"gear_{s_}"]] = -T1 / (H * r2)
+    f_ext = T.T @ f_full
+    k0 = (iso_mesh_stiffness_n_m(gs, geo.meshes[""].eps_alpha, bb) if gs.k_mean_gn_m == "iso"
+          else float(gs.k_mean_gn_m) * GN)
+    m_e = 1.0 / (1.0 / (gs.inertia_pinion_kgm2 / r1 ** 2) + 1.0 / (gs.inertia_gear_kgm2 / r2 ** 2))
+    m_rows = len(rows)
+    k_mean = np.full(m_rows, k0)
+    c_mesh = np.full(m_rows, 2.0 * gs.damping_ratio_mesh * math.sqrt(k0 * m_e))
+    waveforms = (make_waveform(gs.waveform, geo.meshes[""].eps_alpha, geo.meshes[""].eps_beta,
+                               gs.sinusoid_ratio, gs.sinusoid_phase),)
+    # rigid modes: the pair's rotation (every u = 1) and, with no axial support, the axial shift
+    A = np.vstack([G] + [np.sqrt(k) * (row @ T)[None, :] for _, row, k, _, _ in supports + twists])
+    A = A / np.maximum(np.abs(A).max(axis=1, keepdims=True), 1e-300)
+    cands = {"rotation": np.array([1.0 if nm[-2:] in ("_L", "_R") else 0.0 for nm in full])}
+    if helical:
+        cands["axial"] = np.array([1.0 if nm.endswith("_z") else 0.0 for nm in full])
+    sel = np.array([fi[nm] for nm in kept])
+    accepted, names_ok = [], []
+    for lab, v in cands.items():
+        qv = v[sel]
+        if np.abs(T @ qv - v).max() <= 1e-12 and np.abs(A @ qv).max() <= NULL_TOL * np.abs(qv).max():
+            accepted.append(qv)
+            names_ok.append(lab)
+    sv = np.linalg.svd(A, compute_uv=False)
+    nullity = n - int(np.sum(sv > NULL_TOL * sv.max() * max(A.shape)))
+    if nullity != len(accepted) or "rotation" not in names_ok:
+        raise InputError(f"the supports leave {nullity - len(accepted)} mechanism(s) besides the rigid-body "
+                         f"modes ({', '.join(names_ok) or 'none'})", key="model")
+    b = gs.backlash_um * UM
+    return TranslationalModel(
+        gearset=gs, geometry=geo, phasing=ph, lumped=None, coord_names=tuple(kept), M=M, K_t=K_t, C_t=C_t,
+        G=G, G_coast=G_coast, delta0=np.zeros(m_rows), k_mean=k_mean, c_mesh=c_mesh,
+        kind_index=np.zeros(m_rows, dtype=np.int64), delays=np.array(ph.delays), kinds=("",),
+        waveforms=waveforms, backlash_m=b, te_amplitude_m=gs.te_amplitude_um * UM,
+        te_phase_rad=math.radians(gs.te_phase_deg), damping_always=(gs.mesh_damping == "always"),
+        f_ext=f_ext, F0=T0 / (H * r1 * cb), T1=T1, rigid_modes=np.array(accepted).T,
+        rigid_mode_names=tuple(names_ok), omega_m=mesh_frequency_rad_s(gs), length_scale_m=b if b > 0.0 else UM,
+        omega_ref=math.sqrt(k0 / m_e), full_names=tuple(full), T=T, q0=q0, G_full=G_full,
+        supports=tuple(supports), base_radius_m={"pinion": r1, "gear": r2})
 
 
 # ------------------------------------------------------------------------------ static state, load sharing

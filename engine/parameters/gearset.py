@@ -111,6 +111,13 @@ class GearSet:
     base_radius_ring_mm: float | None = None
     carrier_radius_mm: float | None = None
     operating_pressure_angle_deg: float | None = None
+    # translational pair (topology: pair): lateral bearings and axial supports of pinion and gear
+    bearing_stiffness_pinion_n_m: float | str = "rigid"
+    bearing_stiffness_gear_n_m: float | str = "rigid"
+    axial_stiffness_pinion_n_m: float | str = "rigid"
+    axial_stiffness_gear_n_m: float | str = "rigid"
+    mass_pinion_kg: float | None = None
+    mass_gear_kg: float | None = None
 
     # ------------------------------------------------------------------ convenience
     def replace(self, **changes: Any) -> "GearSet":
@@ -260,11 +267,13 @@ SUPPORT_STIFFNESS_NAMES = (
     "bearing_stiffness_sun_n_m", "bearing_stiffness_carrier_n_m", "bearing_stiffness_planet_n_m",
     "bearing_stiffness_ring_n_m", "axial_stiffness_sun_n_m", "axial_stiffness_planet_n_m",
     "axial_stiffness_ring_n_m", "torsional_stiffness_ring_nm_rad",
+    "bearing_stiffness_pinion_n_m", "bearing_stiffness_gear_n_m", "axial_stiffness_pinion_n_m",
+    "axial_stiffness_gear_n_m",
 )
 PIN_ERROR_NAMES = ("planet_pin_error_radial_um", "planet_pin_error_tangential_um")
 LUMPED_NAMES = ("base_radius_sun_mm", "base_radius_planet_mm", "base_radius_ring_mm", "carrier_radius_mm",
                 "operating_pressure_angle_deg")
-_TR_POSITIVE = ("mass_sun_kg", "mass_carrier_kg", "mass_ring_kg", "inertia_ring_kgm2",
+_TR_POSITIVE = ("mass_sun_kg", "mass_carrier_kg", "mass_ring_kg", "inertia_ring_kgm2", "mass_pinion_kg", "mass_gear_kg",
                 "base_radius_sun_mm", "base_radius_planet_mm", "base_radius_ring_mm", "carrier_radius_mm")
 TRANSLATIONAL_NAMES = frozenset(("model", "damping_ratio_bearing", "operating_pressure_angle_deg")
                                 + SUPPORT_STIFFNESS_NAMES + PIN_ERROR_NAMES + _TR_POSITIVE)
@@ -308,12 +317,13 @@ def _check_translational(values: dict[str, Any], topology: str) -> None:
     """Names of the translational model that the chosen model or topology cannot use."""
     model = values.get("model", "rotational")
     given = [k for k in TRANSLATIONAL_NAMES if k != "model" and values.get(k) is not None]
-    if topology == "pair":
-        if model == "translational":
-            raise InputError("model 'translational' is implemented for topology 'planetary' only", key="model")
-        for key in sorted(given):
-            if key != "damping_ratio_bearing" and key not in SUPPORT_STIFFNESS_NAMES:
-                raise InputError(f"not a parameter of topology '{topology}'", key=key)
+    # Support stiffnesses default to 'rigid' and travel with every set (to_dict); masses, pin errors and
+    # lumped geometry of the other topology are refused.
+    for key in sorted(given):
+        if key == "damping_ratio_bearing" or key in SUPPORT_STIFFNESS_NAMES:
+            continue
+        if (key in ("mass_pinion_kg", "mass_gear_kg")) != (topology == "pair"):
+            raise InputError(f"not a parameter of topology '{topology}'", key=key)
     if model == "rotational":
         # Support stiffnesses and masses describe the hardware and may sit in a preset unused; pin errors
         # and lumped geometry would change the answer, so they are refused rather than silently ignored.
