@@ -345,9 +345,8 @@ class TranslationalModel:
         return {name: float(k * (row @ qf + off)) for name, row, k, c, off in self.supports}
 
 
-def _hands(sides: tuple[str, ...]) -> dict[str, int]:
-    """h^j: +1 for a right-hand sun half, -1 for left. The L half of the sun is right-hand (T6)."""
-    return {"L": +1, "R": -1}
+# h^j: +1 for a right-hand sun (or pinion) half, -1 for left; the L half is right-hand (T6).
+HANDS = {"L": +1, "R": -1}
 
 
 def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> TranslationalModel:
@@ -365,7 +364,7 @@ def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> Translat
     helical = bb > 0.0
     H = gs.halves
     sides = mesh_sides(gs)
-    hand = _hands(sides)
+    hand = HANDS
     N = gs.n_planets
     psi = ph.psi_rad
     a = lp.alpha
@@ -619,7 +618,7 @@ def assemble_pair_translational(gs: GearSet, geo: Geometry | None = None) -> Tra
     helical = bb > 0.0
     H = gs.halves
     sides = mesh_sides(gs)
-    hand = _hands(sides)
+    hand = HANDS
     a = tr.alpha_t
     r1, r2 = geo.gears["pinion"].r_b * MM, geo.gears["gear"].r_b * MM
     bodies = {"pinion": (r1, gs.inertia_pinion_kgm2, gs.mass_pinion_kg or 0.0, gs.bearing_stiffness_pinion_n_m,
