@@ -20,7 +20,7 @@ import pytest
 CHROMIUM = Path("/usr/bin/chromium")
 FLAGS = ["--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
          "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
-W, H = 900, 600
+W, H = 1200, 600       # wide enough that the GUI panel (right) and notifications (left) clear the gear set
 
 STUDY = """\
 schema: 1
@@ -64,6 +64,37 @@ def results_dir(tmp_path_factory):
     return out
 
 
+# Every wait below is for a condition: the page connected, reported the test's camera, shows the server's
+# GUI state, draws the picture a test asserts on. LIMIT_S only ends a wait on a truly broken page; no
+# test asserts that anything was fast, a slower host only makes them take longer.
+LIMIT_S = 300.0
+CAMERA_POSITION = (0.0, 0.0, 0.75)          # on the axis, looking down -z at the origin, +y up in the image
+
+
+def _wait_for(cond, what, detail=None, poll=0.2, limit=LIMIT_S):
+    """The first truthy value of cond(); fails naming what never happened if none came within limit."""
+    deadline = time.monotonic() + limit
+    while True:
+        value = cond()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            extra = f" ({detail()})" if detail is not None else ""
+            pytest.fail(f"waited {limit:.0f} s for {what}; it never happened{extra}", pytrace=False)
+        time.sleep(poll)
+
+
+def _camera_reported(client, t_set: float) -> bool:
+    """The page has sent back the camera the test set (after t_set), for a W x H canvas."""
+    cam = client.camera
+    if cam.update_timestamp <= t_set or (cam.image_width, cam.image_height) != (W, H):
+        return False
+    if not (np.allclose(cam.position, CAMERA_POSITION, atol=1e-3) and np.allclose(cam.look_at, 0.0, atol=1e-3)):
+        return False
+    o, up = _project(client, np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]]))
+    return bool(np.allclose(o, (W / 2, H / 2), atol=1.0) and abs(up[0] - o[0]) < 1.0 and up[1] < o[1] - 20)
+
+
 @pytest.fixture(scope="module")
 def session(results_dir):
     _need_browser()
@@ -75,18 +106,19 @@ def session(results_dir):
     # 10 scene updates/s: SwiftShader draws only a few, a backlog would only slow the GUI down
     app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8471), fps=10.0)
     pw = sync_playwright().start()
-    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS)
+    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
     page = browser.new_page(viewport={"width": W, "height": H})
-    page.set_default_timeout(60_000)
+    page.set_default_timeout(LIMIT_S * 1000)
     page.goto(app.url)
-    t0 = time.time()
-    while not app.server.get_clients():
-        assert time.time() - t0 < 60, "the page never connected to the viser server"
-        time.sleep(0.2)
+    _wait_for(app.server.get_clients, "the page to connect to the viser server")
     client = next(iter(app.server.get_clients().values()))
-    client.camera.position = (0.0, 0.0, 0.75)
+    client.camera.position = CAMERA_POSITION
     client.camera.look_at = (0.0, 0.0, 0.0)
     client.camera.up_direction = (0.0, 1.0, 0.0)
+    t_set = time.time()
+    _wait_for(lambda: _camera_reported(client, t_set), "the page to report the test's camera (top view, +y up)",
+              lambda: f"last report: position {client.camera.position}, look_at {client.camera.look_at}, "
+                      f"wxyz {client.camera.wxyz}, image {client.camera.image_width}x{client.camera.image_height}")
     page.wait_for_selector("canvas")
     yield app, page, client
     browser.close()
@@ -102,22 +134,26 @@ def _screenshot(page) -> np.ndarray:
     return (imread(BytesIO(page.screenshot()), format="png")[..., :3] * 255).astype(int)
 
 
-def _settled_screenshot(page, wait_s=3.0):
-    time.sleep(wait_s)          # SwiftShader draws a few frames per second
-    return _screenshot(page)
+def _wait_for_picture(page, problems_of, what, save_dir: Path) -> np.ndarray:
+    """Screenshots until problems_of(img) lists nothing wrong; that screenshot is returned.
 
-
-def _still_screenshot(page, timeout=20.0):
-    """A screenshot once the (paused) scene has stopped changing: the browser has drawn the last frame."""
-    t0 = time.time()
-    a = _screenshot(page)
-    scene = (slice(60, H - 60), slice(W // 2 - 220, W // 2 + 220))
+    The browser draws in its own time (SwiftShader, a few frames per second, later on a busy host):
+    the test waits for the picture it checks rather than for a time; a picture still wrong after
+    LIMIT_S fails with what is wrong in it and the last screenshot saved."""
+    deadline = time.monotonic() + LIMIT_S
     while True:
-        time.sleep(1.0)
-        b = _screenshot(page)
-        if np.abs(a[scene] - b[scene]).mean() < 0.05 or time.time() - t0 > timeout:
-            return b
-        a = b
+        img = _screenshot(page)
+        problems = problems_of(img)
+        if not problems:
+            return img
+        if time.monotonic() > deadline:
+            from matplotlib.image import imsave
+
+            path = save_dir / "last_screenshot.png"
+            imsave(path, img.astype(np.uint8))
+            pytest.fail(f"waited {LIMIT_S:.0f} s for {what}; the page never drew it, still: "
+                        f"{'; '.join(problems)} (last screenshot: {path})", pytrace=False)
+        time.sleep(0.5)
 
 
 def _project(client, pts_m: np.ndarray) -> np.ndarray:
@@ -136,103 +172,158 @@ def _patch(img, px, r=2):
     return img[rr - r: rr + r + 1, c - r: c + r + 1].reshape(-1, 3).mean(axis=0)
 
 
+def _rgb(c) -> tuple:
+    return tuple(int(round(float(v))) for v in c)
+
+
+def _covered(page, points: dict) -> dict:
+    """Sample points whose topmost page element is not the 3D canvas (the GUI panel, a notification)."""
+    out = {}
+    for name, px in points.items():
+        el = page.evaluate("([x, y]) => { const e = document.elementFromPoint(x, y);"
+                           " return e === null ? 'nothing' : e.tagName === 'CANVAS' ? '' :"
+                           " e.tagName + '.' + String(e.className).slice(0, 60); }",
+                           [float(px[0]), float(px[1])])
+        if el:
+            out[name] = (tuple(int(round(v)) for v in px), el)
+    return out
+
+
 def _pause(app, page):
     if app.playing:
-        page.get_by_role("button", name="Pause").click()
-        t0 = time.time()
-        while app.playing:
-            assert time.time() - t0 < 20
-            time.sleep(0.1)
+        page.get_by_role("button", name="Pause", exact=True).click()
+        _wait_for(lambda: not app.playing, "the server to pause after a click on Pause")
 
 
 def _play(app, page):
     if not app.playing:
-        page.get_by_role("button", name="Play").click()
-        t0 = time.time()
-        while not app.playing:
-            assert time.time() - t0 < 20
-            time.sleep(0.1)
+        page.get_by_role("button", name="Play", exact=True).click()
+        _wait_for(lambda: app.playing, "the server to play after a click on Play")
 
 
-def test_page_loads_and_gears_are_drawn_where_they_are(session):
+def _gui_state(page, app) -> tuple[dict, dict]:
+    """(what the page's row box and factor dropdowns show, what the server holds)."""
+    shown = {"row": page.locator(f'[id="{app.row_input._impl.uuid}"]').input_value()}
+    held = {"row": str(int(app.row_input.value))}
+    for name, dd in app.factor_dd.items():
+        shown[name] = page.locator(f'[id="{dd._impl.uuid}"]').input_value()
+        held[name] = dd.value
+    return shown, held
+
+
+def _wait_for_gui_in_sync(page, app, before: str):
+    """Wait until the page shows the server's row and factor values.
+
+    While the animation plays a slow browser falls behind the scene updates, and the server's GUI
+    updates reach it seconds late; one arriving after the test typed a row would put a stale value
+    in the box (and typing that value again would then change nothing, so send nothing)."""
+    _wait_for(lambda: (lambda s: s[0] == s[1])(_gui_state(page, app)),
+              f"the page to show the server's row and factor values before {before}",
+              lambda: "page shows %s, server holds %s" % _gui_state(page, app))
+
+
+def _type_row(page, app, i: int):
+    _wait_for_gui_in_sync(page, app, f"typing row {i}")
+    box = page.locator(f'[id="{app.row_input._impl.uuid}"]')
+    box.fill(str(i))
+    box.press("Enter")
+
+
+def test_page_loads_and_gears_are_drawn_where_they_are(session, tmp_path):
     app, page, client = session
     assert "viser" in page.title().lower() or page.locator("canvas").count() >= 1
     _pause(app, page)
-    img = _still_screenshot(page)
     kin = app.data.kin
     top = (kin.gap / 2 + kin.B) * 1e-3 if kin.halves == 2 else 0.0
     f = kin.f
-    # sun: between its root circle and the axis, away from the axis itself
-    sun_px = _project(client, np.array([[0.5 * f["sun"].r_f * 1e-3, 0.0, top]]))[0]
-    r, g, b = _patch(img, sun_px)
-    assert r > b + 60 and r > g, ("sun not orange", r, g, b)
-    # planets: half way between pin and root circle, blue
-    pose = app.frame_state()[2]
-    for i in range(kin.N):
-        c = pose.centres[i]
-        ang = pose.psi[i] + 0.5 * math.pi
-        p = (c + 0.55 * f["planet"].r_f * np.array([math.cos(ang), math.sin(ang)])) * 1e-3
-        r, g, b = _patch(img, _project(client, np.array([[p[0], p[1], top]]))[0])
-        assert b > r + 25 and b > g, ("planet not blue", i, r, g, b)
-    # ring rim: grey; background corner: white
     rim = 0.5 * (f["ring"].r_f + f["ring"].r_f + 2.5 * app.data.gearset.module_mm) * 1e-3
-    for ang in (0.3, 2.0, 4.0):
-        r, g, b = _patch(img, _project(client, np.array([[rim * math.cos(ang), rim * math.sin(ang), top]]))[0])
-        assert max(r, g, b) - min(r, g, b) < 40 and 40 < r < 225, ("ring not grey", r, g, b)
-    corner = img[H - 40:H - 25, W // 2 - 10:W // 2 + 10].reshape(-1, 3).mean(axis=0)
-    assert corner.min() > 200, corner
+
+    def samples():
+        """Pixel of every sampled point: sun, planets, ring rim, background."""
+        # sun: between its root circle and the axis, away from the axis itself
+        px = {"sun": _project(client, np.array([[0.5 * f["sun"].r_f * 1e-3, 0.0, top]]))[0]}
+        # planets: half way between pin and root circle
+        pose = app.frame_state()[2]
+        for i in range(kin.N):
+            c = pose.centres[i]
+            ang = pose.psi[i] + 0.5 * math.pi
+            p = (c + 0.55 * f["planet"].r_f * np.array([math.cos(ang), math.sin(ang)])) * 1e-3
+            px[f"planet {i}"] = _project(client, np.array([[p[0], p[1], top]]))[0]
+        # ring rim
+        for ang in (0.3, 2.0, 4.0):
+            px[f"ring at {ang} rad"] = _project(client, np.array([[rim * math.cos(ang), rim * math.sin(ang), top]]))[0]
+        px["background"] = np.array([W // 2, H - 33])
+        return px
+
+    covered = _covered(page, samples())
+    assert not covered, f"sample points not on the 3D canvas (pixel, topmost element): {covered}"
+
+    def problems(img):
+        out = []
+        for name, px in samples().items():
+            r, g, b = _patch(img, px)
+            if name == "sun" and not (r > b + 60 and r > g):
+                out.append(f"sun not orange {_rgb((r, g, b))}")
+            elif name.startswith("planet") and not (b > r + 25 and b > g):
+                out.append(f"{name} not blue {_rgb((r, g, b))}")
+            elif name.startswith("ring") and not (max(r, g, b) - min(r, g, b) < 40 and 40 < r < 225):
+                out.append(f"{name} not grey {_rgb((r, g, b))}")
+        # background corner: white
+        corner = img[H - 40:H - 25, W // 2 - 10:W // 2 + 10].reshape(-1, 3).mean(axis=0)
+        if not corner.min() > 200:
+            out.append(f"background not white {_rgb(corner)}")
+        return out
+
+    _wait_for_picture(page, problems, "sun orange, planets blue, ring grey and background white", tmp_path)
 
 
 def test_two_frames_apart_differ(session):
     app, page, client = session
     _play(app, page)
     f0 = app.frames
-    a = _settled_screenshot(page, 2.0)
-    b = _settled_screenshot(page, 2.5)
-    assert app.frames > f0 + 10
     canvas = (slice(80, H - 80), slice(W // 2 - 200, W // 2 + 200))
-    assert np.abs(a[canvas] - b[canvas]).mean() > 0.5, "the scene did not move between two screenshots"
+    a = _screenshot(page)
+    fa = app.frames
+
+    def moved():
+        if app.frames <= fa + 10:           # the server has sent fewer than 10 frames since the first screenshot
+            return False
+        b = _screenshot(page)
+        return np.abs(a[canvas] - b[canvas]).mean() > 0.5
+
+    _wait_for(moved, "the scene to move between two screenshots (10 frames sent apart) while playing", poll=0.5)
+    assert app.frames > f0 + 10
 
 
 def test_choosing_a_variant_in_the_gui_changes_the_server_selection(session):
     app, page, client = session
     start = app.selected
     assert start == 0
+    _wait_for_gui_in_sync(page, app, "choosing speed_rpm 11600 in the dropdown")
     dd = app.factor_dd["speed_rpm"]
     page.locator(f'[id="{dd._impl.uuid}"]').click()
     page.get_by_role("option", name="11600").click()
-    t0 = time.time()
-    while app.selected != 2:
-        assert time.time() - t0 < 30, f"server still on variant {app.selected}"
-        time.sleep(0.1)
+    _wait_for(lambda: app.selected == 2, "the server to select variant 2 after speed_rpm 11600 was chosen",
+              lambda: f"server still on variant {app.selected}")
     assert app.data.series is not None and app.source.row(2)["speed_rpm"] == 11600.0
     # the row box selects too
-    box = page.locator(f'[id="{app.row_input._impl.uuid}"]')
-    box.fill("3")
-    box.press("Enter")
-    t0 = time.time()
-    while app.selected != 3:
-        assert time.time() - t0 < 30, f"server still on variant {app.selected}"
-        time.sleep(0.1)
+    _type_row(page, app, 3)
+    _wait_for(lambda: app.selected == 3, "the server to select variant 3 after row 3 was typed",
+              lambda: f"server still on variant {app.selected}")
     # a variant without a stored series (row 1) is integrated on demand in the background
-    box.fill("1")
-    box.press("Enter")
-    t0 = time.time()
-    while app.selected != 1 or app.data.series is None:
-        assert time.time() - t0 < 120, f"no on-demand series for variant 1: {app.data.status}"
-        time.sleep(0.25)
+    _type_row(page, app, 1)
+    _wait_for(lambda: app.selected == 1 and app.data.series is not None,
+              "the on-demand series of variant 1 (typed in the row box)",
+              lambda: f"server on variant {app.selected}: {app.data.status}", poll=0.25)
     assert "on demand" in app.data.status
 
 
-def test_high_force_mesh_colour_differs_from_low_force_mesh(session):
+def test_high_force_mesh_colour_differs_from_low_force_mesh(session, tmp_path):
     app, page, client = session
-    box = page.locator(f'[id="{app.row_input._impl.uuid}"]')
-    box.fill("2")
-    box.press("Enter")
-    t0 = time.time()
-    while app.selected != 2 or app.data.series is None:
-        assert time.time() - t0 < 30
-        time.sleep(0.1)
+    _type_row(page, app, 2)
+    _wait_for(lambda: app.selected == 2 and app.data.series is not None,
+              "the server to select variant 2 (typed in the row box) with its stored series",
+              lambda: f"server on variant {app.selected}: {app.data.status}")
     _pause(app, page)
     d = app.data
     names = list(d.model.mesh_names)
@@ -241,22 +332,50 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session):
     k = int(np.argmax(kv.max(axis=1) - kv.min(axis=1)))
     hi, lo = right[int(np.argmax(kv[k]))], right[int(np.argmin(kv[k]))]
     ts = d.series["t_s"]
-    app.sim_t = float(ts[k] - ts[0])
-    app.render()
     assert d.series["kv"][k, hi] - d.series["kv"][k, lo] > 0.2
-    img = _still_screenshot(page)
     kin = d.kin
     from viewer.animation import MARKER_PROTRUSION_MM
 
     z_top = (kin.gap / 2 + kin.B + MARKER_PROTRUSION_MM) * 1e-3
-    centres = app.last_centres
-    col = {}
-    for m in (hi, lo):
-        px = _project(client, np.array([[centres[m, 0], centres[m, 1], z_top]]))[0]
-        col[m] = _patch(img, px, r=1)
+
+    def show():
+        """Draw sample k (paused); the frame count, marker centres and colours sent."""
+        with app.lock:
+            app.sim_t = float(ts[k] - ts[0])
+            app.render()
+            return app.frames, app.last_centres.copy(), app.last_colors.astype(float)
+
+    shown = [show()]
+    px = {m: _project(client, np.array([[shown[0][1][m, 0], shown[0][1][m, 1], z_top]]))[0] for m in (hi, lo)}
+    covered = _covered(page, {names[m]: px[m] for m in (hi, lo)})
+    assert not covered, f"marker pixels not on the 3D canvas (pixel, topmost element): {covered}"
+
+    def problems(img):
+        if app.frames != shown[0][0]:
+            # the animation loop drew one more frame after the pause: send sample k again
+            shown[0] = show()
+            return ["a frame other than sample k was sent after the pause"]
+        _, centres, exp = shown[0]
+        col = {}
+        for m in (hi, lo):
+            col[m] = _patch(img, _project(client, np.array([[centres[m, 0], centres[m, 1], z_top]]))[0], r=1)
+        out = []
+        dist = float(np.linalg.norm(col[hi] - col[lo]))
+        if not dist > 40.0:
+            out.append(f"{names[hi]} {_rgb(col[hi])} and {names[lo]} {_rgb(col[lo])} differ by {dist:.1f} only")
+        # each drawn colour is nearer its own colormap colour than the other mesh's
+        for m, other in ((hi, lo), (lo, hi)):
+            if not np.linalg.norm(col[m] - exp[m]) < np.linalg.norm(col[m] - exp[other]):
+                out.append(f"{names[m]} drawn {_rgb(col[m])} is not nearer its colour {_rgb(exp[m])} "
+                           f"than {_rgb(exp[other])}")
+        return out
+
+    img = _wait_for_picture(page, problems, f"the markers of {names[hi]} (high force) and {names[lo]} (low force) "
+                                            "in their own colormap colours", tmp_path)
     if os.environ.get("VIEWER_DEBUG_PNG"):
         import matplotlib.pyplot as plt
 
+        centres = shown[0][1]
         plt.imshow(img.astype(np.uint8))
         for m in (hi, lo):
             px = _project(client, np.array([[centres[m, 0], centres[m, 1], z_top]]))[0]
@@ -266,12 +385,6 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session):
         print("PROJ", [_project(client, np.array([[centres[m, 0], centres[m, 1], z_top]]))[0] for m in (hi, lo)],
               _project(client, np.array([[0, 0, 0.04]])), client.camera.fov, client.camera.aspect, client.camera.wxyz,
               client.camera.position)
-    dist = float(np.linalg.norm(col[hi] - col[lo]))
-    assert dist > 40.0, (names[hi], col[hi], names[lo], col[lo])
-    # each drawn colour is nearer its own colormap colour than the other mesh's
-    exp = app.last_colors.astype(float)
-    assert np.linalg.norm(col[hi] - exp[hi]) < np.linalg.norm(col[hi] - exp[lo])
-    assert np.linalg.norm(col[lo] - exp[lo]) < np.linalg.norm(col[lo] - exp[hi])
 
 
 # ------------------------------------------------------------------ the command line (no browser needed)
