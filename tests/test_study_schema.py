@@ -182,7 +182,8 @@ def test_error_inside_a_gearset_file_names_that_file_and_line(tmp_path):
 
 
 def test_huge_design_fails_fast_without_materialising(tmp_path, monkeypatch):
-    """10^9 variants: the count comes from the factor sizes; design_table is never called."""
+    """10^9 variants: the count comes from the factor sizes; design_table is never called and nothing of
+    the table's size is allocated (a bound on memory, not on time: it holds on any host)."""
     import engine.study.designs as designs
 
     def boom(*a, **k):
@@ -192,12 +193,23 @@ def test_huge_design_fails_fast_without_materialising(tmp_path, monkeypatch):
     text = dict(BAD_BY_ID["design_1e9_without_confirm"])
     p = tmp_path / "huge.yaml"
     p.write_text(text["text"])
-    import time
+    import tracemalloc
 
-    t0 = time.perf_counter()
-    with pytest.raises(InputError) as ei:
-        load_study(p)
-    assert time.perf_counter() - t0 < 5.0
+    tracing = tracemalloc.is_tracing()
+    if tracing:
+        tracemalloc.reset_peak()
+    else:
+        tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        with pytest.raises(InputError) as ei:
+            load_study(p)
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        if not tracing:
+            tracemalloc.stop()
+    # 10^9 rows would take gigabytes; reading and validating the file takes well under a megabyte
+    assert peak < 16 * 2**20, f"validating the 10^9-variant study allocated {peak / 2**20:.1f} MB at peak"
     assert "1,000,000,000 variants" in str(ei.value)
     # with the confirmation it loads (still without building the table) and counts 10^9
     p.write_text(text["text"] + "confirm_large: true\n")
