@@ -57,6 +57,12 @@ class Source:
         gs, cols = variant(self.study, i)
         return gs, run_settings_for(self.study, cols)
 
+    def first_stored(self) -> int:
+        """The first variant with a stored time series (row 0 when none has one): the viewer opens
+        on something that moves at once rather than on an integration."""
+        stored = self.results.time_series_variants() if self.results is not None else []
+        return stored[0] if stored else 0
+
     def stored_series(self, i: int) -> dict | None:
         if self.results is None or i not in self.results.time_series_variants():
             return None
@@ -199,7 +205,7 @@ class ViewerApp:
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self._build_gui()
-        self.select(0)
+        self.select(source.first_stored())
         self._thread = None
         if start_loop:
             self._thread = threading.Thread(target=self._loop, name="viewer-animation", daemon=True)
