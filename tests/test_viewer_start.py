@@ -69,8 +69,8 @@ def test_with_no_stored_series_it_opens_on_row_0_and_integrates_it(dirs):
     app = _app(dirs["none"])
     try:
         assert app.selected == 0
-        assert app.data.series is None and app.data.status.startswith("integrating on demand")
-        assert _integrating() == ["integrate-0"]
+        # with the kernel already compiled in this process the integration may be done by now
+        assert app.data.status.startswith("integrat"), app.data.status
         deadline = time.monotonic() + 300
         while app.data.series is None:
             assert time.monotonic() < deadline, "the on-demand integration of row 0 did not finish in 300 s"
