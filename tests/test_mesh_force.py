@@ -1,5 +1,5 @@
 """The mesh-force law of docs/model.md (P5-P7), F = c delta' + k h(delta), is stated once for numpy
-(herringbone.model.assembly.mesh_force) and once for the Taichi kernels
+(herringbone.model.mesh_force.mesh_force) and once for the Taichi kernels
 (herringbone.integrate.kernels.mechanics.mesh_force_func); the two must be the same function."""
 
 import numpy as np
@@ -8,7 +8,7 @@ import taichi as ti
 
 from herringbone.integrate.ensemble import ensure_taichi
 from herringbone.integrate.kernels.mechanics import mesh_force_func
-from herringbone.model.assembly import backlash_function, mesh_force
+from herringbone.model.mesh_force import backlash_function, mesh_force, two_flank_mesh_force
 
 B = 10e-6 / 1e-6             # half backlash 10 um, in the kernels' length unit (1 um)
 
@@ -68,3 +68,16 @@ def test_numpy_mesh_force_is_the_dead_zone_law():
     np.testing.assert_allclose(contact[~gap], always[~gap])
     np.testing.assert_allclose(always, c * r + k * h)
     assert np.all(contact[d < -B - 1e-9][r[d < -B - 1e-9] == 0.0] < 0.0)
+
+
+def test_two_flank_force_with_equal_flank_deflections_is_the_single_line_law():
+    """With the centres fixed both flanks see one deflection (docs/model.md (8.10)): drive plus coast
+    force is then the signed law of (P5) for either damping mode, and the coast force is never a pull."""
+    rng = np.random.default_rng(3)
+    B, k, c = 10e-6, 4e8, 2e3
+    d = rng.uniform(-4 * B, 4 * B, 2001)
+    r = rng.normal(0.0, 0.05, d.size)
+    for always in (True, False):
+        fd, fc = two_flank_mesh_force(d, d, r, r, k, B, c, always)
+        np.testing.assert_allclose(fd + fc, mesh_force(d, r, k, B, c, always), rtol=0, atol=1e-9)
+        assert np.all(fc[d >= -B] == 0.0) and np.all(fc[d < -B] - (c * r[d < -B] if not always else 0) <= 0)

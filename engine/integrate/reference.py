@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from herringbone.model.assembly import Model, assemble, mesh_force, static_solution
+from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.model.mesh_force import mesh_force
 from herringbone.parameters.gearset import GearSet
 from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
 from herringbone.model.modes import modal_analysis, slowest_decay_rate

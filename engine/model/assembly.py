@@ -21,9 +21,11 @@ import numpy as np
 from scipy.linalg import null_space
 
 from herringbone.parameters.gearset import GearSet
+from herringbone.model.mesh_force import mesh_force
 from herringbone.model.geometry import Geometry, check_gearset
 from herringbone.model.phasing import Phasing, mesh_sides, phasing
 from herringbone.model.stiffness import Waveform, make_waveform
+from herringbone.model.translational import assemble_translational, static_solution_translational
 
 MM = 1e-3
 UM = 1e-6
@@ -202,25 +204,6 @@ class Model:
         return (self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ F) / self.mass
 
 
-def backlash_function(delta, b):
-    """The dead zone h(delta) of (P5): delta - b beyond the drive-side gap, delta + b beyond the back
-    side, 0 inside |delta| <= b."""
-    delta = np.asarray(delta, dtype=float)
-    return delta - np.minimum(np.maximum(delta, -b), b)
-
-
-def mesh_force(delta, rate, k, b, c, damping_always: bool):
-    """The signed force of a half-mesh (P5-P7): F = c d' + k h(delta), the damper acting everywhere
-    (``mesh_damping: always``, Kelvin-Voigt) or only in contact (|delta| > b). Broadcasts over meshes
-    and samples; the one numpy statement of the law (the kernels' is
-    :func:`herringbone.integrate.kernels.mechanics.mesh_force_func`)."""
-    delta = np.asarray(delta, dtype=float)
-    damp = c * np.asarray(rate, dtype=float)
-    if not damping_always:
-        damp = np.where(np.abs(delta) > b, damp, 0.0)
-    return damp + k * backlash_function(delta, b)
-
-
 def _twist(n: int, i: int, j: int, value: float, mat: np.ndarray) -> None:
     mat[i, i] += value
     mat[j, j] += value
@@ -235,7 +218,6 @@ def assemble(gs: GearSet, geo: Geometry | None = None) -> Model:
     (docs/model.md, "Translational model") with the same kind of data.
     """
     if gs.is_translational:
-        from herringbone.model.translational import assemble_translational
 
         return assemble_translational(gs, geo or check_gearset(gs))
     geo = geo or check_gearset(gs)
@@ -357,7 +339,6 @@ def static_solution(model: Model) -> np.ndarray:
     model adds its pin-error offsets (docs/model.md (8.13)).
     """
     if getattr(model, "model_kind", "rotational") == "translational":
-        from herringbone.model.translational import static_solution_translational
 
         return static_solution_translational(model)
     Phi = model.basis

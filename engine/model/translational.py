@@ -25,6 +25,7 @@ from scipy.linalg import cholesky, null_space, solve_triangular
 
 from herringbone.errors import InputError
 from herringbone.model.geometry import Geometry, geometry
+from herringbone.model.mesh_force import two_flank_mesh_force
 from herringbone.model.phasing import Phasing, mesh_sides, phasing
 from herringbone.model.stiffness import Waveform, make_waveform
 from herringbone.parameters.gearset import GearSet
@@ -320,16 +321,9 @@ class TranslationalModel:
         e, ed = self.transmission_error(t)
         d = self.G @ q + self.delta0 - e
         dc = self.G_coast @ q + self.delta0 - e
-        b = self.backlash_m
-        k = self.stiffness(t)
         rate, rate_c = self.G @ qd - ed, self.G_coast @ qd - ed
-        Fd = np.where(d > b, k * (d - b), 0.0)
-        Fc = np.where(dc < -b, k * (dc + b), 0.0)
-        if self.damping_always:
-            Fd = Fd + self.c_mesh * rate
-        else:
-            Fd = Fd + np.where(d > b, self.c_mesh * rate, 0.0)
-            Fc = Fc + np.where(dc < -b, self.c_mesh * rate_c, 0.0)
+        Fd, Fc = two_flank_mesh_force(d, dc, rate, rate_c, self.stiffness(t), self.backlash_m, self.c_mesh,
+                                      self.damping_always)
         return d, dc, Fd, Fc
 
     def acceleration(self, q, qd, t):
