@@ -35,6 +35,7 @@ from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
 from herringbone.parameters.run_settings import ResolvedRun, RunSettings, resolve_run
 from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
+from herringbone.integrate.preparation import Preparation, assemble_all
 
 UM = 1e-6
 DIVERGENCE_FACTOR = 1e4            # as herringbone.integrate.reference: |delta| beyond 1e4 (max static deflection + b)
@@ -419,7 +420,8 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
 def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None, *,
               initial_states: Sequence | None = None, time_series_rows: Sequence[int] = (), decimate: int = 1,
               precision: str = "f64", lyapunov: bool = False, steps_per_period: Sequence[int] | None = None,
-              memory_budget_mb: float = DEFAULT_MEMORY_BUDGET_MB, threads: int | None = None) -> BatchResult:
+              memory_budget_mb: float = DEFAULT_MEMORY_BUDGET_MB, threads: int | None = None,
+              share_preparation: bool = True) -> BatchResult:
     """Integrate a batch of variants with fixed-step RK4 and reduce their record windows (MODEL.md 5).
 
     items: GearSet or assembled Model per variant; they may differ in every parameter, including the
@@ -435,6 +437,9 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     precision: 'f64' (default) or 'f32' (state and arithmetic; reductions accumulate in f64).
     lyapunov: also integrate a tangent vector and return the largest Lyapunov exponent (1/s).
     memory_budget_mb: upper bound of the kernel arrays of one chunk.
+    share_preparation: compute geometry, modes, default run settings, static states and the
+      structural kernel parameters once per distinct structure (:mod:`herringbone.integrate.preparation`);
+      False prepares every variant on its own (the same numbers, bit for bit, only slower).
     """
     if precision not in ("f64", "f32"):
         raise ValueError(f"precision must be 'f64' or 'f32', got {precision!r}")
@@ -448,18 +453,23 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
 
     t_prep = time.perf_counter()
     timings = {"prepare": 0.0, "kernel": 0.0}
-    models = [it if isinstance(it, Model) else assemble(it) for it in items]
+    if share_preparation:
+        models = assemble_all(items)
+    else:
+        models = [it if isinstance(it, Model) else assemble(it) for it in items]
+    prep = Preparation(models) if share_preparation else None
     V = len(models)
     if isinstance(settings, RunSettings) or settings is None:
         settings_list = [settings or RunSettings()] * V
     else:
         settings_list = list(settings)
-    runs = []
-    for v, (mdl, st) in enumerate(zip(models, settings_list)):
-        run = resolve_for(mdl, st)
-        if steps_per_period is not None and steps_per_period[v]:
-            run = _with_steps(run, int(steps_per_period[v]))
-        runs.append(run)
+    if prep is not None:
+        runs = prep.resolve(settings_list)
+    else:
+        runs = [resolve_for(mdl, st) for mdl, st in zip(models, settings_list)]
+    if steps_per_period is not None:
+        runs = [_with_steps(run, int(steps_per_period[v])) if steps_per_period[v] else run
+                for v, run in enumerate(runs)]
     prev = list(initial_states) if initial_states is not None else [None] * V
     series_rows = [int(r) for r in time_series_rows]
     dec = max(int(decimate), 1)
@@ -485,8 +495,11 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     # Group by kernel shape: same topology, N, halves, L, Q -> one compiled kernel.
     groups: dict = {}
     for v, (mdl, run) in enumerate(zip(models, runs)):
-        key = (mdl.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in mdl.G), _twist_pairs(mdl),
-               tuple(mdl.kind_index), len(mdl.kinds), run.harmonics, run.subharmonics)
+        if prep is not None:
+            key = prep.group_key(v, run.harmonics, run.subharmonics)
+        else:
+            key = (mdl.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in mdl.G), _twist_pairs(mdl),
+                   tuple(mdl.kind_index), len(mdl.kinds), run.harmonics, run.subharmonics)
         groups.setdefault(key, []).append(v)
 
     for key, members in groups.items():
@@ -503,7 +516,7 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
             idx = members[c0:c0 + chunk]
             _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g,
                        per_mesh, pdefl, prate, harm_out, fq, fqd, status, detail, div_t, lyap, series,
-                       timings=timings, consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
+                       timings=timings, prep=prep, consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
                                    PI_SERIES_SLOT=PI_SERIES_SLOT, PI_STEPS=PI_STEPS, PI_TRANSIENT=PI_TRANSIENT,
                                    STATUS_OK=STATUS_OK, STAT=(STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM,
                                                               STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX,
@@ -527,35 +540,37 @@ def _with_steps(run: ResolvedRun, steps: int) -> ResolvedRun:
 
 
 def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, per_mesh, pdefl, prate, harm_out,
-               fq, fqd, status, detail, div_t, lyap, series, timings, consts):
+               fq, fqd, status, detail, div_t, lyap, series, timings, consts, prep=None):
     import time
 
     C = consts
+    t_prep = time.perf_counter()
     Vc = len(idx)
     m, n = shape.m, shape.n
     LH, QH = shape.harmonics, shape.subharmonics
-    rows_pr, rows_init = [], []
+    if prep is not None:
+        pr, init = prep.pack(idx, runs, shape, prev)
+    else:
+        rows = [pack_variant(models[v], runs[v], shape, prev[v]) for v in idx]
+        pr = np.ascontiguousarray(np.array([r[0] for r in rows]))
+        init = np.ascontiguousarray(np.array([r[1] for r in rows]))
     pint = np.zeros((Vc, C["N_PINT"]), dtype=np.int32)
+    pint[:, C["PI_STEPS"]] = [runs[v].steps_per_period for v in idx]
+    pint[:, C["PI_TRANSIENT"]] = [runs[v].transient_periods for v in idx]
+    pint[:, C["PI_RECORD"]] = [runs[v].record_periods for v in idx]
+    pint[:, C["PI_SERIES_SLOT"]] = -1
+    pint[:, C["PI_DECIMATE"]] = dec
     slots = {}
+    wanted = set(series_rows)
     for c, v in enumerate(idx):
-        pr, z0 = pack_variant(models[v], runs[v], shape, prev[v])
-        rows_pr.append(pr)
-        rows_init.append(z0)
-        run = runs[v]
-        pint[c, C["PI_STEPS"]] = run.steps_per_period
-        pint[c, C["PI_TRANSIENT"]] = run.transient_periods
-        pint[c, C["PI_RECORD"]] = run.record_periods
-        pint[c, C["PI_SERIES_SLOT"]] = -1
-        pint[c, C["PI_DECIMATE"]] = dec
-        if v in series_rows:
+        if v in wanted:
             slots[v] = len(slots)
             pint[c, C["PI_SERIES_SLOT"]] = slots[v]
-    pr = np.ascontiguousarray(np.array(rows_pr))
-    init = np.ascontiguousarray(np.array(rows_init))
     n_series = 1
     if slots:
         n_series = max((runs[v].record_periods * runs[v].steps_per_period - 1) // dec + 1 for v in slots)
     t0 = time.perf_counter()
+    timings["prepare"] += t0 - t_prep
     raw = integrate_rows(kernel, shape, pr, pint, init, record_periods=P_g, n_series=n_series,
                          series_slots=len(slots))
     timings["kernel"] += time.perf_counter() - t0
@@ -564,59 +579,70 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)
-    bad_param = {}
-    for c, v in enumerate(idx):
-        # Fast-math code may read a NaN parameter as an ordinary number (a NaN TE amplitude compares
-        # equal to 0): non-finite inputs are refused here, not left to the kernel.
-        names = [k for k, (o, ln) in lay.items() if ln and not np.all(np.isfinite(pr[c, o:o + ln]))]
-        if names:
-            bad_param[c] = names
+    t_post = time.perf_counter()
+    # Fast-math code may read a NaN parameter as an ordinary number (a NaN TE amplitude compares
+    # equal to 0): non-finite inputs are refused here, not left to the kernel.
+    finite = {k: np.isfinite(pr[:, o:o + ln]).all(axis=1) for k, (o, ln) in lay.items() if ln}
+    bad = ~np.logical_and.reduce(list(finite.values())) if finite else np.zeros(Vc, dtype=bool)
 
     (S_MAX, S_MIN, S_SUM, S_SUM2, S_BACK, S_DMAX, S_DMIN, S_SEP, S_BACKF) = C["STAT"]
-    for c, v in enumerate(idx):
+    iv = np.asarray(idx, dtype=np.int64)
+    L = np.array([models[v].length_scale_m for v in idx])
+    w = np.array([models[v].omega_ref for v in idx])
+    T_m = np.array([models[v].T_m for v in idx])
+    P_v = np.array([runs[v].record_periods for v in idx], dtype=np.int64)
+    nrec = P_v * np.array([runs[v].steps_per_period for v in idx], dtype=np.int64)
+    fq[iv, :n] = final[:, :n] * L[:, None]
+    fqd[iv, :n] = final[:, n:] * L[:, None] * w[:, None]
+    diverged = (st != C["STATUS_OK"]) & ~bad
+    ok = ~bad & ~diverged
+    for c in np.flatnonzero(bad):
+        v = idx[c]
+        status[v] = "failed"
+        detail[v] = "non-finite parameter(s): " + ", ".join(k for k, f in finite.items() if not f[c])
+    for c in np.flatnonzero(diverged):
+        v = idx[c]
+        status[v] = "diverged"
+        div_t[v] = st_tau[c] / w[c]
+        detail[v] = f"diverged at t = {div_t[v]:.6g} s"
+    fq[iv[~ok], :n] = np.nan
+    fqd[iv[~ok], :n] = np.nan
+    c_ok = np.flatnonzero(ok)
+    v_ok = iv[c_ok]
+    s = stats[c_ok]
+    Lo, wo, nr = L[c_ok, None], w[c_ok, None], nrec[c_ok, None]
+    back = s[:, :, S_BACK]
+    per_mesh["kv_max"][v_ok, :m] = s[:, :, S_MAX]
+    per_mesh["kv_min"][v_ok, :m] = s[:, :, S_MIN]
+    per_mesh["kv_mean"][v_ok, :m] = s[:, :, S_SUM] / nr
+    per_mesh["kv_rms"][v_ok, :m] = np.sqrt(s[:, :, S_SUM2] / nr)
+    per_mesh["kv_back_max"][v_ok, :m] = np.where(back < 1e299, np.maximum(0.0, -back), 0.0)
+    per_mesh["dpp_um"][v_ok, :m] = (s[:, :, S_DMAX] - s[:, :, S_DMIN]) * Lo / UM
+    per_mesh["sep_frac"][v_ok, :m] = s[:, :, S_SEP] / nr
+    per_mesh["back_frac"][v_ok, :m] = s[:, :, S_BACKF] / nr
+    hc = harm[c_ok].reshape(len(c_ok), LH, QH, m, 2)
+    cplx = (hc[..., 0] + 1j * hc[..., 1]).transpose(0, 3, 1, 2) / nr[:, :, None, None]
+    harm_out[v_ok, :m, :LH, :QH] = 2.0 * np.abs(cplx) * Lo[:, :, None, None] / UM
+    for P in np.unique(P_v[c_ok]):
+        sel = c_ok[P_v[c_ok] == P]
+        vs = iv[sel]
+        pdefl[vs, :P, :m] = poinc[sel, :P, :, 0] * L[sel, None, None] / UM
+        prate[vs, :P, :m] = poinc[sel, :P, :, 1] * L[sel, None, None] * w[sel, None, None] / 1e-3
+    if shape.lyapunov:
+        lyap[v_ok] = ly[c_ok] / (P_v[c_ok] * T_m[c_ok])
+    for c in c_ok:
+        v = idx[c]
+        if v not in slots:
+            continue
         mdl, run = models[v], runs[v]
-        L, w = mdl.length_scale_m, mdl.omega_ref
-        nrec = run.record_periods * run.steps_per_period
-        P = run.record_periods
-        fq[v, :n] = final[c, :n] * L
-        fqd[v, :n] = final[c, n:] * L * w
-        if c in bad_param:
-            status[v] = "failed"
-            detail[v] = "non-finite parameter(s): " + ", ".join(bad_param[c])
-            fq[v, :n] = np.nan
-            fqd[v, :n] = np.nan
-            continue
-        if st[c] != C["STATUS_OK"]:
-            status[v] = "diverged"
-            fq[v, :n] = np.nan
-            fqd[v, :n] = np.nan
-            div_t[v] = st_tau[c] / w
-            detail[v] = f"diverged at t = {div_t[v]:.6g} s"
-            continue
-        s = stats[c]
-        back = s[:, S_BACK]
-        per_mesh["kv_max"][v, :m] = s[:, S_MAX]
-        per_mesh["kv_min"][v, :m] = s[:, S_MIN]
-        per_mesh["kv_mean"][v, :m] = s[:, S_SUM] / nrec
-        per_mesh["kv_rms"][v, :m] = np.sqrt(s[:, S_SUM2] / nrec)
-        per_mesh["kv_back_max"][v, :m] = np.where(back < 1e299, np.maximum(0.0, -back), 0.0)
-        per_mesh["dpp_um"][v, :m] = (s[:, S_DMAX] - s[:, S_DMIN]) * L / UM
-        per_mesh["sep_frac"][v, :m] = s[:, S_SEP] / nrec
-        per_mesh["back_frac"][v, :m] = s[:, S_BACKF] / nrec
-        hc = harm[c].reshape(LH, QH, m, 2)
-        cplx = (hc[..., 0] + 1j * hc[..., 1]).transpose(2, 0, 1) / nrec
-        harm_out[v, :m, :LH, :QH] = 2.0 * np.abs(cplx) * L / UM
-        pdefl[v, :P, :m] = poinc[c, :P, :, 0] * L / UM
-        prate[v, :P, :m] = poinc[c, :P, :, 1] * L * w / 1e-3
-        if shape.lyapunov:
-            lyap[v] = ly[c] / (P * mdl.T_m)
-        if v in slots:
-            ns = (nrec - 1) // dec + 1
-            t0 = run.transient_periods * mdl.T_m
-            data = ser[slots[v], :ns]
-            kv = data[:, :, 1]
-            series[v] = {"t_s": t0 + np.arange(ns) * dec * mdl.T_m / run.steps_per_period,
-                         "delta_um": data[:, :, 0] * L / UM, "kv": kv, "force_n": kv * mdl.F0}
+        Lc = mdl.length_scale_m
+        ns = (int(nrec[c]) - 1) // dec + 1
+        t0 = run.transient_periods * mdl.T_m
+        data = ser[slots[v], :ns]
+        kv = data[:, :, 1]
+        series[v] = {"t_s": t0 + np.arange(ns) * dec * mdl.T_m / run.steps_per_period,
+                     "delta_um": data[:, :, 0] * Lc / UM, "kv": kv, "force_n": kv * mdl.F0}
+    timings["results"] = timings.get("results", 0.0) + time.perf_counter() - t_post
 
 
 def convergence_check(items: Sequence[GearSet | Model], settings: RunSettings | None = None, *,

@@ -67,13 +67,13 @@ def _label(model: Model, shape: np.ndarray) -> tuple[str, str]:
     return kind, family
 
 
-def modal_analysis(model: Model) -> list[Mode]:
-    """Natural frequencies (Hz), damping ratios, labels and multiplicities, sorted by frequency."""
+def spectrum(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(natural frequencies in Hz, damping ratios, undamped reduced mode shapes Y), sorted by frequency:
+    the numbers of :func:`modal_analysis` without its labels (what the run settings need, MODEL.md 5)."""
     K_red, C_red = model.reduced_matrices()
     lam, Y = eigh(K_red)
     lam = np.maximum(lam, 0.0)
     omega = np.sqrt(lam)
-    shapes = model.basis @ Y                  # q = Phi y; M-normalised because Phi^T M Phi = I
     # Damping ratios from the damped state matrix, matched to the undamped modes by frequency.
     n = K_red.shape[0]
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-K_red, -C_red]])
@@ -83,7 +83,14 @@ def modal_analysis(model: Model) -> list[Mode]:
     for j in range(n):
         k = int(np.argmin(np.abs(np.abs(ev) - omega[j]))) if ev.size else 0
         zetas[j] = float(-ev[k].real / abs(ev[k])) if ev.size else 0.0
-    freqs = omega / (2.0 * math.pi)
+    return omega / (2.0 * math.pi), zetas, Y
+
+
+def modal_analysis(model: Model) -> list[Mode]:
+    """Natural frequencies (Hz), damping ratios, labels and multiplicities, sorted by frequency."""
+    freqs, zetas, Y = spectrum(model)
+    n = freqs.shape[0]
+    shapes = model.basis @ Y                  # q = Phi y; M-normalised because Phi^T M Phi = I
     groups = np.zeros(n, dtype=int)
     g = 0
     for j in range(1, n):

@@ -1,0 +1,256 @@
+"""Preparation of a batch for the ensemble kernel, proportional to what actually differs between variants.
+
+Most study factors (speed, backlash, torque, TE) leave the mass matrix, G, the twist matrices, the mean
+mesh stiffness and damping, and hence the modes, untouched; a speed x backlash grid of 1024 variants
+has one structure. Everything derived from a part of the parameters is therefore computed once per
+distinct value of a key over exactly the inputs it reads, and shared by the variants that repeat it:
+
+===============================  ==========================================================================
+what                             key (the inputs it is a function of)
+===============================  ==========================================================================
+geometry (MODEL.md 1)            the gear-set fields of :data:`GEOMETRY_FIELDS`
+modal data (MODEL.md 5)          M, rigid mode, K_t, C_t, G, k_mean, c_mesh (:func:`structure_key`)
+default run settings             the run settings, T_m, the highest natural frequency, the slowest decay
+static state (MODEL.md 3)        the structure, F_ext and the half backlash
+kernel parameters of a topology  the structure, omega_0, mesh delays, waveforms, damping rule
+===============================  ==========================================================================
+
+The keys are the bytes of the inputs themselves, so a shared value is the value each variant would
+compute on its own, bit for bit (the same functions on the same numbers). What is per variant (the
+dimensionless step, backlash, bounds, TE terms) is computed with numpy over the stacked arrays of the
+batch, with the operations of :func:`herringbone.integrate.ensemble.pack_variant` in the same order, so
+the parameter rows are identical to the per-variant ones (elementwise IEEE arithmetic does not depend
+on vectorisation).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.parameters.gearset import GearSet
+
+# The GearSet fields that herringbone.model.geometry reads (tests/test_ensemble.py checks the list by
+# recording which attributes check_gearset touches).
+GEOMETRY_FIELDS = ("topology", "halves", "n_planets", "planet_angles_deg", "z_sun", "z_planet", "z_ring",
+                   "z_pinion", "z_gear", "module_mm", "pressure_angle_deg", "helix_angle_deg", "face_width_mm",
+                   "addendum_coef", "stagger")
+
+
+def geometry_key(gs: GearSet) -> tuple:
+    return tuple(getattr(gs, f) for f in GEOMETRY_FIELDS)
+
+
+class GeometryCache:
+    """check_gearset once per distinct geometry (MODEL.md 1); an unphysical set raises every time."""
+
+    def __init__(self) -> None:
+        self._geo: dict = {}
+
+    def __call__(self, gs: GearSet):
+        from herringbone.model.geometry import check_gearset
+
+        key = geometry_key(gs)
+        geo = self._geo.get(key)
+        if geo is None:
+            geo = self._geo[key] = check_gearset(gs)
+        return geo
+
+
+def assemble_all(items: Sequence[GearSet | Model], geometry: GeometryCache | None = None) -> list[Model]:
+    """Models of a batch: GearSets are assembled with their geometry computed once per distinct one."""
+    geometry = geometry or GeometryCache()
+    return [it if isinstance(it, Model) else assemble(it, geometry(it)) for it in items]
+
+
+def structure_key(model: Model) -> tuple:
+    """The inputs of the modal analysis and of the basis: M, the rigid mode, K_t, C_t, G, k_mean, c_mesh."""
+    return (model.mass.tobytes(), model.rigid_mode.tobytes(), model.K_t.tobytes(), model.C_t.tobytes(),
+            model.G.shape, model.G.tobytes(), model.k_mean.tobytes(), model.c_mesh.tobytes())
+
+
+def _decay_and_fmax(model: Model) -> tuple[float, float]:
+    """(highest natural frequency in Hz, slowest modal decay in 1/s) as resolve_for takes them from
+    modal_analysis and slowest_decay_rate, without the mode labels."""
+    from herringbone.model.modes import spectrum
+
+    freqs, zetas, _ = spectrum(model)
+    f = [float(x) for x in freqs]
+    z = [float(x) for x in zetas]
+    return max(f), min(zj * 2.0 * math.pi * fj for zj, fj in zip(z, f))
+
+
+class Preparation:
+    """Per-batch caches of everything a variant's kernel row is derived from (see the module text)."""
+
+    def __init__(self, models: Sequence[Model]) -> None:
+        self.models = list(models)
+        self.skeys = [structure_key(m) for m in self.models]
+        self._spectral: dict = {}
+        self._resolved: dict = {}
+        self._static: dict = {}
+        self._projector: dict = {}
+        self._group: dict = {}
+        self._templates: dict = {}
+        self._zero: dict = {}
+
+    # ------------------------------------------------------------------ run settings
+    def resolve(self, settings_list) -> list:
+        """resolve_for of every variant, one modal analysis per distinct structure."""
+        from herringbone.parameters.run_settings import resolve_run
+
+        runs = []
+        for mdl, sk, st in zip(self.models, self.skeys, settings_list):
+            spec = self._spectral.get(sk)
+            if spec is None:
+                spec = self._spectral[sk] = _decay_and_fmax(mdl)
+            f_max, decay = spec
+            key = (st, mdl.T_m, f_max, decay)
+            run = self._resolved.get(key)
+            if run is None:
+                run = self._resolved[key] = resolve_run(st, mdl.T_m, f_max, decay)
+            runs.append(run)
+        return runs
+
+    # ------------------------------------------------------------------ kernel grouping
+    def group_key(self, v: int, harmonics: int, subharmonics: int) -> tuple:
+        """The kernel-shape key of run_batch (sparsity of G, twist pairs, kinds, L, Q) of variant v."""
+        from herringbone.integrate.ensemble import _twist_pairs
+
+        mdl = self.models[v]
+        k = (self.skeys[v], mdl.kind_index.tobytes(), len(mdl.kinds))
+        base = self._group.get(k)
+        if base is None:
+            base = self._group[k] = (mdl.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in mdl.G),
+                                     _twist_pairs(mdl), tuple(mdl.kind_index), len(mdl.kinds))
+        return base + (harmonics, subharmonics)
+
+    # ------------------------------------------------------------------ static state and projector
+    def static(self, v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(static q, G q, P q) of variant v (MODEL.md 3), once per structure, F_ext and backlash."""
+        mdl = self.models[v]
+        key = (self.skeys[v], mdl.f_ext.tobytes(), mdl.backlash_m)
+        out = self._static.get(key)
+        if out is None:
+            q = static_solution(mdl)
+            out = self._static[key] = (q, mdl.G @ q, self.projector(v) @ q)
+        return out
+
+    def projector(self, v: int) -> np.ndarray:
+        key = (self.skeys[v][0], self.skeys[v][1])
+        P = self._projector.get(key)
+        if P is None:
+            P = self._projector[key] = self.models[v].projector
+        return P
+
+    def initial(self, v: int, how: str, previous) -> tuple[np.ndarray, np.ndarray]:
+        """(q0, qd0) as ensemble._initial: projected, without rigid-mode content."""
+        mdl = self.models[v]
+        if previous is not None:
+            P = self.projector(v)
+            q, qd = (np.asarray(a, dtype=float) for a in previous)
+            return P @ q, P @ qd
+        if how == "static":
+            q0 = self.static(v)[2]
+            z = self._zeros(v)
+            return q0, z
+        if how == "zero":
+            z = self._zeros(v)
+            return z, z
+        raise ValueError("initial_state 'previous' needs initial_states= from a neighbouring run")
+
+    def _zeros(self, v: int) -> np.ndarray:
+        key = (self.skeys[v][0], self.skeys[v][1])
+        z = self._zero.get(key)
+        if z is None:
+            z = self._zero[key] = self.projector(v) @ np.zeros(self.models[v].n_coords)
+        return z
+
+    # ------------------------------------------------------------------ kernel parameter rows
+    def _template(self, v: int, shape, lay) -> np.ndarray:
+        """The parameters of variant v that depend on its structure alone (the rest left zero)."""
+        from herringbone.integrate.ensemble import _pair_values
+
+        mdl = self.models[v]
+        w = mdl.omega_ref
+        key = (self.skeys[v], w, mdl.delays.tobytes(), mdl.damping_always, mdl.kind_index.tobytes(),
+               tuple((wf.code, wf.ea, wf.eb, wf.ratio, wf.phase) for wf in mdl.waveforms), shape)
+        row = self._templates.get(key)
+        if row is not None:
+            return row
+        row = np.zeros(lay["_size"][0])
+
+        def put(name, val):
+            o, n = lay[name]
+            val = np.atleast_1d(np.asarray(val, dtype=float))
+            if val.size != n:
+                raise ValueError(f"{name}: expected {n} values, got {val.size}")
+            row[o:o + n] = val
+
+        put("minv", 1.0 / mdl.mass)
+        put("gval", np.concatenate([mdl.G[mi, list(cols)] for mi, cols in enumerate(shape.g_cols)]))
+        if shape.pairs:
+            put("kt", _pair_values(mdl, mdl.K_t, shape.pairs) / (w * w))
+            put("ct", _pair_values(mdl, mdl.C_t, shape.pairs) / w)
+        put("km", mdl.k_mean / (w * w))
+        put("cm", mdl.c_mesh / w)
+        put("delay", mdl.delays)
+        put("wave_code", [wf.code for wf in mdl.waveforms])
+        put("wave_ea", [wf.ea for wf in mdl.waveforms])
+        put("wave_eb", [wf.eb for wf in mdl.waveforms])
+        put("wave_ratio", [wf.ratio for wf in mdl.waveforms])
+        put("wave_phase", [wf.phase for wf in mdl.waveforms])
+        put("damp_always", 1.0 if mdl.damping_always else 0.0)
+        phi = mdl.rigid_mode
+        put("proj_w", phi * mdl.mass / float(phi @ (mdl.mass * phi)))
+        put("phi", phi)
+        put("t_per_tau", 1.0 / w)
+        self._templates[key] = row
+        return row
+
+    def pack(self, idx: Sequence[int], runs, shape, prev) -> tuple[np.ndarray, np.ndarray]:
+        """(parameter rows, initial scaled states) of variants ``idx``: equal, bit for bit, to
+        ``pack_variant`` row by row, with the per-variant columns computed over the whole chunk."""
+        from herringbone.integrate.ensemble import DIVERGENCE_FACTOR
+        from herringbone.integrate.kernels.rk4 import param_layout
+
+        lay = param_layout(shape)
+        Vc = len(idx)
+        models = [self.models[v] for v in idx]
+        pr = np.array([self._template(v, shape, lay) for v in idx]).reshape(Vc, lay["_size"][0])
+        n, m = shape.n, shape.m
+        L = np.array([mdl.length_scale_m for mdl in models])
+        w = np.array([mdl.omega_ref for mdl in models])
+        b = np.array([mdl.backlash_m for mdl in models])
+        te = np.array([mdl.te_amplitude_m for mdl in models])
+        om = np.array([mdl.omega_m for mdl in models])
+        T_m = np.array([mdl.T_m for mdl in models])
+        steps = np.array([runs[v].steps_per_period for v in idx], dtype=float)
+        F0 = np.array([mdl.F0 for mdl in models])
+        fext = np.array([mdl.f_ext for mdl in models]).reshape(Vc, n)
+        d_static = np.array([self.static(v)[1] for v in idx]).reshape(Vc, m)
+        def put(name, val):
+            o, ln = lay[name]
+            pr[:, o:o + ln] = val.reshape(Vc, ln)
+
+        Lww = L * w * w
+        put("fext", fext / Lww[:, None])
+        put("b", b / L)
+        put("te_a", te / L)
+        put("te_r", te * om / (L * w))
+        put("te_phi", np.array([mdl.te_phase_rad for mdl in models]))
+        put("h", T_m / steps * w)
+        put("f0", F0 / Lww)
+        bound = DIVERGENCE_FACTOR * (np.abs(d_static).max(axis=1) + b) / L
+        put("bound_x", 10.0 * bound)
+        put("bound_d", bound)
+        put("dstat", d_static / L[:, None])
+        q0 = np.empty((Vc, n))
+        qd0 = np.empty((Vc, n))
+        for c, v in enumerate(idx):
+            q0[c], qd0[c] = self.initial(v, runs[v].initial_state, prev[v])
+        init = np.concatenate([q0 / L[:, None], qd0 / (L * w)[:, None]], axis=1)
+        return np.ascontiguousarray(pr), np.ascontiguousarray(init)
