@@ -329,3 +329,119 @@ def test_reused_work_arrays_do_not_carry_over_between_batches(paper):
         assert _same(fresh.per_mesh[k], again.per_mesh[k])
     assert _same(fresh.harmonics_um, again.harmonics_um)
     assert _same(fresh.poincare_defl_um, again.poincare_defl_um)
+
+
+# ---------------------------------------------------------------------------------------- shared preparation
+def _assert_batches_identical(a, b):
+    for f in ("poincare_defl_um", "poincare_rate_mm_s", "harmonics_um", "final_q_m", "final_qd_m_s",
+              "diverged_at_s", "period", "lyapunov_1_s"):
+        assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
+    for k in a.per_mesh:
+        assert np.array_equal(a.per_mesh[k], b.per_mesh[k], equal_nan=True), k
+    assert list(a.status) == list(b.status) and a.status_detail == b.status_detail
+    assert a.runs == b.runs
+    assert set(a.series) == set(b.series)
+    for r in a.series:
+        for k in a.series[r]:
+            assert np.array_equal(a.series[r][k], b.series[r][k]), (r, k)
+    for ra, rb in zip(a.rows(), b.rows()):
+        assert list(ra) == list(rb)
+        for k in ra:
+            assert type(ra[k]) is type(rb[k]), k
+            assert ra[k] == rb[k] or (ra[k] != ra[k] and rb[k] != rb[k]), (k, ra[k], rb[k])
+
+
+def test_shared_preparation_is_bit_identical_to_per_variant_preparation(paper):
+    """Modes, run settings, static states and structural kernel parameters computed once per distinct
+    structure give the numbers every variant computes on its own, bit for bit: a mixed batch (a speed x
+    backlash grid of two torques and two helix angles, a variant with its own sun inertia, the spur and
+    helical pairs, static and zero starts, a neighbour's state, time series rows) run with and without
+    sharing returns identical arrays and rows."""
+    sets = []
+    for torque in (500.0, 800.0):
+        for helix in (16.0, 20.0):
+            sets += [paper.replace(speed_rpm=s, backlash_um=b, torque_nm=torque, helix_angle_deg=helix)
+                     for s in (5000.0, 9000.0) for b in (0.0, 10.0)]
+    sets.append(paper.replace(inertia_sun_kgm2=0.02, te_amplitude_um=3.0))
+    sets += [load_gearset("pair_spur", {"speed_rpm": s}) for s in (3000.0, 5000.0)]
+    sets.append(load_gearset("pair_helical", {"backlash_um": 10.0, "te_amplitude_um": 5.0}))
+    base = RunSettings(transient_periods=20, record_periods=12)
+    settings = [base if v % 3 else RunSettings(transient_periods=20, record_periods=8, initial_state="zero")
+                for v in range(len(sets))]
+    first = run_batch(sets[:2], base)
+    previous = [None] * len(sets)
+    previous[1] = first.final_state(0)
+    kw = dict(initial_states=previous, time_series_rows=[2, len(sets) - 1], decimate=2)
+    shared = run_batch(sets, settings, **kw)
+    alone = run_batch(sets, settings, share_preparation=False, **kw)
+    assert len({r.steps_per_period for r in shared.runs}) > 2        # several structures and speeds
+    assert all(s == "ok" for s in shared.status)
+    _assert_batches_identical(shared, alone)
+
+
+def test_models_shared_over_speed_and_backlash_equal_a_fresh_assembly(paper):
+    """A model derived from an assembled one for another speed and backlash (ModelCache) has every field
+    of the model assembled from scratch, bit for bit (speed enters only omega_m, backlash only b and
+    the length scale)."""
+    from herringbone.integrate.preparation import ModelCache
+
+    cache = ModelCache()
+    sets = [paper.replace(speed_rpm=s, backlash_um=b) for s in (4000.0, 7000.0) for b in (0.0, 12.5)]
+    sets.append(load_gearset("pair_helical", {"backlash_um": 3.0}))
+    sets.append(load_gearset("pair_helical", {"backlash_um": 0.0, "speed_rpm": 2500.0}))
+    derived = [cache(gs) for gs in sets]
+    assert derived[1].G is derived[0].G                             # shared, not re-assembled
+    for gs, mdl in zip(sets, derived):
+        fresh = assemble(gs)
+        assert type(mdl) is type(fresh)
+        for f in dataclasses.fields(fresh):
+            x, y = getattr(mdl, f.name), getattr(fresh, f.name)
+            if isinstance(x, np.ndarray):
+                assert x.dtype == y.dtype and np.array_equal(x, y), f.name
+            else:
+                assert x == y, f.name
+        assert np.array_equal(mdl.basis, fresh.basis) and np.array_equal(mdl.projector, fresh.projector)
+
+
+def test_geometry_reads_only_the_geometry_key_fields(paper):
+    """The geometry cache is keyed on GEOMETRY_FIELDS: check_gearset (geometry and physics checks)
+    reads no other gear-set field, for a planetary set and a pair."""
+    from herringbone.integrate.preparation import GEOMETRY_FIELDS
+    from herringbone.model.geometry import check_gearset
+    from herringbone.parameters.gearset import GearSet
+
+    class Recording:
+        def __init__(self, gs):
+            object.__setattr__(self, "_gs", gs)
+            object.__setattr__(self, "read", set())
+
+        def __getattr__(self, name):
+            if name in GearSet.__dataclass_fields__:
+                self.read.add(name)
+            return getattr(self._gs, name)
+
+    for gs in (paper, load_gearset("pair_helical")):
+        rec = Recording(gs)
+        check_gearset(rec)
+        assert rec.read and rec.read <= set(GEOMETRY_FIELDS) | {"is_planetary"}, rec.read - set(GEOMETRY_FIELDS)
+
+
+def test_simulate_of_a_batch_equals_simulate_of_each_row_alone(paper):
+    """simulate() shares parsing, assembly and preparation across the rows of a table; each row's
+    result row is still identical, bit for bit, to simulating that row alone (columns, values, types)."""
+    import pandas as pd
+
+    base = paper.to_dict()
+    rows = [dict(base, speed_rpm=s, backlash_um=b) for s in (5000.0, 8000.0) for b in (0.0, 8.0)]
+    rows.append(dict(base, helix_angle_deg=18.0, speed_rpm=6000.0))
+    rows.append(dict(base, z_ring=110))                               # not concentric: a failed row
+    table = pd.DataFrame(rows)
+    solver = {"settings": {"transient_periods": 20, "record_periods": 12, "steps_per_period": 64}}
+    whole = simulate(table, solver, outputs=["harmonics"])
+    assert list(whole["status"]) == ["ok"] * 5 + ["failed"]
+    for i in range(len(rows)):
+        alone = simulate(table.iloc[i:i + 1].reset_index(drop=True), solver, outputs=["harmonics"])
+        got = whole.iloc[i:i + 1].reset_index(drop=True)[alone.columns]
+        got["status_detail"] = got["status_detail"].str.replace(f"variant {i}:", "variant 0:")   # row number
+        assert got.dropna(axis=1, how="all").columns.tolist() == alone.dropna(axis=1, how="all").columns.tolist()
+        pd.testing.assert_frame_equal(got, alone, check_exact=True, check_dtype=False)

@@ -152,29 +152,64 @@ class BatchResult:
 
     def rows(self) -> list[dict]:
         """One dict of MODEL.md section 7 result columns per variant (metrics, regime, period, ...)."""
-        dyn = self.dynamics()
-        out = []
-        for v, model in enumerate(self.models):
-            m = model.n_meshes
-            pm = {k: np.asarray(a[v, :m], dtype=float)[None, :] for k, a in self.per_mesh.items()}
-            row = {k: float(val[0]) for k, val in kind_columns(pm, model.kind_index, model.kinds).items()}
-            row.update({k: float(val[0]) for k, val in mesh_columns(pm, model.mesh_names).items()})
-            ok = self.status[v] == "ok"
-            row["regime"] = str(regime_of(pm["sep_frac"], pm["back_frac"])[0]) if ok else ""
-            row["period"] = int(self.period[v])
-            row["dynamics"] = str(dyn[v])
-            if np.isfinite(self.lyapunov_1_s[v]):
-                row["lyapunov_1_s"] = float(self.lyapunov_1_s[v])
-            row["status"] = str(self.status[v])
-            run = self.runs[v]
-            row["status_detail"] = "; ".join([d for d in [self.status_detail[v], *run.notes] if d])
-            row["steps_per_period"] = run.steps_per_period
-            row["transient_periods"] = run.transient_periods
-            row["record_periods"] = run.record_periods
-            row["initial_state"] = run.initial_state
-            row["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
-            out.append(row)
+        out: list[dict] = [{} for _ in range(len(self))]
+        for members, cols in self._column_groups():
+            keys = list(cols)
+            for c, v in enumerate(members):
+                row = {k: cols[k][c] for k in keys}
+                if row["lyapunov_1_s"] is None:
+                    del row["lyapunov_1_s"]
+                out[v] = row
         return out
+
+    def columns(self) -> dict[str, list]:
+        """The result columns of :meth:`rows`, one list per column over all variants (None where a
+        column does not apply to a variant's topology or, for lyapunov_1_s, was not computed)."""
+        V = len(self)
+        out: dict[str, list] = {}
+        for members, cols in self._column_groups():
+            for k, vals in cols.items():
+                col = out.get(k)
+                if col is None:
+                    col = out[k] = [None] * V
+                for c, v in enumerate(members):
+                    col[v] = vals[c]
+        return out
+
+    def _column_groups(self):
+        """(variant indices, {column: values}) per group of variants with the same meshes, each column
+        computed over the group's stacked arrays (the values of the per-variant formulas)."""
+        dyn = self.dynamics()
+        groups: dict = {}
+        for v, model in enumerate(self.models):
+            key = (model.mesh_names, model.kinds, model.kind_index.tobytes())
+            groups.setdefault(key, []).append(v)
+        for members in groups.values():
+            model = self.models[members[0]]
+            idx = np.asarray(members, dtype=np.int64)
+            m = model.n_meshes
+            pm = {k: np.asarray(a[idx, :m], dtype=float) for k, a in self.per_mesh.items()}
+            cols: dict[str, list] = {}
+            for k, val in kind_columns(pm, model.kind_index, model.kinds).items():
+                cols[k] = [float(x) for x in val]
+            for k, val in mesh_columns(pm, model.mesh_names).items():
+                cols[k] = [float(x) for x in val]
+            ok = self.status[idx] == "ok"
+            regime = regime_of(pm["sep_frac"], pm["back_frac"])
+            cols["regime"] = [str(r) if o else "" for r, o in zip(regime, ok)]
+            cols["period"] = [int(p) for p in self.period[idx]]
+            cols["dynamics"] = [str(d) for d in dyn[idx]]
+            cols["lyapunov_1_s"] = [float(x) if np.isfinite(x) else None for x in self.lyapunov_1_s[idx]]
+            cols["status"] = [str(x) for x in self.status[idx]]
+            runs = [self.runs[v] for v in members]
+            cols["status_detail"] = ["; ".join([d for d in [self.status_detail[v], *run.notes] if d])
+                                     for v, run in zip(members, runs)]
+            cols["steps_per_period"] = [run.steps_per_period for run in runs]
+            cols["transient_periods"] = [run.transient_periods for run in runs]
+            cols["record_periods"] = [run.record_periods for run in runs]
+            cols["initial_state"] = [run.initial_state for run in runs]
+            cols["mesh_frequency_hz"] = [self.models[v].omega_m / (2.0 * math.pi) for v in members]
+            yield members, cols
 
 
 # ---------------------------------------------------------------------------------------- packing

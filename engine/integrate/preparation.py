@@ -25,6 +25,7 @@ on vectorisation).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Sequence
 
@@ -60,10 +61,48 @@ class GeometryCache:
         return geo
 
 
-def assemble_all(items: Sequence[GearSet | Model], geometry: GeometryCache | None = None) -> list[Model]:
-    """Models of a batch: GearSets are assembled with their geometry computed once per distinct one."""
-    geometry = geometry or GeometryCache()
-    return [it if isinstance(it, Model) else assemble(it, geometry(it)) for it in items]
+# The operating-point fields that enter the assembled model in one place each (herringbone.model.assembly):
+# speed only through omega_m, backlash only through b and the length scale b_hat (MODEL.md 3, P12).
+OPERATING_POINT_FIELDS = ("speed_rpm", "backlash_um")
+_STRUCTURE_FIELDS = tuple(f.name for f in dataclasses.fields(GearSet) if f.name not in OPERATING_POINT_FIELDS)
+
+
+class ModelCache:
+    """Assembled models of a batch, one assembly per gear set up to its speed and backlash.
+
+    Variants that differ only in :data:`OPERATING_POINT_FIELDS` share M, G, K_t, C_t, F_ext and the mesh
+    data; their model is the assembled one with omega_m, b and b_hat set as
+    :func:`herringbone.model.assembly.assemble` sets them (tests/test_ensemble.py compares every field
+    with a fresh assembly, bit for bit)."""
+
+    def __init__(self, geometry: GeometryCache | None = None) -> None:
+        self.geometry = geometry or GeometryCache()
+        self._base: dict = {}
+
+    def __call__(self, gs: GearSet) -> Model:
+        from herringbone.model.assembly import UM, mesh_frequency_rad_s
+
+        key = tuple(getattr(gs, f) for f in _STRUCTURE_FIELDS)
+        base = self._base.get(key)
+        if base is None:
+            model = assemble(gs, self.geometry(gs))
+            self._base[key] = model
+            return model
+        b = gs.backlash_um * UM
+        # dataclasses.replace re-runs __init__ over every field; the copy below sets the same values
+        # (Model has no __post_init__) and leaves out the base's cached properties.
+        values = {f.name: base.__dict__[f.name] for f in dataclasses.fields(base)}
+        values.update(gearset=gs, omega_m=mesh_frequency_rad_s(gs), backlash_m=b,
+                      length_scale_m=b if b > 0.0 else UM)
+        model = object.__new__(type(base))
+        model.__dict__.update(values)
+        return model
+
+
+def assemble_all(items: Sequence[GearSet | Model], models: ModelCache | None = None) -> list[Model]:
+    """Models of a batch: GearSets assembled once per gear set up to speed and backlash (:class:`ModelCache`)."""
+    models = models or ModelCache()
+    return [it if isinstance(it, Model) else models(it) for it in items]
 
 
 def structure_key(model: Model) -> tuple:

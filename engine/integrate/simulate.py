@@ -47,8 +47,14 @@ def _table_rows(table: Any) -> list[dict]:
     raise TypeError(f"cannot read variants from {type(table).__name__}")
 
 
-def _variants(variants: Any) -> tuple[list[GearSet | None], list[dict], list[str]]:
-    """(gear sets or None where invalid, run-setting overrides per row, error text per row)."""
+def _variants(variants: Any, geometry=None) -> tuple[list[GearSet | None], list[dict], list[str]]:
+    """(gear sets or None where invalid, run-setting overrides per row, error text per row).
+
+    ``geometry``: a :class:`herringbone.integrate.preparation.GeometryCache`, so that the physics check
+    runs once per distinct geometry."""
+    from herringbone.integrate.preparation import GeometryCache
+
+    geometry = geometry or GeometryCache()
     if isinstance(variants, GearSet):
         variants = [variants]
     if isinstance(variants, (list, tuple)) and all(isinstance(v, (GearSet, Mapping)) for v in variants):
@@ -56,6 +62,7 @@ def _variants(variants: Any) -> tuple[list[GearSet | None], list[dict], list[str
     else:
         rows = _table_rows(variants)
     out, runs, errs = [], [], []
+    parsed: dict = {}
     for i, row in enumerate(rows):
         if isinstance(row, GearSet):
             out.append(row)
@@ -66,18 +73,73 @@ def _variants(variants: Any) -> tuple[list[GearSet | None], list[dict], list[str
         run = {k: data.pop(k) for k in RUN_SETTING_COLUMNS if k in data}
         data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items() if k in PARAMETER_NAMES}
         try:
-            out.append(gearset_from_mapping(data, source=f"variant {i}"))
+            key = _parse_key(data)
+            base = parsed.get(key) if key is not None else None
+            if base is not None:
+                gs = _with_operating_point(base, data)
+            else:
+                gs = gearset_from_mapping(data, source=f"variant {i}", check_physics=False)
+                geometry(gs)
+                if key is not None:
+                    parsed[key] = gs
+            out.append(gs)
             errs.append("")
         except InputError as exc:
+            if exc.source is None:
+                exc = exc.located(source=f"variant {i}")
             out.append(None)
             errs.append(str(exc))
         runs.append(run)
     return out, runs, errs
 
 
-def derived_columns(gs: GearSet, model) -> dict:
-    """Derived geometry of one variant (MODEL.md 7): contact ratios, helix cases, critical angles."""
+def _parse_key(data: dict):
+    """The row's parameters other than speed and backlash (hashable), or None if they cannot be a key."""
+    from herringbone.integrate.preparation import OPERATING_POINT_FIELDS
+
+    try:
+        key = tuple((k, type(v).__name__, tuple(v) if isinstance(v, list) else v)
+                    for k, v in data.items() if k not in OPERATING_POINT_FIELDS)
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
+def _with_operating_point(base: GearSet, data: dict) -> GearSet:
+    """``base`` (parsed and checked from a row equal to this one but for speed and backlash) with this
+    row's speed and backlash, validated as gearset_from_mapping validates them (geometry does not read
+    them, so the physics check of ``base`` holds)."""
+    import copy
+
+    from herringbone.integrate.preparation import OPERATING_POINT_FIELDS
+    from herringbone.parameters.gearset import _coerce
+
+    gs = copy.copy(base)
+    for f in OPERATING_POINT_FIELDS:
+        val = _coerce(f, data[f]) if f in data else GearSet.__dataclass_fields__[f].default
+        object.__setattr__(gs, f, val)
+    return gs
+
+
+def derived_columns(gs: GearSet, model, cache: dict | None = None) -> dict:
+    """Derived geometry of one variant (MODEL.md 7): contact ratios, helix cases, critical angles.
+
+    ``cache``: a dict kept over a batch, holding the geometry part once per geometry object."""
     geo = model.geometry
+    if cache is not None:
+        part = cache.get(id(geo))
+        if part is None or part[0] is not geo:
+            part = cache[id(geo)] = (geo, _geometry_columns(geo))
+        out = dict(part[1])
+    else:
+        out = _geometry_columns(geo)
+    out["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
+    out["n_dof"] = model.n_dof
+    return out
+
+
+def _geometry_columns(geo) -> dict:
     out = {"eps_beta": next(iter(geo.meshes.values())).eps_beta, "beta_b_deg": geo.beta_b_deg}
     for kind, mg in geo.meshes.items():
         sfx = f"_{kind}" if kind else ""
@@ -86,8 +148,6 @@ def derived_columns(gs: GearSet, model) -> dict:
         out[f"beta0_paper_deg{sfx}"] = mg.beta0_paper_deg
         out[f"case{sfx}"] = mg.case
         out[f"sw_phase_deg{sfx}"] = math.degrees(tw_first_harmonic_phase(mg.eps_alpha, mg.eps_beta))
-    out["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
-    out["n_dof"] = model.n_dof
     return out
 
 
@@ -109,7 +169,6 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     """
     import pandas as pd
 
-    from herringbone.model.assembly import assemble
 
     opts: dict[str, Any] = {}
     if isinstance(solver, str):
@@ -126,7 +185,13 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
         base = RunSettings.from_mapping(base)
     base = base or RunSettings()
 
-    gsets, run_over, errs = _variants(variants)
+    from herringbone.integrate.preparation import ModelCache
+
+    model_of = ModelCache()
+    geometry = model_of.geometry
+    derived_cache: dict = {}
+    settings_cache: dict = {}
+    gsets, run_over, errs = _variants(variants, geometry)
     rows: list[dict] = [{} for _ in gsets]
     ok_idx, models, settings = [], [], []
     for i, (gs, over, err) in enumerate(zip(gsets, run_over, errs)):
@@ -137,9 +202,9 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
         if row.get("planet_angles_deg") is not None:
             row["planet_angles_deg"] = list(row["planet_angles_deg"])
         try:
-            model = assemble(gs)
-            row.update(derived_columns(gs, model))
-            st = RunSettings.from_mapping({**_settings_dict(base), **over}) if over else base
+            model = model_of(gs)
+            row.update(derived_columns(gs, model, derived_cache))
+            st = _row_settings(base, over, settings_cache) if over else base
         except (InputError, ValueError, np.linalg.LinAlgError) as exc:
             row.update(status="failed", status_detail=str(exc))
             rows[i] = row
@@ -157,6 +222,19 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
         else:
             raise InputError(f"unknown solver {method!r} (taichi | reference | dop853)", key="solver")
     return pd.DataFrame(rows)
+
+
+def _row_settings(base: RunSettings, over: dict, cache: dict) -> RunSettings:
+    """The run settings of one table row: ``base`` with its overrides, one object per distinct override."""
+    try:
+        key = tuple(sorted((k, type(v).__name__, v) for k, v in over.items()))
+        hash(key)
+    except TypeError:
+        return RunSettings.from_mapping({**_settings_dict(base), **over})
+    st = cache.get(key)
+    if st is None:
+        st = cache[key] = RunSettings.from_mapping({**_settings_dict(base), **over})
+    return st
 
 
 def _settings_dict(st: RunSettings) -> dict:
