@@ -12,9 +12,17 @@ Peers:
   numba-sparse  the same, on the engine's own formulation: physical coordinates, diagonal M, sparse G.
   numpy         vectorised across variants, sparse formulation.
   scipy         solve_ivp (DOP853, rtol 1e-8) in a loop, the reference right-hand side.
+  jax           the sparse formulation in JAX (float64, vmap over variants, lax.fori_loop over steps,
+                jit); skipped with a note when jax is not installed (pip install 'herringbone[bench]').
 
-Usage: python bench/throughput.py [--quick] [--variants 256 1024 ...]
-The last line of --quick is: taichi_vs_numba=R taichi_vs_numpy=R taichi_vs_scipy=R fma_fraction=F
+End to end: ``herringbone.simulate`` on a table of 1024 variants (S = 128, T = 50, P = 16 -> 24), a
+grid (one structure) and a design where every variant has its own inertias and helix angle, beside
+the engine's kernel time inside the same call and numba-sparse's kernel alone on the same variants.
+
+Usage: python bench/throughput.py [--quick] [--variants 256 1024 ...] [--e2e-variants 1024]
+The last line is: taichi_vs_numba=R taichi_vs_numpy=R taichi_vs_scipy=R fma_fraction=F e2e_vs_numba=R
+taichi_vs_jax=R (taichi_vs_numba against numba-dense, e2e_vs_numba against numba-sparse, the faster
+numba peer).
 """
 
 from __future__ import annotations
@@ -437,6 +445,153 @@ def run_numpy(shape, pr, z0, S, T, P):
     return stats
 
 
+# ------------------------------------------------------------------------------------------ JAX peer
+def build_jax(shape, S: int, T: int, P: int):
+    """The sparse formulation as a JAX user writes it: float64 (jax_enable_x64), one variant's
+    integration written for a single variant, ``vmap`` over the variants, ``lax.fori_loop`` over the
+    steps (the transient without reductions, the record window with them), ``jit`` around it all. The
+    same stiffness table of one mesh period, the same reductions (Kv and deflection statistics, contact
+    fractions, folded Fourier sums with their DFT after the loop, Poincare points). Returns the jitted
+    function (pr, z0) -> (stats, harm, poinc), or None when jax is not installed."""
+    try:
+        import jax
+    except ImportError:
+        return None
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    from jax import lax
+
+    from herringbone.integrate.kernels.rk4 import param_layout
+
+    lay = param_layout(shape)
+    n, m = shape.n, shape.m
+    O = {k: v[0] for k, v in lay.items()}
+    cols = np.zeros((m, 3), dtype=np.int64)
+    gidx = np.zeros((m, 3), dtype=np.int64)
+    mask = np.zeros((m, 3))
+    for i, c in enumerate(shape.g_cols):
+        cols[i, :len(c)] = c
+        gidx[i, :len(c)] = O["gval"] + shape.g_offsets[i] + np.arange(len(c))
+        mask[i, :len(c)] = 1.0
+    pairs = np.array(shape.pairs, dtype=np.int64).reshape(-1, 2)
+    kind = np.array(shape.kind_of, dtype=np.int64)
+    NT = shape.n_terms
+    rows_q = [S * (qi * (qi + 1) // 2) for qi in range(Q_SUB)]
+    n_fold = S * Q_SUB * (Q_SUB + 1) // 2
+    # The DFT of the folded sums: phasor matrices of each q (L x q S), as the numpy peer.
+    phasors = [np.exp(-2j * np.pi * np.outer(np.arange(1, L_HARM + 1), np.arange((qi + 1) * S)) / ((qi + 1) * S))
+               for qi in range(Q_SUB)]
+
+    def seg(p, name):
+        o, ln = lay[name]
+        return p[o:o + ln]
+
+    def one(p, z0):
+        gv = p[gidx] * mask
+        minv, fext, km, cm, delay = seg(p, "minv"), seg(p, "fext"), seg(p, "km"), seg(p, "cm"), seg(p, "delay")
+        kt, ct = seg(p, "kt"), seg(p, "ct")
+        ea, eb = seg(p, "wave_ea")[kind], seg(p, "wave_eb")[kind]
+        b, h, f0 = p[O["b"]], p[O["h"]], p[O["f0"]]
+        dstat = seg(p, "dstat")
+
+        def stiff(base):
+            u = base - delay
+            w = u - jnp.floor(u)
+            s = jnp.zeros(m)
+            for j in range(NT):
+                wn = w + j
+                s = s + jnp.maximum(0.0, jnp.minimum(jnp.minimum(wn, eb), jnp.minimum(ea, ea + eb - wn)))
+            return km * s / (ea * eb)
+
+        ktab = jax.vmap(stiff)(jnp.arange(2 * S + 1) * (0.5 / S))
+
+        def forces(x, xd, kv):
+            d = jnp.sum(gv * x[cols], axis=1)
+            r = jnp.sum(gv * xd[cols], axis=1)
+            return d, r, cm * r + kv * (d - jnp.clip(d, -b, b))
+
+        def accel(x, xd, F):
+            acc = fext
+            if len(pairs):
+                f = kt * (x[pairs[:, 0]] - x[pairs[:, 1]]) + ct * (xd[pairs[:, 0]] - xd[pairs[:, 1]])
+                acc = acc.at[pairs[:, 0]].add(-f).at[pairs[:, 1]].add(f)
+            acc = acc.at[cols.ravel()].add(-(gv * F[:, None]).ravel())
+            return acc * minv
+
+        def step(kk, x, xd, k0):
+            r_ = kk % S
+            kh, k1 = ktab[2 * r_ + 1], ktab[2 * r_ + 2]
+            d, r, F = forces(x, xd, k0)
+            a1 = accel(x, xd, F)
+            x2, xd2 = x + 0.5 * h * xd, xd + 0.5 * h * a1
+            a2 = accel(x2, xd2, forces(x2, xd2, kh)[2])
+            x3, xd3 = x + 0.5 * h * xd2, xd + 0.5 * h * a2
+            a3 = accel(x3, xd3, forces(x3, xd3, kh)[2])
+            x4, xd4 = x + h * xd3, xd + h * a3
+            a4 = accel(x4, xd4, forces(x4, xd4, k1)[2])
+            x = x + h / 6.0 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
+            xd = xd + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            return x, xd, k1, d, r, F
+
+        def transient(kk, c):
+            x, xd, k0 = c
+            return step(kk, x, xd, k0)[:3]
+
+        x, xd, k0 = lax.fori_loop(0, T * S, transient, (z0[:n], z0[n:], ktab[0]))
+
+        def record(rk, c):
+            x, xd, k0, stats, fold, poinc, dprev = c
+            x1, xd1, k1, d, r, F = step(T * S + rk, x, xd, k0)
+            kv = F / f0
+            dd = d - dprev
+            flat = dd == 0.0
+            safe = jnp.where(flat, 1.0, dd)
+            tb = jnp.clip((-b - dprev) / safe, 0.0, 1.0)
+            tu = jnp.clip((b - dprev) / safe, 0.0, 1.0)
+            bk = jnp.where(flat, (dprev < -b) * 1.0, jnp.where(dd > 0.0, tb, 1.0 - tb))
+            un = jnp.where(flat, (dprev < b) * 1.0, jnp.where(dd > 0.0, tu, 1.0 - tu))
+            first = rk == 0
+            stats = jnp.stack([jnp.maximum(stats[:, 0], kv), jnp.minimum(stats[:, 1], kv), stats[:, 2] + kv,
+                               stats[:, 3] + kv * kv, stats[:, 4], jnp.maximum(stats[:, 5], d),
+                               jnp.minimum(stats[:, 6], d),
+                               stats[:, 7] + jnp.where(first, 0.0, jnp.maximum(un - bk, 0.0)),
+                               stats[:, 8] + jnp.where(first, 0.0, bk)], axis=1)
+            dev = d - dstat
+            for qi in range(Q_SUB):
+                fold = fold.at[rows_q[qi] + rk % ((qi + 1) * S)].add(dev)
+            at = jnp.maximum(rk // S - 1, 0)
+            put = (rk > 0) & (rk % S == 0)
+            poinc = poinc.at[at].set(jnp.where(put, jnp.stack([d, r], axis=1), poinc[at]))
+            return x1, xd1, k1, stats, fold, poinc, d
+
+        big = 1e300
+        stats0 = jnp.zeros((m, 9)).at[:, 0].set(-big).at[:, 1].set(big).at[:, 5].set(-big).at[:, 6].set(big)
+        carry = (x, xd, k0, stats0, jnp.zeros((n_fold, m)), jnp.zeros((P, m, 2)), jnp.zeros(m))
+        x, xd, k0, stats, fold, poinc, _ = lax.fori_loop(0, P * S, record, carry)
+        d, r, _ = forces(x, xd, k0)
+        poinc = poinc.at[P - 1].set(jnp.stack([d, r], axis=1))
+        harm = jnp.stack([jnp.asarray(phasors[qi]) @ fold[rows_q[qi]:rows_q[qi] + (qi + 1) * S]
+                          for qi in range(Q_SUB)], axis=-1)          # (L, m, Q)
+        return stats, harm, poinc
+
+    run = jax.jit(jax.vmap(one))
+
+    def call(pr, z0):
+        out = run(jnp.asarray(pr), jnp.asarray(z0))
+        jax.block_until_ready(out)
+        return [np.asarray(a) for a in out]
+
+    return call
+
+
+def jax_version() -> str | None:
+    try:
+        import jax
+    except ImportError:
+        return None
+    return jax.__version__
+
+
 # ------------------------------------------------------------------------------------------ FMA peak
 FMA_PROBE = r"""
 import re, time, numpy as np, numba as nb
@@ -477,6 +632,95 @@ def fma_peak_flops() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+PACKED_FMA_C = r"""
+#include <immintrin.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#ifndef WIDE
+#define WIDE 0
+#endif
+#if WIDE
+typedef __m512d vec;
+#define SET1 _mm512_set1_pd
+#define FMA _mm512_fmadd_pd
+#define LANES 8
+#else
+typedef __m256d vec;
+#define SET1 _mm256_set1_pd
+#define FMA _mm256_fmadd_pd
+#define LANES 4
+#endif
+static long N_ITER = 20000000;
+volatile double sink[64];   /* read by nothing, but volatile: the chains are not dead code */
+static void *work(void *arg) {
+    long t = (long)arg;
+    vec m = SET1(0.9999999), c = SET1(1e-7);
+    vec a0 = SET1(1.0 + t), a1 = SET1(1.1), a2 = SET1(1.2), a3 = SET1(1.3), a4 = SET1(1.4),
+        a5 = SET1(1.5), a6 = SET1(1.6), a7 = SET1(1.7), a8 = SET1(1.8), a9 = SET1(1.9);
+    for (long i = 0; i < N_ITER; i++) {
+        a0 = FMA(a0, m, c); a1 = FMA(a1, m, c); a2 = FMA(a2, m, c); a3 = FMA(a3, m, c); a4 = FMA(a4, m, c);
+        a5 = FMA(a5, m, c); a6 = FMA(a6, m, c); a7 = FMA(a7, m, c); a8 = FMA(a8, m, c); a9 = FMA(a9, m, c);
+    }
+    double out[LANES];
+    vec s = a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7 + a8 + a9;
+    memcpy(out, &s, sizeof(out));
+    sink[t] = out[0];
+    return 0;
+}
+int main(int argc, char **argv) {
+    int nt = atoi(argv[1]);
+    pthread_t th[64];
+    double best = 1e99;
+    for (int r = 0; r < 5; r++) {
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (long t = 0; t < nt; t++) pthread_create(&th[t], 0, work, (void *)t);
+        for (int t = 0; t < nt; t++) pthread_join(th[t], 0);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        double dt = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+        if (dt < best) best = dt;
+    }
+    printf("%.6e\n", 2.0 * 10 * LANES * (double)N_ITER * nt / best);
+    return 0;
+}
+"""
+
+
+def cpu_flags() -> set[str]:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("flags"):
+                return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def packed_fma_peak_flops() -> tuple[float, int] | None:
+    """Packed f64 FMA rate on all cores: the same 10 independent chains per thread as the scalar probe,
+    each a full vector register (AVX-512: 8 lanes; else AVX2: 4 lanes), written with intrinsics and
+    compiled with the system C compiler. (rate, lanes), or None without a compiler or FMA."""
+    import shutil
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    flags = cpu_flags()
+    if not cc or "fma" not in flags:
+        return None
+    wide = "avx512f" in flags
+    with tempfile.TemporaryDirectory() as tmp:
+        src, exe = Path(tmp) / "fma.c", Path(tmp) / "fma"
+        src.write_text("#include <string.h>\n" + PACKED_FMA_C)
+        arch = ["-mavx512f", "-DWIDE=1"] if wide else ["-mavx2"]
+        build = subprocess.run([cc, "-O2", "-mfma", *arch, "-pthread", str(src), "-o", str(exe)],
+                               capture_output=True, text=True)
+        if build.returncode != 0:
+            return None
+        out = subprocess.run([str(exe), str(os.cpu_count() or 1)], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip()), (8 if wide else 4)
+
+
 # ------------------------------------------------------------------------------------------ FLOP counts
 def stiff_flops(shape, S, T, P) -> float:
     """The stiffness table: 2 S + 1 evaluations per variant (one mesh period), amortised per step."""
@@ -506,6 +750,91 @@ def reduction_flops(m, S, T, P) -> float:
     per_sample = m * (8 + 12) + m * Q_SUB * 2
     dft = S * Q_SUB * (Q_SUB + 1) // 2 * L_HARM * (4 * m + 6)
     return P / (T + P) * per_sample + dft / ((T + P) * S)
+
+
+# ------------------------------------------------------------------------------------------ end to end
+E2E_VARIANTS, E2E_STEPS, E2E_TRANSIENT, E2E_RECORD = 1024, 128, 50, 16     # the record rounds up to 24
+
+
+def e2e_tables(V: int):
+    """Two variant tables of the paper's set for ``herringbone.simulate``: a grid (32 speeds x V/32
+    backlash values, one structure) and a design where every variant has its own sun, planet and
+    carrier inertias and helix angle (no two share a structure)."""
+    import pandas as pd
+
+    from herringbone.parameters.gearset import load_gearset
+
+    base = load_gearset("paper2016").to_dict()
+    n_s = 32
+    speeds = np.repeat(np.linspace(4000.0, 12000.0, n_s), -(-V // n_s))[:V]
+    backl = np.tile(np.linspace(0.0, 20.0, -(-V // n_s)), n_s)[:V]
+    grid = pd.DataFrame([dict(base, speed_rpm=float(s), backlash_um=float(b)) for s, b in zip(speeds, backl)])
+    rng = np.random.default_rng(7)
+    f = rng.uniform(0.8, 1.25, (V, 3))
+    distinct = pd.DataFrame([dict(base, speed_rpm=float(s), backlash_um=float(b), helix_angle_deg=float(hx),
+                                  inertia_sun_kgm2=base["inertia_sun_kgm2"] * a,
+                                  inertia_planet_kgm2=base["inertia_planet_kgm2"] * c,
+                                  inertia_carrier_kgm2=base["inertia_carrier_kgm2"] * d)
+                             for s, b, hx, (a, c, d) in zip(speeds, backl, rng.uniform(14.0, 20.0, V), f)])
+    return {"grid (speed x backlash)": grid, "every variant its own inertias and helix angle": distinct}
+
+
+def e2e_rows(V: int, S: int, T: int, P: int, run_sparse, repeats: int = 2) -> tuple[list, float]:
+    """herringbone.simulate end to end on both tables beside the kernel alone (the engine's own
+    timing of its kernel call inside the same simulate call) and beside numba-sparse's kernel on the
+    same variants and steps. Returns the rows and e2e_vs_numba (grid)."""
+    import herringbone
+    from herringbone.integrate.ensemble import kernel_shape_of, pack_variant
+    from herringbone.integrate.simulate import _variants
+    from herringbone.model.assembly import assemble
+    from herringbone.parameters.run_settings import RunSettings
+
+    solver = {"settings": {"steps_per_period": S, "transient_periods": T, "record_periods": P}}
+    out, e2e_vs_numba = [], float("nan")
+    for name, table in e2e_tables(V).items():
+        herringbone.simulate(table.iloc[:8], solver)                  # compile / load the kernel
+        best = None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            df = herringbone.simulate(table, solver)
+            wall = time.perf_counter() - t0
+            if best is None or wall < best[0]:
+                best = (wall, dict(df.attrs["timings_s"]), df)
+        wall, tim, df = best
+        rec = int(df["record_periods"].iloc[0])
+        steps = int((df["transient_periods"] + df["record_periods"]).mul(df["steps_per_period"]).sum())
+        # numba-sparse, kernel alone, on the same variants (packed once, outside its timing)
+        gsets = _variants(table)[0]
+        models = [assemble(g) for g in gsets]
+        shape = kernel_shape_of(models[0], n_terms=4, harmonics=L_HARM, subharmonics=Q_SUB, precision="f64",
+                                lyapunov=False)
+        from herringbone.integrate.ensemble import resolve_for
+
+        st = RunSettings(steps_per_period=S, transient_periods=T, record_periods=P)
+        rows = [pack_variant(mdl, resolve_for(mdl, st), shape) for mdl in models]
+        pr = np.ascontiguousarray(np.array([r[0] for r in rows]))
+        z0 = np.ascontiguousarray(np.array([r[1] for r in rows]))
+        nb_wall, _, _ = timed(lambda: run_sparse(pr, z0, S, T, rec, *out_arrays(V, shape.m, rec, S)), 1)
+        n_struct = len({(g.helix_angle_deg, g.inertia_sun_kgm2, g.inertia_planet_kgm2, g.inertia_carrier_kgm2)
+                        for g in gsets})
+        outside = wall - tim["kernel"]
+        ratio = nb_wall / wall
+        if e2e_vs_numba != e2e_vs_numba:
+            e2e_vs_numba = ratio
+        out.append((name, V, n_struct, wall, tim["kernel"], outside, outside / wall, steps / wall, nb_wall, ratio))
+    return out, e2e_vs_numba
+
+
+def print_e2e(rows, S, T, P) -> None:
+    print(f"\nEnd to end: herringbone.simulate on a table (S={S}, T={T}, P={P} rounded up to a multiple of "
+          f"lcm(1..{Q_SUB})), best of two calls; kernel = the engine's kernel call inside it; numba = "
+          f"numba-sparse's kernel alone on the same variants")
+    print("| design | variants | distinct structures | simulate s | kernel s | outside kernel s | outside % "
+          "| variant-steps/s (end to end) | numba-sparse kernel s | end to end / numba kernel |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for (name, V, ns, wall, k, o, frac, rate, nbw, ratio) in rows:
+        print(f"| {name} | {V} | {ns} | {wall:.3f} | {k:.3f} | {o:.3f} | {frac:.0%} | {rate:.3g} | {nbw:.3f} "
+              f"| {ratio:.2f} |")
 
 
 # ------------------------------------------------------------------------------------------ driver
@@ -558,16 +887,19 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=64, help="RK4 steps per mesh period")
     ap.add_argument("--transient", type=int, default=None)
     ap.add_argument("--record", type=int, default=12)
+    ap.add_argument("--e2e-variants", type=int, default=E2E_VARIANTS,
+                    help="variants of the end-to-end comparison (0: skip it)")
     args = ap.parse_args(argv)
     S, P = args.steps, args.record
     T = args.transient if args.transient is not None else 20
     counts = args.variants or ([256] if args.quick else [64, 256, 1024, 4096, 16384])
     numpy_max = 256 if args.quick else 4096
+    jax_max = 256 if args.quick else 4096
     T_scipy = 2            # scipy runs a short transient; its rate is per equivalent RK4 step
     ncores = os.cpu_count() or 1
 
     from herringbone.integrate.ensemble import ensure_taichi, integrate_rows, run_batch, worker_slots
-    from herringbone.integrate.kernels.rk4 import N_PINT, get_kernel
+    from herringbone.integrate.kernels.rk4 import LANES, N_PINT, get_kernel
     from herringbone.parameters.run_settings import RunSettings
 
     ensure_taichi()
@@ -576,8 +908,19 @@ def main(argv=None) -> None:
     load0 = os.getloadavg()[0]
     print(f"# machine: nproc={ncores}, {cpu_model()}; S={S} steps/period, T={T}, P={P}, "
           f"L={L_HARM}, Q={Q_SUB}; load average at start {load0:.1f}", flush=True)
+    print(f"# CPU flags (vector): {' '.join(sorted(f for f in cpu_flags() if f.startswith(('avx', 'fma', 'sse4'))))}"
+          f"; f64 lanes per pack: {LANES}", flush=True)
     peak = fma_peak_flops()
     print(f"# scalar f64 FMA peak (all cores, best of 10): {peak / 1e9:.2f} GFLOP/s", flush=True)
+    packed = packed_fma_peak_flops()
+    if packed:
+        print(f"# packed f64 FMA peak ({packed[1]} lanes, all cores, best of 5): {packed[0] / 1e9:.2f} GFLOP/s",
+              flush=True)
+    else:
+        print("# packed f64 FMA probe skipped (no C compiler or no FMA)")
+    jax_ok = jax_version()
+    print(f"# jax {jax_ok}" if jax_ok else "# jax not installed: the JAX column is skipped "
+          "(pip install 'herringbone[bench]')", flush=True)
     if args.quick:
         cold = float("nan")
         cached = taichi_first_call(None)
@@ -637,6 +980,16 @@ def main(argv=None) -> None:
             r = V * steps / wall
             rows.append((name, V, tc, wall, cpu, r, rate_ti / r, rel_agreement(oo[0][:, :, 0], kv_ti), r * fl))
             ratio.setdefault(name, rate_ti / r)
+        if jax_ok and V <= jax_max:
+            t0 = time.perf_counter()
+            run_jax = build_jax(shape, S, T, P)
+            run_jax(pr, z0)                                  # trace + XLA compile + one run
+            first = time.perf_counter() - t0
+            wall, cpu, jo = timed(lambda: run_jax(pr, z0), 2 if V <= 1024 else 1)
+            r = V * steps / wall
+            rows.append(("jax", V, max(first - wall, 0.0), wall, cpu, r, rate_ti / r,
+                         rel_agreement(jo[0][:, :, 0], kv_ti), r * fl_sparse))
+            ratio.setdefault("jax", rate_ti / r)
         if V <= numpy_max:
             wall, cpu, stats = timed(lambda: run_numpy(shape, pr, z0, S, T, P), repeats=1)
             r = V * steps / wall
@@ -653,6 +1006,10 @@ def main(argv=None) -> None:
                          rel_agreement(ref.per_mesh["kv_max"], ti_s.per_mesh["kv_max"][0]), float("nan")))
             ratio.setdefault("scipy", rate_ti / r)
 
+    e2e, e2e_vs_numba = ([], float("nan"))
+    if args.e2e_variants:
+        e2e, e2e_vs_numba = e2e_rows(args.e2e_variants, E2E_STEPS, E2E_TRANSIENT, E2E_RECORD, run_sparse)
+
     # A neighbour on the shared machine can slow the first probe; the peak is the better of two probes,
     # before and after the runs, so that a disturbed probe does not inflate the fractions.
     peak_end = fma_peak_flops()
@@ -664,19 +1021,25 @@ def main(argv=None) -> None:
     print(f"load average at end {os.getloadavg()[0]:.1f}")
     # "of FMA peak" is issue 3's measure: against the scalar f64 FMA rate measured above. "of 4-lane
     # bound": against 4 x that, the most packed 256-bit f64 code could issue on the same ports.
+    # "of packed FMA peak": against the packed probe's measured rate (a full vector register per FMA).
+    packed_rate = packed[0] if packed else float("nan")
     print("| implementation | variants | compile s | wall s | CPU s | variant-steps/s "
-          "| Taichi / impl | max rel. diff kv_max vs Taichi | GFLOP/s | of FMA peak | of 4-lane bound |")
+          "| Taichi / impl | max rel. diff kv_max vs Taichi | GFLOP/s | of FMA peak | of packed FMA peak |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for (name, V, tc, wall, cpu, r, rat, agr, fl) in rows:
         fls = f"{fl / 1e9:.2f}" if np.isfinite(fl) else "-"
         frac = f"{fl / peak:.0%}" if np.isfinite(fl) else "-"
-        frac4 = f"{fl / (4.0 * peak):.0%}" if np.isfinite(fl) else "-"
+        fracp = f"{fl / packed_rate:.0%}" if np.isfinite(fl) and np.isfinite(packed_rate) else "-"
         tcs = f"{tc:.1f}" if np.isfinite(tc) else "-"
         print(f"| {name} | {V} | {tcs} | {wall:.3f} | {cpu:.3f} | {r:.3g} | {rat:.2f} | {agr:.1e} | {fls} | {frac} "
-              f"| {frac4} |")
+              f"| {fracp} |")
+    if e2e:
+        print_e2e(e2e, E2E_STEPS, E2E_TRANSIENT, E2E_RECORD)
     print()
+    jx = f"{ratio['jax']:.1f}" if "jax" in ratio else "skipped"
     print(f"taichi_vs_numba={ratio['numba-dense']:.2f} taichi_vs_numpy={ratio['numpy']:.1f} "
-          f"taichi_vs_scipy={ratio['scipy']:.0f} fma_fraction={fma_fraction:.2f}")
+          f"taichi_vs_scipy={ratio['scipy']:.0f} fma_fraction={fma_fraction:.2f} "
+          f"e2e_vs_numba={e2e_vs_numba:.2f} taichi_vs_jax={jx}")
 
 
 def cpu_model() -> str:

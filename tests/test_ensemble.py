@@ -445,3 +445,59 @@ def test_simulate_of_a_batch_equals_simulate_of_each_row_alone(paper):
         got["status_detail"] = got["status_detail"].str.replace(f"variant {i}:", "variant 0:")   # row number
         assert got.dropna(axis=1, how="all").columns.tolist() == alone.dropna(axis=1, how="all").columns.tolist()
         pd.testing.assert_frame_equal(got, alone, check_exact=True, check_dtype=False)
+
+
+# ---------------------------------------------------------------------------------------- lanes per host
+def test_lane_count_follows_the_host_vector_width(monkeypatch):
+    """f64 lanes per pack: 8 on an AVX-512 host (one 512-bit register), 4 on AVX2 (one 256-bit
+    register), 2 with SSE2 only; HERRINGBONE_LANES overrides, and a value other than 1, 2, 4, 8 is refused."""
+    from herringbone.integrate.kernels.rk4 import LANES_ENV, host_lanes
+
+    monkeypatch.delenv(LANES_ENV, raising=False)
+    assert host_lanes({"sse2", "avx", "avx2", "fma", "avx512f"}) == 8
+    assert host_lanes({"sse2", "avx", "avx2", "fma"}) == 4
+    assert host_lanes({"sse2", "sse4_2"}) == 2
+    monkeypatch.setenv(LANES_ENV, "8")
+    assert host_lanes({"sse2"}) == 8
+    monkeypatch.setenv(LANES_ENV, "3")
+    with pytest.raises(ValueError, match=LANES_ENV):
+        host_lanes()
+
+
+LANE_PROBE = r"""
+import hashlib
+import numpy as np
+from herringbone.integrate.ensemble import run_batch
+from herringbone.integrate.kernels.rk4 import LANES
+from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.run_settings import RunSettings
+paper = load_gearset("paper2016")
+sets = [paper.replace(speed_rpm=s, backlash_um=b) for s in (5000.0, 9000.0, 11600.0) for b in (0.0, 10.0, 20.0)]
+sets += [paper.replace(speed_rpm=7000.0, helix_angle_deg=0.0)]
+st = [RunSettings(transient_periods=10 + 5 * (v % 3), record_periods=12, steps_per_period=64 + 16 * (v % 2))
+      for v in range(len(sets))]
+res = run_batch(sets, st)
+h = hashlib.sha256()
+for a in (res.harmonics_um, res.poincare_defl_um, res.poincare_rate_mm_s, res.final_q_m, res.final_qd_m_s,
+          *res.per_mesh.values()):
+    h.update(np.ascontiguousarray(a).tobytes())
+print(LANES, h.hexdigest())
+"""
+
+
+def test_results_do_not_depend_on_the_lane_count():
+    """The lanes never mix: the same batch (mixed step counts, transients, a spur variant) run with 4
+    and with 8 f64 lanes per pack (each in a fresh process, HERRINGBONE_LANES) gives bit-identical
+    results, so the lane count a host picks does not change any number."""
+    import os
+    import subprocess
+    import sys
+
+    digests = {}
+    for lanes in (4, 8):
+        env = dict(os.environ, HERRINGBONE_LANES=str(lanes))
+        out = subprocess.run([sys.executable, "-c", LANE_PROBE], env=env, capture_output=True, text=True,
+                             check=True).stdout.split()
+        assert int(out[-2]) == lanes
+        digests[lanes] = out[-1]
+    assert digests[4] == digests[8]

@@ -15,6 +15,12 @@ work rows of the kernel's worker slots, one slot per thread, reused pack after p
 (:func:`slot_bytes`: about 0.39 MB per slot at S = 64). :data:`DEFAULT_MEMORY_BUDGET_MB` bounds one
 chunk. Time series are stored only for the rows asked for, decimated.
 
+Preparation is proportional to what differs (:mod:`herringbone.integrate.preparation`): models,
+modes, default run settings, static states and the structural part of the parameter rows are computed
+once per distinct structure and shared by the variants that repeat it (a speed x backlash grid has one),
+the per-variant parameters and the results are computed with numpy over the stacked arrays of a chunk.
+``share_preparation=False`` prepares each variant on its own; both give the same numbers bit for bit.
+
 Results are bit-identical whatever the batch size, chunking or order: each variant is integrated in
 one SIMD lane from its own parameters, lanes never mix, and every lane runs the same compiled code.
 """
@@ -125,7 +131,7 @@ class BatchResult:
     period: np.ndarray
     lyapunov_1_s: np.ndarray
     series: dict = field(default_factory=dict)
-    timings: dict = field(default_factory=dict)     # seconds: 'prepare' (assembly, modes), 'kernel'
+    timings: dict = field(default_factory=dict)     # seconds: 'prepare' (assembly, modes, packing), 'kernel', 'results'
 
     def __len__(self) -> int:
         return len(self.models)
@@ -247,7 +253,8 @@ def _pair_values(model: Model, mat: np.ndarray, pairs) -> np.ndarray:
         rebuilt[j, j] += k
         rebuilt[i, j] -= k
         rebuilt[j, i] -= k
-    if not np.allclose(rebuilt, mat, rtol=1e-12, atol=0.0):
+    # np.allclose(rebuilt, mat, rtol=1e-12, atol=0) for finite matrices, without its per-call overhead
+    if not bool(np.all(np.abs(rebuilt - mat) <= 1e-12 * np.abs(mat))):
         raise ValueError("twist matrix is not a sum of two-coordinate springs; the kernel cannot represent it")
     return vals
 

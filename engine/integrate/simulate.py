@@ -214,14 +214,18 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
         models.append(model)
         settings.append(st)
 
+    timings: dict = {}
     if ok_idx:
         if method == "taichi":
-            _run_taichi(models, settings, ok_idx, rows, want, opts)
+            timings = _run_taichi(models, settings, ok_idx, rows, want, opts)
         elif method in ("reference", "rk4", "dop853"):
             _run_reference(models, settings, ok_idx, rows, want, "dop853" if method == "dop853" else "rk4")
         else:
             raise InputError(f"unknown solver {method!r} (taichi | reference | dop853)", key="solver")
-    return pd.DataFrame(rows)
+    frame = pd.DataFrame(rows)
+    # Seconds of the ensemble's preparation, kernel and result reduction (bench/throughput.py reads them).
+    frame.attrs["timings_s"] = dict(timings)
+    return frame
 
 
 def _row_settings(base: RunSettings, over: dict, cache: dict) -> RunSettings:
@@ -243,7 +247,7 @@ def _settings_dict(st: RunSettings) -> dict:
     return asdict(st)
 
 
-def _run_taichi(models, settings, ok_idx, rows, want, opts) -> None:
+def _run_taichi(models, settings, ok_idx, rows, want, opts) -> dict:
     from herringbone.integrate.ensemble import run_batch
 
     res = run_batch(models, settings, precision=opts.get("precision", "f64"), lyapunov=opts.get("lyapunov", False),
@@ -262,6 +266,7 @@ def _run_taichi(models, settings, ok_idx, rows, want, opts) -> None:
         if "final_state" in want:
             q, qd = res.final_state(k)
             rows[i]["final_q_m"], rows[i]["final_qd_m_s"] = q, qd
+    return res.timings
 
 
 def _run_reference(models, settings, ok_idx, rows, want, method) -> None:

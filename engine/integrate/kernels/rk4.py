@@ -38,6 +38,7 @@ half-step time, and stage 4 of one step is stage 1 of the next, so two table row
 
 
 
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -45,12 +46,42 @@ import taichi as ti
 
 from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
 STATUS_OK, STATUS_DIVERGED = 0, 1
-LANES = 4                    # variants per pack in f64: one 256-bit register (AVX2)
+LANE_CHOICES = (1, 2, 4, 8)
+LANES_ENV = "HERRINGBONE_LANES"
+
+
+def host_lanes(flags: set[str] | None = None) -> int:
+    """f64 variants per pack for this host: ``HERRINGBONE_LANES`` if set (1, 2, 4 or 8), else from the
+    CPU's vector width: 8 with AVX-512 (one 512-bit register), 4 with AVX2 (one 256-bit register; on
+    an AMD EPYC (Zen 3) 8 lanes measured no faster, docs/performance.md), 2 with SSE2 only."""
+    env = os.environ.get(LANES_ENV, "").strip()
+    if env:
+        if not env.isdigit() or int(env) not in LANE_CHOICES:
+            raise ValueError(f"{LANES_ENV} must be one of {', '.join(map(str, LANE_CHOICES))}, got {env!r}")
+        return int(env)
+    if flags is None:
+        flags = set()
+        try:
+            with open("/proc/cpuinfo") as fh:
+                for line in fh:
+                    if line.startswith("flags"):
+                        flags = set(line.split(":", 1)[1].split())
+                        break
+        except OSError:
+            pass
+    if "avx512f" in flags:
+        return 8
+    if "avx2" in flags or not flags:
+        return 4
+    return 2
+
+
+LANES = host_lanes()         # variants per pack in f64 (chosen once per process)
 
 
 def lanes_for(precision: str) -> int:
-    """Variants per pack: as many as one 256-bit register holds (4 in f64, 8 in f32)."""
-    return 8 if precision == "f32" else LANES
+    """Variants per pack: LANES in f64, twice as many in f32 (the same register width)."""
+    return 2 * LANES if precision == "f32" else LANES
 N_STATS = 9                  # per-mesh running reductions, see STAT_*
 (STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
  STAT_SEP_SUM, STAT_BACK_SUM) = range(N_STATS)
