@@ -449,14 +449,15 @@ def test_simulate_of_a_batch_equals_simulate_of_each_row_alone(paper):
 
 # ---------------------------------------------------------------------------------------- lanes per host
 def test_lane_count_follows_the_host_vector_width(monkeypatch):
-    """f64 lanes per pack: 8 on an AVX-512 host (one 512-bit register), 4 on AVX2 (one 256-bit
-    register), 2 with SSE2 only; HERRINGBONE_LANES overrides, and a value other than 1, 2, 4, 8 is refused."""
+    """f64 lanes per pack: 8 on an AVX-512 host (one 512-bit register), 4 otherwise (one 256-bit AVX2
+    register; 4 and 8 give identical results); HERRINGBONE_LANES overrides, and a value other than
+    1, 2, 4, 8 is refused."""
     from herringbone.integrate.kernels.rk4 import LANES_ENV, host_lanes
 
     monkeypatch.delenv(LANES_ENV, raising=False)
     assert host_lanes({"sse2", "avx", "avx2", "fma", "avx512f"}) == 8
     assert host_lanes({"sse2", "avx", "avx2", "fma"}) == 4
-    assert host_lanes({"sse2", "sse4_2"}) == 2
+    assert host_lanes({"sse2", "sse4_2"}) == 4
     monkeypatch.setenv(LANES_ENV, "8")
     assert host_lanes({"sse2"}) == 8
     monkeypatch.setenv(LANES_ENV, "3")

@@ -12,7 +12,8 @@ most three nonzeros, so one right-hand side costs O(meshes) instead of the O(dof
 starts every variant without rigid momentum, and in f32 the projector P is re-applied every mesh period.
 
 Lanes. The driver packs variants that share their step counts (steps per period S, transient and
-record periods) into packs of :func:`lanes_for` variants (4 in f64, 8 in f32: one 256-bit register); a pack
+record periods) into packs of :func:`lanes_for` variants (f64: 4 with AVX2, 8 with AVX-512, one vector
+register, :func:`host_lanes`; twice as many in f32); a pack
 is integrated by one thread, each variant in its own lane: every local is an array indexed
 ``c * lanes + lane`` and the arithmetic of a right-hand side is one
 loop over the lanes, which the compiler turns into packed (AVX) instructions. The lanes never mix: every
@@ -52,8 +53,13 @@ LANES_ENV = "HERRINGBONE_LANES"
 
 def host_lanes(flags: set[str] | None = None) -> int:
     """f64 variants per pack for this host: ``HERRINGBONE_LANES`` if set (1, 2, 4 or 8), else from the
-    CPU's vector width: 8 with AVX-512 (one 512-bit register), 4 with AVX2 (one 256-bit register; on
-    an AMD EPYC (Zen 3) 8 lanes measured no faster, docs/performance.md), 2 with SSE2 only."""
+    CPU's vector width: 8 with AVX-512 (one 512-bit register), otherwise 4 (one 256-bit AVX2 register).
+
+    Measured on an AMD EPYC (Zen 3, AVX2, bench/lanes.py --widths): 8 lanes ran 2.3x slower than 4
+    (two registers per operation, spills) and took many times longer to compile; 4 and 8 lanes give
+    bit-identical results, so the automatic choice is one of them. 1 and 2 lanes (for measurements
+    only) differ from them at round-off: with so few lanes LLVM vectorises across the operations of a
+    variant instead of across lanes, and fast-math lets it reorder those sums."""
     env = os.environ.get(LANES_ENV, "").strip()
     if env:
         if not env.isdigit() or int(env) not in LANE_CHOICES:
@@ -69,11 +75,7 @@ def host_lanes(flags: set[str] | None = None) -> int:
                         break
         except OSError:
             pass
-    if "avx512f" in flags:
-        return 8
-    if "avx2" in flags or not flags:
-        return 4
-    return 2
+    return 8 if "avx512f" in flags else 4
 
 
 LANES = host_lanes()         # variants per pack in f64 (chosen once per process)
