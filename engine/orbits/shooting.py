@@ -21,6 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
+from herringbone.integrate.preparation import shape_key
 from herringbone.model.assembly import Model, assemble
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
@@ -31,14 +32,6 @@ DEFAULT_MAX_ITER = 25
 DEFAULT_WARMUP_PERIODS = 100
 TRIVIAL_TOL = 1e-6             # no multiplier this close to +1 on a hyperbolic orbit (rigid mode gone)
 STABLE_MARGIN = 1e-9           # |mu| < 1 - margin: stable
-
-
-def shape_key(model: Model):
-    """What variants of one shooting batch must share: coordinates, G's sparsity, twist pairs, mesh kinds."""
-    from herringbone.integrate.ensemble import twist_pairs
-
-    return (model.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in model.G), twist_pairs(model),
-            tuple(model.kind_index), len(model.kinds))
 
 
 class ShootingBatch:

@@ -12,7 +12,8 @@ most three nonzeros, so one right-hand side costs O(meshes) instead of the O(dof
 starts every variant without rigid momentum, and in f32 the projector P is re-applied every mesh period.
 
 Lanes. The driver packs variants that share their step counts (steps per period S, transient and
-record periods) into packs of :func:`lanes_for` variants (4 in f64, 8 in f32: one 256-bit register); a pack
+record periods) into packs of :func:`lanes_for` variants (f64: 4 with AVX2, 8 with AVX-512, one vector
+register, :func:`host_lanes`; twice as many in f32); a pack
 is integrated by one thread, each variant in its own lane: every local is an array indexed
 ``c * lanes + lane`` and the arithmetic of a right-hand side is one
 loop over the lanes, which the compiler turns into packed (AVX) instructions. The lanes never mix: every
@@ -38,6 +39,7 @@ half-step time, and stage 4 of one step is stage 1 of the next, so two table row
 
 
 
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -45,12 +47,43 @@ import taichi as ti
 
 from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
 STATUS_OK, STATUS_DIVERGED = 0, 1
-LANES = 4                    # variants per pack in f64: one 256-bit register (AVX2)
+LANE_CHOICES = (1, 2, 4, 8)
+LANES_ENV = "HERRINGBONE_LANES"
+
+
+def host_lanes(flags: set[str] | None = None) -> int:
+    """f64 variants per pack for this host: ``HERRINGBONE_LANES`` if set (1, 2, 4 or 8), else from the
+    CPU's vector width: 8 with AVX-512 (one 512-bit register), otherwise 4 (one 256-bit AVX2 register).
+
+    Measured on an AMD EPYC (Zen 3, AVX2, bench/lanes.py --widths): 8 lanes ran 2.3x slower than 4
+    (two registers per operation, spills) and took many times longer to compile; 4 and 8 lanes give
+    bit-identical results, so the automatic choice is one of them. 1 and 2 lanes (for measurements
+    only) differ from them at round-off: with so few lanes LLVM vectorises across the operations of a
+    variant instead of across lanes, and fast-math lets it reorder those sums."""
+    env = os.environ.get(LANES_ENV, "").strip()
+    if env:
+        if not env.isdigit() or int(env) not in LANE_CHOICES:
+            raise ValueError(f"{LANES_ENV} must be one of {', '.join(map(str, LANE_CHOICES))}, got {env!r}")
+        return int(env)
+    if flags is None:
+        flags = set()
+        try:
+            with open("/proc/cpuinfo") as fh:
+                for line in fh:
+                    if line.startswith("flags"):
+                        flags = set(line.split(":", 1)[1].split())
+                        break
+        except OSError:
+            pass
+    return 8 if "avx512f" in flags else 4
+
+
+LANES = host_lanes()         # variants per pack in f64 (chosen once per process)
 
 
 def lanes_for(precision: str) -> int:
-    """Variants per pack: as many as one 256-bit register holds (4 in f64, 8 in f32)."""
-    return 8 if precision == "f32" else LANES
+    """Variants per pack: LANES in f64, twice as many in f32 (the same register width)."""
+    return 2 * LANES if precision == "f32" else LANES
 N_STATS = 9                  # per-mesh running reductions, see STAT_*
 (STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
  STAT_SEP_SUM, STAT_BACK_SUM) = range(N_STATS)
