@@ -19,6 +19,7 @@ the shortest the ensemble allows with Q = 4), and the table also shows the defau
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -51,14 +52,17 @@ def measure(gss, warmup: int, label: str) -> list[dict]:
     res, t_shoot = timed(lambda: shoot(batch, 1, warmup_periods=warmup))
     assert res.converged.all(), res.status_detail
     m = res.kv_max.shape[1]
-    steps = list(batch.S)
+    steps = [int(s) for s in batch.S]
+
+    def each(st):          # the shooting batch's steps per period, variant by variant
+        return [dataclasses.replace(st, steps_per_period=s) for s in steps]
+
     rows = [{"case": label, "method": "shooting", "periods": f"{warmup} + {res.iterations.max() + 1} x (1 + 16 tangents)",
              "wall_s": t_shoot, "max_dkv": 0.0}]
-    run_batch(gss[:2], RunSettings(transient_periods=10, record_periods=12), steps_per_period=steps[:2])
+    run_batch(gss[:2], each(RunSettings(transient_periods=10, record_periods=12))[:2])
     found = None
     for T in (25, 50, 100, 200, 400, 800, 1600, 3200):
-        br, dt = timed(lambda: run_batch(gss, RunSettings(transient_periods=T, record_periods=12),
-                                         steps_per_period=steps))
+        br, dt = timed(lambda: run_batch(gss, each(RunSettings(transient_periods=T, record_periods=12))))
         err = float(np.nanmax(np.abs(br.per_mesh["kv_max"][:, :m] - res.kv_max)))
         if err <= TARGET:
             found = {"case": label, "method": "brute force", "periods": f"{T} + 12", "wall_s": dt, "max_dkv": err}
@@ -67,7 +71,7 @@ def measure(gss, warmup: int, label: str) -> list[dict]:
         found = {"case": label, "method": "brute force", "periods": f">{T}", "wall_s": float("nan"), "max_dkv": err}
     rows.append(found)
     st = RunSettings(record_periods=12)
-    br, dt = timed(lambda: run_batch(gss, st, steps_per_period=steps))
+    br, dt = timed(lambda: run_batch(gss, each(st)))
     err = float(np.nanmax(np.abs(br.per_mesh["kv_max"][:, :m] - res.kv_max)))
     rows.append({"case": label, "method": "brute force (default transient)",
                  "periods": f"{br.runs[0].transient_periods}-{max(r.transient_periods for r in br.runs)} + 12",

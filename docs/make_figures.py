@@ -278,6 +278,7 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
                                      switch_period_doubling)
     from herringbone.parameters.gearset import gearset_from_mapping
     from herringbone.orbits.shooting import ShootingBatch
+    from herringbone.parameters.run_settings import RunSettings
 
     study = load_study(ROOT / "studies" / "hysteresis_continuation.yaml")
     levels = [f for f in study.factors if f.name == "speed_rpm"][0].levels
@@ -295,7 +296,7 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
         sw = switch_period_doubling(batch, top, member=0)
         if sw is not None:
             u2, s2 = sw
-            b2 = ShootingBatch([gs.replace(speed_rpm=s2)], steps_per_period=int(batch.S[0]))
+            b2 = ShootingBatch([gs.replace(speed_rpm=s2)], RunSettings(steps_per_period=int(batch.S[0])))
             r2 = continue_branches(b2, ContinuationOptions(period=2, step_rpm=60.0, direction=-1,
                                                            speed_min_rpm=lo, speed_max_rpm=hi, max_points=60),
                                    u0=u2[None])

@@ -120,7 +120,8 @@ def test_period_doubled_upper_branch_and_switch(branch, sweeps):
     sw = switch_period_doubling(batch, top, member=0)
     assert sw is not None
     u2, s2 = sw
-    b2 = ShootingBatch([batch.models[0].gearset.replace(speed_rpm=s2)], steps_per_period=int(batch.S[0]))
+    b2 = ShootingBatch([batch.models[0].gearset.replace(speed_rpm=s2)],
+                       RunSettings(steps_per_period=int(batch.S[0])))
     opts = ContinuationOptions(period=2, step_rpm=60.0, direction=-1, speed_min_rpm=9000.0,
                                speed_max_rpm=11500.0, max_points=30)
     r2 = continue_branches(b2, opts, u0=u2[None])

@@ -192,7 +192,7 @@ def test_results_do_not_depend_on_batch_size_or_chunking(paper):
     st = RunSettings(transient_periods=20, record_periods=12, steps_per_period=64)
     whole = run_batch(variants, st)
     misses = get_kernel.cache_info().misses
-    chunked = run_batch(variants, st, memory_budget_mb=1e-6)
+    chunked = run_batch(variants, dataclasses.replace(st, memory_budget_mb=1e-6))
     reverse = run_batch(variants[::-1], st)
     assert get_kernel.cache_info().misses == misses
     for k in whole.per_mesh:
@@ -217,9 +217,10 @@ def test_lanes_with_different_step_counts_do_not_touch_each_other(paper):
     variants = [paper.replace(speed_rpm=s, backlash_um=5.0 * (i % 3)) for i, s in enumerate(speeds)]
     steps = [64, 72, 64, 80, 64, 72, 64]
     settings = [RunSettings(transient_periods=t, record_periods=12) for t in (10, 10, 10, 10, 12, 10, 10)]
-    mixed = run_batch(variants, settings, steps_per_period=steps)
+    settings = [dataclasses.replace(st, steps_per_period=s) for st, s in zip(settings, steps)]
+    mixed = run_batch(variants, settings)
     for v in range(len(variants)):
-        alone = run_batch([variants[v]], settings[v], steps_per_period=[steps[v]])
+        alone = run_batch([variants[v]], settings[v])
         for k in mixed.per_mesh:
             assert _same(mixed.per_mesh[k][v], alone.per_mesh[k][0]), (v, k)
         assert _same(mixed.harmonics_um[v], alone.harmonics_um[0])
@@ -246,7 +247,7 @@ def test_lyapunov_exponent_of_linear_set_is_slowest_modal_decay(paper):
     tangent integration finds it within 5 %. A TW set in periodic steady state has a negative exponent
     and is classified periodic."""
     lin = paper.replace(waveform="constant")
-    res = run_batch([lin, paper], RunSettings(record_periods=48, steps_per_period=64), lyapunov=True)
+    res = run_batch([lin, paper], RunSettings(record_periods=48, steps_per_period=64, lyapunov=True))
     modes = modal_analysis(res.models[0])
     slowest = min(m.damping_ratio * 2.0 * math.pi * m.frequency_hz for m in modes)
     assert res.lyapunov_1_s[0] == pytest.approx(-slowest, rel=0.05)
@@ -260,7 +261,7 @@ def test_f32_agrees_with_f64(paper):
     to 1e-4 relative on a settled TW response."""
     st = RunSettings(transient_periods=100, record_periods=12, steps_per_period=64)
     r64 = run_batch([paper], st)
-    r32 = run_batch([paper], st, precision="f32")
+    r32 = run_batch([paper], dataclasses.replace(st, precision="f32"))
     np.testing.assert_allclose(r32.per_mesh["kv_max"][0], r64.per_mesh["kv_max"][0], rtol=1e-4)
     np.testing.assert_allclose(r32.per_mesh["kv_mean"][0], r64.per_mesh["kv_mean"][0], rtol=1e-4)
 

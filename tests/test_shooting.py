@@ -5,6 +5,7 @@ Each test states the fact it checks. Kept lean: short orbits, few variants, one 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -33,8 +34,8 @@ def test_stable_orbits_match_long_brute_force_integration(light):
     assert res.converged.all(), res.status_detail
     assert res.floquet.stable.all()
     assert (res.floquet.trivial_gap > 1e-6).all()           # no multiplier at +1: the rigid mode is gone
-    brute = run_batch(gss, RunSettings(transient_periods=1500, record_periods=12),
-                      steps_per_period=list(res.batch.S))
+    brute = run_batch(gss, [RunSettings(transient_periods=1500, record_periods=12, steps_per_period=int(s))
+                            for s in res.batch.S])
     assert (brute.status == "ok").all() and (brute.period == 1).all()
     m = res.kv_max.shape[1]
     err = np.abs(brute.per_mesh["kv_max"][:, :m] - res.kv_max).max()
@@ -55,7 +56,8 @@ def test_period_two_orbit_matches_brute_force(light):
     gs = light.replace(speed_rpm=11000.0)
     batch = ShootingBatch([gs])
     st = RunSettings(transient_periods=1500, record_periods=12)
-    brute = run_batch([gs], st, initial_states=[s0.final_state(0)], steps_per_period=list(batch.S))
+    brute = run_batch([gs], dataclasses.replace(st, steps_per_period=int(batch.S[0])),
+                      initial_states=[s0.final_state(0)])
     assert brute.period[0] == 2
     res = shoot(batch, 2, initial_states=[brute.final_state(0)], warmup_periods=0)
     assert res.converged[0] and res.floquet.stable[0]
@@ -71,7 +73,7 @@ def test_lti_multipliers_are_exp_lambda_t(paper):
     them and none is near +1: the rigid mode really is removed."""
     gs = paper.replace(waveform="constant", backlash_um=0.0, te_amplitude_um=2.0, speed_rpm=6000.0)
     model = assemble(gs)
-    res = shoot([model], 1, steps_per_period=4000, warmup_periods=0)
+    res = shoot([model], 1, settings=RunSettings(steps_per_period=4000), warmup_periods=0)
     assert res.converged[0] and res.iterations[0] <= 2        # a linear map: one Newton step
     mu = res.floquet.multipliers[0]
     ref = linear_multipliers(model)

@@ -11,7 +11,8 @@ import pytest
 
 from herringbone.model.assembly import assemble
 from herringbone.model.derived import summary_columns
-from herringbone.study.designs import count_variants, design_table, resolve_row, sobol_indices
+from herringbone.study.designs import count_variants, design_table, resolve_row
+from herringbone.study.sensitivity import sobol_indices
 from herringbone.study.schema import study_from_mapping
 from herringbone.results.store import new_manifest
 

@@ -33,12 +33,11 @@ from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.parameters.gearset import GearSet
 from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
-from herringbone.parameters.run_settings import ResolvedRun, RunSettings, resolve_run
+from herringbone.parameters.run_settings import DEFAULT_MEMORY_BUDGET_MB, ResolvedRun, RunSettings, resolve_run
 from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
 
 UM = 1e-6
 DIVERGENCE_FACTOR = 1e4            # as herringbone.integrate.reference: |delta| beyond 1e4 (max static deflection + b)
-DEFAULT_MEMORY_BUDGET_MB = 256.0
 MIN_PAIR_TERMS = 4                 # one compiled trapezoid sum serves every contact ratio up to 3
 # Largest Lyapunov exponent per mesh period above which a non-periodic response is called chaotic; a
 # finite-time estimate over 48 periods of a quasi-periodic orbit scatters by about +-0.005.
@@ -264,7 +263,7 @@ def pack_variant(model: Model, run: ResolvedRun, shape, previous=None) -> tuple[
     put("te_r", model.te_amplitude_m * model.omega_m / (L * w))
     put("te_phi", model.te_phase_rad)
     put("damp_always", 1.0 if model.damping_always else 0.0)
-    put("h", model.T_m / run.steps_per_period * w)
+    put("h", run.step_s(model.T_m) * w)
     put("f0", model.F0 / (L * w * w))
     d_static = model.G @ static_solution(model)
     bound = DIVERGENCE_FACTOR * (np.abs(d_static).max() + b) / L
@@ -418,26 +417,23 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
 # ---------------------------------------------------------------------------------------- running
 def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None, *,
               initial_states: Sequence | None = None, time_series_rows: Sequence[int] = (), decimate: int = 1,
-              precision: str = "f64", lyapunov: bool = False, steps_per_period: Sequence[int] | None = None,
-              memory_budget_mb: float = DEFAULT_MEMORY_BUDGET_MB, threads: int | None = None) -> BatchResult:
+              threads: int | None = None) -> BatchResult:
     """Integrate a batch of variants with fixed-step RK4 and reduce their record windows (MODEL.md 5).
 
     items: GearSet or assembled Model per variant; they may differ in every parameter, including the
       topology and the number of planets (variants are grouped by kernel shape; each shape compiles
       once per process and precision).
     settings: one RunSettings for all, or one per variant (steps per period, transient, record window,
-      L harmonics, Q subharmonics, period test). ``steps_per_period`` overrides the resolved steps per
-      variant (the convergence check uses it).
+      L harmonics, Q subharmonics, period test, precision, Lyapunov exponent); a variant's own steps
+      per period is ``dataclasses.replace(settings, steps_per_period=S)``. ``precision`` is 'f64' or
+      'f32' (state and arithmetic; reductions accumulate in f64); ``lyapunov`` also integrates a
+      tangent vector for the largest Lyapunov exponent (1/s). The kernel arrays of one chunk stay
+      below the smallest ``memory_budget_mb`` of the batch.
     initial_states: None, or per variant None | (q_m, qd_m_s) in physical coordinates (a neighbour's
       :meth:`BatchResult.final_state` for ``initial_state: previous``); the rigid-mode content is removed.
     time_series_rows: indices of the variants whose record window is kept, every ``decimate`` steps:
       result.series[row] = {'t_s', 'delta_um', 'kv', 'force_n'} with arrays (samples, meshes).
-    precision: 'f64' (default) or 'f32' (state and arithmetic; reductions accumulate in f64).
-    lyapunov: also integrate a tangent vector and return the largest Lyapunov exponent (1/s).
-    memory_budget_mb: upper bound of the kernel arrays of one chunk.
     """
-    if precision not in ("f64", "f32"):
-        raise ValueError(f"precision must be 'f64' or 'f32', got {precision!r}")
     ensure_taichi(threads)
     from herringbone.integrate.kernels.rk4 import (N_PINT, N_STATS, PI_DECIMATE, PI_RECORD, PI_SERIES_SLOT, PI_STEPS,
                               PI_TRANSIENT, STAT_BACK_KV_MIN, STAT_BACK_SUM, STAT_D_MAX, STAT_D_MIN,
@@ -454,12 +450,10 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
         settings_list = [settings or RunSettings()] * V
     else:
         settings_list = list(settings)
-    runs = []
-    for v, (mdl, st) in enumerate(zip(models, settings_list)):
-        run = resolve_for(mdl, st)
-        if steps_per_period is not None and steps_per_period[v]:
-            run = _with_steps(run, int(steps_per_period[v]))
-        runs.append(run)
+    if len(settings_list) != V:
+        raise ValueError(f"{len(settings_list)} run settings for {V} variants")
+    runs = [resolve_for(mdl, st) for mdl, st in zip(models, settings_list)]
+    memory_budget_mb = min((st.memory_budget_mb for st in settings_list), default=DEFAULT_MEMORY_BUDGET_MB)
     prev = list(initial_states) if initial_states is not None else [None] * V
     series_rows = [int(r) for r in time_series_rows]
     dec = max(int(decimate), 1)
@@ -482,17 +476,18 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     lyap = np.full(V, np.nan)
     series = {}
 
-    # Group by kernel shape: same topology, N, halves, L, Q -> one compiled kernel.
+    # Group by kernel shape: same topology, N, halves, L, Q, precision, tangent -> one compiled kernel.
     groups: dict = {}
     for v, (mdl, run) in enumerate(zip(models, runs)):
         key = (mdl.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in mdl.G), _twist_pairs(mdl),
-               tuple(mdl.kind_index), len(mdl.kinds), run.harmonics, run.subharmonics)
+               tuple(mdl.kind_index), len(mdl.kinds), run.harmonics, run.subharmonics, run.precision,
+               run.lyapunov)
         groups.setdefault(key, []).append(v)
 
     for key, members in groups.items():
         gm = [models[v] for v in members]
         shape = kernel_shape_of(gm[0], n_terms=_n_terms_for(gm), harmonics=key[5], subharmonics=key[6],
-                                precision=precision, lyapunov=lyapunov)
+                                precision=key[7], lyapunov=key[8])
         kernel = get_kernel(shape)
         P_g = max(runs[v].record_periods for v in members)
         per_var = bytes_per_variant(shape, P_g)
@@ -518,12 +513,6 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
                        poincare_defl_um=pdefl, poincare_rate_mm_s=prate, harmonics_um=harm_out, final_q_m=fq,
                        final_qd_m_s=fqd, status=status, status_detail=detail, diverged_at_s=div_t,
                        period=period, lyapunov_1_s=lyap, series=series, timings=timings)
-
-
-def _with_steps(run: ResolvedRun, steps: int) -> ResolvedRun:
-    from dataclasses import replace
-
-    return replace(run, steps_per_period=steps)
 
 
 def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, per_mesh, pdefl, prate, harm_out,
@@ -615,22 +604,29 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
             t0 = run.transient_periods * mdl.T_m
             data = ser[slots[v], :ns]
             kv = data[:, :, 1]
-            series[v] = {"t_s": t0 + np.arange(ns) * dec * mdl.T_m / run.steps_per_period,
+            series[v] = {"t_s": t0 + np.arange(ns) * dec * run.step_s(mdl.T_m),
                          "delta_um": data[:, :, 0] * L / UM, "kv": kv, "force_n": kv * mdl.F0}
 
 
-def convergence_check(items: Sequence[GearSet | Model], settings: RunSettings | None = None, *,
-                      factor: int = 2, precision: str = "f64"):
+def convergence_check(items: Sequence[GearSet | Model],
+                      settings: RunSettings | Sequence[RunSettings] | None = None, *, factor: int = 2):
     """Halve the step (``factor`` x the resolved steps per period) and compare the peak Kv (MODEL.md 5).
+
+    settings: one RunSettings for all, or one per variant (each variant is refined from its own
+    resolved steps per period).
 
     Returns a pandas DataFrame, one row per variant: steps_per_period, steps_refined, kv_max (worst
     mesh) at both, and rel_change = max over meshes |kv_max_fine - kv_max| / |kv_max_fine|.
     """
     import pandas as pd
 
-    coarse = run_batch(items, settings, precision=precision)
+    from dataclasses import replace
+
+    coarse = run_batch(items, settings)
+    base = [settings or RunSettings()] * len(coarse) if isinstance(settings, RunSettings) or settings is None \
+        else list(settings)
     fine_steps = [r.steps_per_period * factor for r in coarse.runs]
-    fine = run_batch(coarse.models, settings, precision=precision, steps_per_period=fine_steps)
+    fine = run_batch(coarse.models, [replace(st, steps_per_period=s) for st, s in zip(base, fine_steps)])
     rows = []
     for v in range(len(coarse)):
         a = coarse.per_mesh["kv_max"][v]

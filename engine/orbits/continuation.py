@@ -38,11 +38,12 @@ stable, n_unstable, bifurcation) and ``special_points()`` (BifurcationKit-like: 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
 
+from herringbone.integrate.ensemble import resolve_for
 from herringbone.model.assembly import Model
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
@@ -257,7 +258,7 @@ def _point(stepper, b, idx, speed, u, mono, stats, model, period) -> Point:
 
 def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options: ContinuationOptions | None = None, *,
                       u0: np.ndarray | None = None, initial_states: Sequence | None = None,
-                      steps_per_period=None, settings: RunSettings | None = None,
+                      settings: RunSettings | Sequence[RunSettings] | None = None,
                       branch_ids: Sequence[int] | None = None) -> ContinuationResult:
     """Continue one branch per variant in speed, all in lock step; detect, locate and classify bifurcations.
 
@@ -268,7 +269,7 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
     speed is what the ensemble does too).
     """
     o = options or ContinuationOptions()
-    batch = items if isinstance(items, ShootingBatch) else ShootingBatch(items, steps_per_period, settings)
+    batch = items if isinstance(items, ShootingBatch) else ShootingBatch(items, settings)
     V = len(batch.models)
     bids = list(branch_ids) if branch_ids is not None else list(range(V))
     stepper = _Stepper(batch, range(V), o)
@@ -525,8 +526,7 @@ def run_orbit_chunk(study, indices: list[int], initial_states: list | None = Non
 
     if sv.method == "shooting":
         for members in groups.values():
-            steps = [settings[k].steps_per_period for k in members]
-            batch = ShootingBatch([models[k] for k in members], steps, settings[members[0]])
+            batch = ShootingBatch([models[k] for k in members], [settings[k] for k in members])
             init = None
             if initial_states is not None:
                 init = [initial_states[k] for k in members]
@@ -572,16 +572,14 @@ def run_orbit_chunk(study, indices: list[int], initial_states: list | None = Non
             hi = max(lo_hi[bi][1] for bi in bis)
             spacing = min(lo_hi[bi][2] for bi in bis)
             # steps per period: the largest of the range (resolved at the lowest speed), fixed on a branch
-            steps = []
+            fixed = []
             for k in ks:
-                if settings[k].steps_per_period:
-                    steps.append(settings[k].steps_per_period)
-                else:
+                st = settings[k]
+                if st.steps_per_period is None:
                     m_lo = assemble(models[k].gearset.replace(speed_rpm=lo))
-                    from herringbone.integrate.ensemble import resolve_for
-
-                    steps.append(resolve_for(m_lo, settings[k]).steps_per_period)
-            batch = ShootingBatch([models[k] for k in ks], steps, settings[ks[0]])
+                    st = replace(st, steps_per_period=resolve_for(m_lo, st).steps_per_period)
+                fixed.append(st)
+            batch = ShootingBatch([models[k] for k in ks], fixed)
             opts = ContinuationOptions(period=q, step_rpm=float(sv_step(sv)), direction=direction,
                                        speed_min_rpm=lo - 1e-6, speed_max_rpm=hi + 1e-6,
                                        max_points=max(200, int(40 * (hi - lo) / max(sv_step(sv), 1.0))),

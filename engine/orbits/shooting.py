@@ -43,13 +43,12 @@ def _shape_key(model: Model):
 class ShootingBatch:
     """The packed, dimensionless problem of a batch of variants of one topology shape.
 
-    ``steps_per_period``: per variant (None: resolved from the highest natural frequency, exactly as the
-    ensemble). The parameter rows can be rebuilt for other speeds with :meth:`repack` (same basis, same
+    ``settings``: one RunSettings for all, or one per variant; steps per period as resolved by the
+    ensemble (None: from the highest natural frequency), a variant's own by ``dataclasses.replace``. The parameter rows can be rebuilt for other speeds with :meth:`repack` (same basis, same
     steps: the section state u means the same along a speed branch).
     """
 
-    def __init__(self, items: Sequence[GearSet | Model], steps_per_period: Sequence[int | None] | int | None = None,
-                 settings: RunSettings | None = None):
+    def __init__(self, items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None):
         from herringbone.integrate.ensemble import _n_terms_for, ensure_taichi, kernel_shape_of, resolve_for
 
         ensure_taichi()
@@ -59,18 +58,14 @@ class ShootingBatch:
         keys = {_shape_key(m) for m in self.models}
         if len(keys) != 1:
             raise ValueError("a shooting batch needs variants of one topology shape (topology, planets, halves)")
-        self.settings = settings or RunSettings()
         V = len(self.models)
-        if steps_per_period is None or isinstance(steps_per_period, int):
-            steps_per_period = [steps_per_period] * V
-        self.runs = []
-        for mdl, s in zip(self.models, steps_per_period):
-            run = resolve_for(mdl, self.settings)
-            if s:
-                from dataclasses import replace
-
-                run = replace(run, steps_per_period=int(s))
-            self.runs.append(run)
+        if isinstance(settings, RunSettings) or settings is None:
+            self.settings = [settings or RunSettings()] * V
+        else:
+            self.settings = list(settings)
+        if len(self.settings) != V:
+            raise ValueError(f"{len(self.settings)} run settings for {V} variants")
+        self.runs = [resolve_for(mdl, st) for mdl, st in zip(self.models, self.settings)]
         self.n_terms = _n_terms_for(self.models)
         self.shape = kernel_shape_of(self.models[0], n_terms=max(self.n_terms, 4), harmonics=1, subharmonics=1,
                                      precision="f64", lyapunov=False)
@@ -308,7 +303,7 @@ def newton(batch: ShootingBatch, u0: np.ndarray, period: int, *, pr: np.ndarray 
 
 
 def shoot(items: Sequence[GearSet | Model] | ShootingBatch, period: int = 1, *, u0: np.ndarray | None = None,
-          initial_states: Sequence | None = None, steps_per_period=None, settings: RunSettings | None = None,
+          initial_states: Sequence | None = None, settings: RunSettings | Sequence[RunSettings] | None = None,
           warmup_periods: int = DEFAULT_WARMUP_PERIODS, tol: float = DEFAULT_TOL,
           max_iter: int = DEFAULT_MAX_ITER) -> ShootingResult:
     """Period-``period`` orbits (q = 1..4) of a batch of variants by Newton shooting.
@@ -318,7 +313,7 @@ def shoot(items: Sequence[GearSet | Model] | ShootingBatch, period: int = 1, *, 
     """
     if not 1 <= int(period) <= 4:
         raise ValueError("period must be 1..4 mesh periods")
-    batch = items if isinstance(items, ShootingBatch) else ShootingBatch(items, steps_per_period, settings)
+    batch = items if isinstance(items, ShootingBatch) else ShootingBatch(items, settings)
     if u0 is None:
         z = batch.z_static.copy()
         if initial_states is not None:

@@ -138,7 +138,9 @@ _TWIST = {
 }
 PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(GearSet))
 
-_INT = {"halves", "n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear"}
+# The integer parameters: the one list (study designs round generated levels of these).
+INTEGER_PARAMETERS: tuple[str, ...] = ("halves", "n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear")
+_INT = frozenset(INTEGER_PARAMETERS)
 _CHOICE = {"topology": TOPOLOGIES, "waveform": WAVEFORMS, "sinusoid_phase": SINUSOID_PHASES,
            "mesh_damping": MESH_DAMPING}
 _STIFFNESS = {"k_mean_sp_gn_m", "k_mean_rp_gn_m", "k_mean_gn_m"}
@@ -200,7 +202,8 @@ def _check_number(name: str, value: Any) -> float | int:
     return value
 
 
-def _coerce(name: str, value: Any) -> Any:
+def check_value(name: str, value: Any) -> Any:
+    """One parameter's value checked on its own (type, range, choices); InputError with the key."""
     if value is None:
         return None
     if name in _CHOICE:
@@ -235,7 +238,7 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
         if not isinstance(data, Mapping):
             raise InputError(f"expected a mapping of gear-set parameters, got {type(data).__name__}")
         topology = data.get("topology", "planetary")
-        topology = _coerce("topology", topology)
+        topology = check_value("topology", topology)
         values: dict[str, Any] = {}
         for key, value in data.items():
             if not isinstance(key, str) or key not in PARAMETER_NAMES:
@@ -245,7 +248,7 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
             other = _PAIR_ONLY if topology == "planetary" else _PLANETARY_ONLY
             if key in other and value is not None:
                 raise InputError(f"not a parameter of topology '{topology}'", key=key)
-            values[key] = _coerce(key, value)
+            values[key] = check_value(key, value)
         if topology == "pair":
             values.setdefault("n_planets", None)
             values["n_planets"] = None
@@ -339,6 +342,6 @@ def load_gearset(spec: str | Mapping[str, Any], overrides: Mapping[str, Any] | N
 
 __all__ = [
     "GearSet", "PARAMETER_NAMES", "TOPOLOGIES", "WAVEFORMS", "gearset_from_mapping", "load_gearset",
-    "preset_names", "parse_override", "gearset_mapping",
+    "preset_names", "parse_override", "gearset_mapping", "INTEGER_PARAMETERS", "check_value",
 ]
 

@@ -1,63 +1,155 @@
-"""Run settings (start, transient, record, steps) and their resolution per variant (MODEL.md 5)."""
+"""Run settings: how a variant is integrated and reduced, and how a study runs (docs/model.md section 5).
+
+:class:`RunSettings` is the one run configuration of the engine: ``simulate``, ``run_batch``, the
+shooting and continuation solvers and the study file's ``solver:`` block all take it. Every field
+declares its type, bounds, default and place in the study file once, in its :func:`setting` metadata;
+construction, :meth:`RunSettings.from_mapping` (the Python API), the study schema and the resolved
+``study.yaml`` all read those declarations. Overrides are :func:`dataclasses.replace`.
+
+Adding a setting is one field here (plus the code that reads it and its tests): the study schema
+validates and writes it, ``simulate`` accepts it, the fingerprint of a study covers it.
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from herringbone.errors import InputError, nearest
 
 INITIAL_STATES = ("static", "zero", "previous")
-MIN_TRANSIENT_PERIODS = 200        # MODEL.md 5: at least 200 mesh periods ...
+METHODS = ("integrate", "shooting", "continuation")   # shooting, continuation: herringbone.orbits
+PRECISIONS = ("f64", "f32")
+MIN_TRANSIENT_PERIODS = 200        # docs/model.md 5: at least 200 mesh periods ...
 DECAY_TIME_CONSTANTS = 20.0        # ... and 20 / min(zeta_j omega_j) seconds
 MIN_STEPS_PER_PERIOD = 64
 STEPS_PER_FASTEST_MODE = 32        # RK4 steps per period of the highest natural frequency
+# One default for every entry point (simulate, run_batch, studies): a chunk of 1 GB of kernel arrays
+# keeps a few thousand planetary variants in flight, and a study's chunk plan depends on it, so it is
+# the value studies have always used.
+DEFAULT_MEMORY_BUDGET_MB = 1024.0
+
+
+@dataclass(frozen=True)
+class Spec:
+    """The declaration of one setting: type, bounds, choices and where it lives in a study file."""
+
+    kind: type                               # int | float | str | bool
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False                    # lo itself excluded
+    choices: tuple[str, ...] = ()
+    auto: bool = False                       # None allowed, written 'auto' in a study
+    section: str = "solver"                  # study block holding it: solver | outputs
+    scope: str = "run"                       # run: every integration; study: the study runner only
+    methods: tuple[str, ...] = ()            # written in study.yaml only for these solver methods
+    factor: bool = False                     # may be a study factor (varied per variant)
+
+
+def setting(default: Any, kind: type, **spec: Any):
+    return field(default=default, metadata={"setting": Spec(kind=kind, **spec)})
 
 
 @dataclass(frozen=True)
 class RunSettings:
-    """How one variant is run and what is reduced over its record window (MODEL.md 5 and 7)."""
+    """How variants are run, reduced and (in a study) scheduled; docs/model.md section 5."""
 
-    initial_state: str = "static"
-    transient_periods: int | None = None     # None: MODEL.md 5's default from the slowest decay
-    record_periods: int = 48
-    steps_per_period: int | None = None      # None: from the highest natural frequency
-    period_tol: float = 1e-6
-    harmonics: int = 8                       # L: orders l = 1..L of l f_m / q
-    subharmonics: int = 4                    # Q: q = 1..Q
-    period_max: int = 8                      # Q_max of the periodicity test
+    method: str = setting("integrate", str, choices=METHODS, scope="study")
+    initial_state: str = setting("static", str, choices=INITIAL_STATES)
+    transient_periods: int | None = setting(None, int, lo=0, hi=10_000_000, auto=True)  # None: from the slowest decay
+    record_periods: int = setting(48, int, lo=1, hi=1_000_000)
+    steps_per_period: int | None = setting(None, int, lo=8, hi=1_000_000, auto=True, factor=True)  # None: from f_max
+    precision: str = setting("f64", str, choices=PRECISIONS)
+    period_tol: float = setting(1e-6, float, lo=0.0, hi=0.5, lo_open=True)
+    period_max: int = setting(8, int, lo=1, hi=64)                  # Q_max of the periodicity test
+    harmonics: int = setting(8, int, lo=1, hi=256, section="outputs")    # L: orders l = 1..L of l f_m / q
+    subharmonics: int = setting(4, int, lo=1, hi=12, section="outputs")  # Q: q = 1..Q
+    lyapunov: bool = setting(False, bool)
+    memory_budget_mb: float = setting(DEFAULT_MEMORY_BUDGET_MB, float, lo=0.0, lo_open=True)
+    convergence_check: bool = setting(False, bool, scope="study")
+    chunk_variants: int | None = setting(None, int, lo=1, hi=10_000_000, auto=True, scope="study")
+    period_q: int = setting(1, int, lo=1, hi=4, scope="study", methods=("shooting", "continuation"))
+    continuation_step_rpm: float = setting(100.0, float, lo=0.0, lo_open=True, scope="study",
+                                           methods=("shooting", "continuation"))
 
     def __post_init__(self) -> None:
-        if self.initial_state not in INITIAL_STATES:
-            raise InputError(f"must be one of {', '.join(INITIAL_STATES)}, got {self.initial_state!r}",
-                             key="initial_state")
-        for name, lo in (("transient_periods", 0), ("record_periods", 1), ("steps_per_period", 4),
-                         ("harmonics", 1), ("subharmonics", 1), ("period_max", 1)):
-            v = getattr(self, name)
-            if v is None:
-                continue
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise InputError(f"expected an integer, got {v!r}", key=name)
-            if v < lo:
-                raise InputError(f"must be >= {lo}, got {v}", key=name)
-        if not (isinstance(self.period_tol, (int, float)) and 0.0 < self.period_tol < 1.0):
-            raise InputError(f"must be in (0, 1), got {self.period_tol!r}", key="period_tol")
+        for f in fields(self):
+            object.__setattr__(self, f.name, coerce_setting(f.name, getattr(self, f.name)))
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any]) -> "RunSettings":
-        names = [f.name for f in fields(cls)]
+    def from_mapping(cls, data: Mapping[str, Any], *, scopes: tuple[str, ...] = ("run", "study")) -> "RunSettings":
+        """Settings from a mapping of names to values; unknown names (and names outside ``scopes``) are
+        an InputError naming the key."""
+        if not isinstance(data, Mapping):
+            raise InputError(f"expected a mapping of run settings, got {type(data).__name__}")
+        names = setting_names(scopes)
         for key in data:
             if key not in names:
+                if key in SPECS:
+                    raise InputError("a study setting: it applies to a study run only", key=str(key))
                 hint = nearest(str(key), names)
-                raise InputError("unknown run setting" + (f" (did you mean '{hint}'?)" if hint else ""),
-                                 key=str(key))
-        vals = dict(data)
-        for k in ("transient_periods", "record_periods", "steps_per_period", "harmonics", "subharmonics",
-                  "period_max"):
-            if isinstance(vals.get(k), float) and vals[k].is_integer():
-                vals[k] = int(vals[k])
-        return cls(**vals)
+                raise InputError("unknown run setting" + (f" (did you mean '{hint}'?)" if hint else "")
+                                 + f"; valid settings: {', '.join(names)}", key=str(key))
+        return cls(**dict(data))
+
+    def to_study(self, section: str) -> dict:
+        """The settings of one study block as written in a resolved study.yaml ('auto' for None)."""
+        out = {}
+        for f in fields(self):
+            sp = SPECS[f.name]
+            if sp.section != section or (sp.methods and self.method not in sp.methods):
+                continue
+            v = getattr(self, f.name)
+            out[f.name] = "auto" if v is None else v
+        return out
+
+
+SPECS: dict[str, Spec] = {f.name: f.metadata["setting"] for f in fields(RunSettings)}
+INTEGER_SETTINGS: tuple[str, ...] = tuple(n for n, s in SPECS.items() if s.kind is int)
+FACTOR_SETTINGS: tuple[str, ...] = tuple(n for n, s in SPECS.items() if s.factor)
+
+
+def setting_names(scopes: tuple[str, ...] = ("run", "study"), section: str | None = None) -> tuple[str, ...]:
+    return tuple(n for n, s in SPECS.items() if s.scope in scopes and (section is None or s.section == section))
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def coerce_setting(name: str, value: Any) -> Any:
+    """The value of setting ``name`` checked against its declaration (an integral float becomes an int,
+    'auto' becomes None where allowed); InputError with the key otherwise."""
+    sp = SPECS[name]
+    if sp.auto and (value is None or value == "auto"):
+        return None
+    if sp.kind is bool:
+        if not isinstance(value, bool):
+            raise InputError(f"expected true or false, got {value!r}", key=name)
+        return value
+    if sp.kind is str:
+        if not isinstance(value, str) or value not in sp.choices:
+            hint = nearest(value, sp.choices) if isinstance(value, str) else None
+            raise InputError(f"must be one of {', '.join(sp.choices)}, got {value!r}"
+                             + (f" (did you mean '{hint}'?)" if hint else ""), key=name)
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        what = "an integer" if sp.kind is int else "a number"
+        raise InputError(f"expected {what}{' or auto' if sp.auto else ''}, got {value!r}", key=name)
+    if not math.isfinite(value):
+        raise InputError(f"expected a finite number, got {value!r}", key=name)
+    if sp.kind is int:
+        if isinstance(value, float) and not value.is_integer():
+            raise InputError(f"expected an integer, got {value!r}", key=name)
+        value = int(value)
+    else:
+        value = float(value)
+    if sp.lo is not None and (value < sp.lo or (sp.lo_open and value == sp.lo)):
+        raise InputError(f"must be {'>' if sp.lo_open else '>='} {_fmt(sp.lo)}, got {_fmt(value)}", key=name)
+    if sp.hi is not None and value > sp.hi:
+        raise InputError(f"must be <= {_fmt(sp.hi)}, got {_fmt(value)}", key=name)
+    return value
 
 
 @dataclass(frozen=True)
@@ -72,7 +164,13 @@ class ResolvedRun:
     period_max: int
     period_tol: float
     initial_state: str
+    precision: str = "f64"
+    lyapunov: bool = False
     notes: tuple[str, ...] = ()
+
+    def step_s(self, mesh_period_s: float) -> float:
+        """The RK4 step h = T_m / S (docs/model.md 5): the one place the step follows from S."""
+        return mesh_period_s / self.steps_per_period
 
 
 def lcm_upto(q: int) -> int:
@@ -91,7 +189,7 @@ def default_transient_periods(decay_rate: float, T_m: float) -> int:
 
 
 def resolve_run(settings: RunSettings, T_m: float, f_max_hz: float, decay_rate: float) -> ResolvedRun:
-    """Apply MODEL.md 5's defaults: transient from the slowest modal decay, record window a multiple
+    """Apply docs/model.md 5's defaults: transient from the slowest modal decay, record window a multiple
     of lcm(1..Q), steps per period from the highest natural frequency."""
     notes = []
     needed = default_transient_periods(decay_rate, T_m)
@@ -116,4 +214,4 @@ def resolve_run(settings: RunSettings, T_m: float, f_max_hz: float, decay_rate: 
                        harmonics=settings.harmonics, subharmonics=settings.subharmonics,
                        period_max=min(settings.period_max, max(record - 4, 1)),
                        period_tol=float(settings.period_tol), initial_state=settings.initial_state,
-                       notes=tuple(notes))
+                       precision=settings.precision, lyapunov=settings.lyapunov, notes=tuple(notes))

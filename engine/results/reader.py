@@ -11,8 +11,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+import yaml
 
 from herringbone.errors import InputError
+from herringbone.results.store import ResultsDir
 
 
 @dataclass
@@ -53,9 +56,6 @@ def is_results_dir(path: Path) -> bool:
 
 
 def open(path: str | Path) -> Results:  # noqa: A001 - the documented name
-    import pandas as pd
-    import yaml
-
     p = Path(path)
     if not p.exists():
         raise InputError("no such results directory", source=str(p))
@@ -72,25 +72,6 @@ def open(path: str | Path) -> Results:  # noqa: A001 - the documented name
             with np.load(p / "time_series.npz", allow_pickle=False) as z:
                 series = {k: z[k] for k in z.files}
     else:
-        frames, parts = [], {}
-        for pq in sorted((p / "chunks").glob("*.parquet")) if (p / "chunks").exists() else []:
-            frames.append(pd.read_parquet(pq))
-            with np.load(pq.with_suffix(".npz"), allow_pickle=False) as z:
-                for k in z.files:
-                    if k.startswith("ts"):
-                        series[k] = z[k]
-                    else:
-                        parts.setdefault(k, []).append(z[k])
-        summary = (pd.concat(frames, ignore_index=True).sort_values("variant").reset_index(drop=True)
-                   if frames else pd.DataFrame())
-        arrays = {}
-        if parts:
-            order = np.argsort(np.concatenate(parts["variant"]), kind="stable")
-            for k, v in parts.items():
-                try:
-                    arrays[k] = np.concatenate(v)[order]
-                except ValueError:
-                    arrays[k] = v
+        merged = ResultsDir(p).merge_chunks()          # the done chunks, merged as a finished run merges them
+        summary, arrays, series = merged.summary, merged.arrays, merged.series
     return Results(path=p, manifest=manifest, study=study, summary=summary, arrays=arrays, _series=series)
-
-

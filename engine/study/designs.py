@@ -2,38 +2,28 @@
 
 Full factorial (itertools order, last factor fastest), zip, Latin hypercube and scrambled Sobol
 (scipy.stats.qmc), and Saltelli's sampling for Sobol sensitivity indices: matrices A, B and the n d
-matrices AB_i (A with column i from B), n (d + 2) runs in all.
+matrices AB_i (A with column i from B), n (d + 2) runs in all. The estimator of the indices from those
+runs is :mod:`herringbone.study.sensitivity`.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
+import warnings
 from typing import Any
 
 import numpy as np
+from scipy.stats import qmc
 
 from herringbone.errors import InputError
-from herringbone.parameters.gearset import GearSet, gearset_from_mapping
 from herringbone.model.geometry import beta0_deg
-from herringbone.study.schema import Factor, Study
+from herringbone.parameters.gearset import INTEGER_PARAMETERS, GearSet, gearset_from_mapping
+from herringbone.parameters.run_settings import FACTOR_SETTINGS, INTEGER_SETTINGS
+from herringbone.study.schema import Factor, Study, count_variants
+
+__all__ = ["SPECIAL_COLUMNS", "count_variants", "design_table", "resolve_row"]
 
 SPECIAL_COLUMNS = ("sample_block", "sample_index", "sweep_direction")
-INTEGER_PARAMS = ("n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "halves", "steps_per_period")
-
-
-def count_variants(study: Study) -> int:
-    """Number of runs: design rows, twice over for a sweep in both directions."""
-    d = study.design
-    f = study.factors
-    if d.kind == "full_factorial":
-        n = math.prod(len(x.levels) for x in f) if f else 1
-        return 2 * n if (study.sweep is not None and study.sweep.direction == "both") else n
-    if d.kind == "zip":
-        return len(f[0].levels) if f else 1
-    if d.kind == "sensitivity":
-        return d.n * (len(f) + 2)
-    return d.n
 
 
 def _from_unit(f: Factor, u: np.ndarray) -> list:
@@ -42,19 +32,15 @@ def _from_unit(f: Factor, u: np.ndarray) -> list:
         return [f.levels[i] for i in idx]
     lo, hi = float(f.low), float(f.high)
     vals = np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo))) if f.log else lo + u * (hi - lo)
-    if f.name in INTEGER_PARAMS:
+    if f.name in INTEGER_PARAMETERS or f.name in INTEGER_SETTINGS:
         return [int(round(v)) for v in vals]
     return [float(v) for v in vals]
 
 
 def _unit_sample(kind: str, n: int, d: int, seed: int) -> np.ndarray:
-    from scipy.stats import qmc
-
     if kind == "lhs":
         return qmc.LatinHypercube(d=d, seed=seed).random(n)
     sampler = qmc.Sobol(d=d, scramble=True, seed=seed)
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # n need not be a power of two; balance is then approximate
         return sampler.random(n)
@@ -109,10 +95,7 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
     named = {}
     extra = {}
     for k, v in row.items():
-        if k in ("sample_block", "sample_index", "sweep_direction"):
-            extra[k] = v
-            continue
-        if k == "steps_per_period":
+        if k in SPECIAL_COLUMNS or k in FACTOR_SETTINGS:
             extra[k] = v
             continue
         if k == "helix_angle_deg" and isinstance(v, str):
@@ -136,7 +119,7 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
                          source=study.path, key=f"factors.{exc.key}" if exc.key in row else "factors") from None
     cols: dict[str, Any] = {}
     for k in row:
-        if k in SPECIAL_COLUMNS or k == "steps_per_period":
+        if k in SPECIAL_COLUMNS or k in FACTOR_SETTINGS:
             continue
         cols[k] = getattr(gs, k)
     if named:
@@ -145,36 +128,3 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
         cols["helix_angle_level"] = f"{row['helix_angle_deg']:g}"
     cols.update(extra)
     return gs, cols
-
-
-def sobol_indices(y: np.ndarray, n: int, d: int, bootstrap: int, seed: int) -> dict[str, np.ndarray]:
-    """First-order (Saltelli 2010) and total (Jansen) indices with bootstrap 95 % intervals.
-
-    ``y`` is the output in design order: A (n), B (n), AB_1 (n), ..., AB_d (n).
-    """
-    y = np.asarray(y, dtype=float)
-    fA, fB = y[:n], y[n:2 * n]
-    fAB = y[2 * n:].reshape(d, n)
-
-    def estimate(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        a, b, ab = fA[idx], fB[idx], fAB[:, idx]
-        var = np.var(np.concatenate([a, b]))
-        if not var > 0:
-            return np.full(d, np.nan), np.full(d, np.nan)
-        s1 = np.mean(b * (ab - a), axis=1) / var
-        st = 0.5 * np.mean((a - ab) ** 2, axis=1) / var
-        return s1, st
-
-    ok = np.isfinite(fA) & np.isfinite(fB) & np.all(np.isfinite(fAB), axis=0)
-    base = np.flatnonzero(ok)
-    s1, st = estimate(base)
-    rng = np.random.default_rng(seed)
-    boots1 = np.empty((bootstrap, d))
-    bootst = np.empty((bootstrap, d))
-    for k in range(bootstrap):
-        idx = rng.choice(base, size=base.size, replace=True)
-        boots1[k], bootst[k] = estimate(idx)
-    return {"S1": s1, "ST": st,
-            "S1_lo": np.nanpercentile(boots1, 2.5, axis=0), "S1_hi": np.nanpercentile(boots1, 97.5, axis=0),
-            "ST_lo": np.nanpercentile(bootst, 2.5, axis=0), "ST_hi": np.nanpercentile(bootst, 97.5, axis=0),
-            "n_used": np.array([base.size])}

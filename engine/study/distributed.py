@@ -6,9 +6,15 @@ alone writes the results directory, so a distributed run's files equal a local r
 from __future__ import annotations
 
 import os
+import socket
 import threading
+from concurrent.futures import ThreadPoolExecutor
+from urllib.parse import urlsplit
 
 from herringbone.errors import InputError, RunFailure
+from herringbone.integrate.ensemble import ensure_taichi
+from herringbone.study.execute import run_chunk
+from herringbone.study.plan import initial_states, record_chunk
 
 
 try:                                        # distributed refuses duck-typed plugins (TypeError)
@@ -26,8 +32,6 @@ class _TaichiSetup(_WorkerPlugin):
         self.threads = threads
 
     def setup(self, worker=None):
-        from herringbone.integrate.ensemble import ensure_taichi
-
         _on_taichi_thread(ensure_taichi, self.threads)
 
 
@@ -42,16 +46,11 @@ def _on_taichi_thread(fn, *args):
     global _TI_EXECUTOR
     with _TI_EXECUTOR_LOCK:
         if _TI_EXECUTOR is None:
-            from concurrent.futures import ThreadPoolExecutor
-
             _TI_EXECUTOR = ThreadPoolExecutor(max_workers=1, thread_name_prefix="herringbone-taichi")
     return _TI_EXECUTOR.submit(fn, *args).result()
 
 
 def _run_chunk_here(study, variants, init, series_rows):
-    from herringbone.integrate.ensemble import ensure_taichi
-    from herringbone.study.execute import run_chunk
-
     ensure_taichi(int(os.environ.get("HERRINGBONE_THREADS", "0")) or None)
     return run_chunk(study, list(variants), init, series_rows)
 
@@ -63,9 +62,6 @@ def _chunk_task(study, variants, init, series_rows):
 def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
     """A TCP connection to the scheduler's address, before anything is written: an unreachable or
     malformed ``--scheduler`` is one clear line (InputError), and no output directory is left behind."""
-    import socket
-    from urllib.parse import urlsplit
-
     parts = urlsplit(address if "://" in address else f"tcp://{address}")
     try:
         host, port = parts.hostname, parts.port
@@ -88,8 +84,6 @@ def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows
     except ImportError:
         raise InputError("distributed execution needs dask[distributed]: pip install 'herringbone[dask]'",
                          source="--workers/--scheduler") from None
-    from herringbone.study.runner import _initial_states, record_chunk
-
     cluster = None
     if scheduler:
         try:
@@ -124,7 +118,7 @@ def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows
                     break
                 if plan.depends is not None and plan.depends not in finished:
                     continue
-                init = _initial_states(store, plan, cache, n_coords_of)
+                init = initial_states(store, plan, cache, n_coords_of)
                 fut = client.submit(_chunk_task, study, plan.variants, init, series_rows, pure=False,
                                     key=f"chunk-{study.fingerprint()}-{plan.index}")
                 in_flight[fut.key] = plan

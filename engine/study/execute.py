@@ -6,12 +6,16 @@ this process, in a resumed run and on a Dask worker.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pandas as pd
 
+from herringbone.integrate.ensemble import run_batch
 from herringbone.model.derived import summary_columns
-from herringbone.parameters.run_settings import RunSettings
+from herringbone.orbits.continuation import run_orbit_chunk
+from herringbone.parameters.run_settings import FACTOR_SETTINGS, RunSettings
 from herringbone.study.designs import design_table, resolve_row
 from herringbone.study.schema import Study
 
@@ -43,13 +47,9 @@ def variant(study: Study, index: int):
 
 
 def run_settings_for(study: Study, cols: dict) -> RunSettings:
-    s = study.solver
-    o = study.outputs
-    steps = cols.get("steps_per_period", s.steps_per_period)
-    return RunSettings(initial_state=s.initial_state,
-                       transient_periods=s.transient_periods, record_periods=s.record_periods,
-                       steps_per_period=steps, period_tol=s.period_tol, harmonics=o.harmonics,
-                       subharmonics=o.subharmonics, period_max=s.period_max)
+    """The study's settings with the variant's own values of the run settings that are factors."""
+    varied = {k: cols[k] for k in FACTOR_SETTINGS if k in cols}
+    return replace(study.solver, **varied) if varied else study.solver
 
 
 def chunk_variants(study: Study, indices) -> tuple[list, list[dict], list[RunSettings]]:
@@ -66,15 +66,7 @@ def chunk_variants(study: Study, indices) -> tuple[list, list[dict], list[RunSet
 def run_chunk(study: Study, indices: list[int], initial_states: list | None = None,
               series_rows: tuple[int, ...] = ()) -> ChunkOutput:
     """Integrate the variants ``indices`` (global variant numbers) of a study."""
-    import time
-
-    import pandas as pd
-
-    from herringbone.integrate.ensemble import run_batch
-
     if study.solver.method in ("shooting", "continuation"):
-        from herringbone.orbits.continuation import run_orbit_chunk
-
         return run_orbit_chunk(study, list(indices), initial_states)
 
     t0 = time.perf_counter()
@@ -82,8 +74,7 @@ def run_chunk(study: Study, indices: list[int], initial_states: list | None = No
     local_series = [k for k, i in enumerate(indices) if i in series_rows]
     ts = study.outputs.time_series
     res = run_batch(gearsets, settings, initial_states=initial_states, time_series_rows=local_series,
-                    decimate=ts.decimate, precision=study.solver.precision, lyapunov=study.solver.lyapunov,
-                    memory_budget_mb=study.solver.memory_budget_mb)
+                    decimate=ts.decimate)
     rows = res.rows()
     records = []
     for k, i in enumerate(indices):

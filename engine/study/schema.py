@@ -14,24 +14,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from herringbone.errors import InputError, nearest
-from herringbone.parameters.gearset import PARAMETER_NAMES, gearset_from_mapping, gearset_mapping
+from herringbone.errors import InputError, lookup_line, nearest
+from herringbone.integrate.metrics import PER_KIND_METRICS
+from herringbone.parameters.gearset import (INTEGER_PARAMETERS, PARAMETER_NAMES, check_value, gearset_from_mapping,
+                                            gearset_mapping)
+from herringbone.parameters.run_settings import (FACTOR_SETTINGS, INTEGER_SETTINGS, RunSettings, coerce_setting,
+                                                 setting_names)
 from herringbone.parameters.yamlio import load_yaml_file
 
 SCHEMA_VERSION = 1
 TOP_KEYS = ("schema", "name", "description", "gearset", "base_parameters", "set", "factors", "design", "solver", "sweep",
             "outputs", "record", "confirm_large")
-SOLVER_KEYS = ("method", "steps_per_period", "transient_periods", "record_periods", "precision",
-               "initial_state", "period_tol", "period_max", "lyapunov", "convergence_check",
-               "chunk_variants", "memory_budget_mb", "period_q", "continuation_step_rpm")
-OUTPUT_KEYS = ("poincare_points", "harmonics", "subharmonics", "time_series")
+SOLVER_KEYS = setting_names(section="solver")
+OUTPUT_KEYS = ("poincare_points", *setting_names(section="outputs"), "time_series")
 TIME_SERIES_KEYS = ("rows", "decimate", "periods")
 RECORD_KEYS = ("rerun",)
 DESIGNS = ("full_factorial", "zip", "lhs", "sobol", "sensitivity")
 NAMED_HELIX = ("beta0_sp", "beta0_rp", "beta0")
-FACTOR_EXTRA = ("steps_per_period",)        # run settings that may also be varied
+FACTOR_EXTRA = FACTOR_SETTINGS             # run settings that may also be varied
 LARGE_DESIGN = 1_000_000                    # variants beyond this need confirm_large: true
-METHODS = ("integrate", "shooting", "continuation")   # shooting, continuation: herringbone.orbits.continuation
 
 
 @dataclass(frozen=True)
@@ -77,24 +78,6 @@ class Design:
 
 
 @dataclass(frozen=True)
-class Solver:
-    method: str = "integrate"
-    steps_per_period: int | None = None         # None: from the highest natural frequency
-    transient_periods: int | None = None        # None: MODEL.md 5's default
-    record_periods: int = 48
-    precision: str = "f64"
-    initial_state: str = "static"
-    period_tol: float = 1e-6
-    period_max: int = 8
-    lyapunov: bool = False
-    convergence_check: bool = False
-    chunk_variants: int | None = None           # None: from memory_budget_mb
-    memory_budget_mb: float = 1024.0
-    period_q: int = 1                           # shooting / continuation: orbits of q mesh periods (1..4)
-    continuation_step_rpm: float = 100.0        # continuation: first step in speed
-
-
-@dataclass(frozen=True)
 class Sweep:
     factor: str
     direction: str                              # up | down | both
@@ -109,9 +92,9 @@ class TimeSeries:
 
 @dataclass(frozen=True)
 class Outputs:
+    """What is kept beyond the summary; the harmonic orders L, Q are run settings (``solver``)."""
+
     poincare_points: int | None = None          # None: one per record period
-    harmonics: int = 8
-    subharmonics: int = 4
     time_series: TimeSeries = field(default_factory=TimeSeries)
 
 
@@ -125,7 +108,7 @@ class Study:
     overrides: dict
     factors: tuple[Factor, ...]
     design: Design
-    solver: Solver
+    solver: RunSettings                         # the solver block and outputs.harmonics / subharmonics
     sweep: Sweep | None
     outputs: Outputs
     record: dict
@@ -142,17 +125,10 @@ class Study:
             "set": dict(self.overrides),
             "factors": {f.name: f.to_json() for f in self.factors},
             "design": self.design.to_json(),
-            "solver": {"method": s.method, "steps_per_period": s.steps_per_period or "auto",
-                       "transient_periods": s.transient_periods if s.transient_periods is not None else "auto",
-                       "record_periods": s.record_periods, "precision": s.precision,
-                       "initial_state": s.initial_state, "period_tol": s.period_tol, "period_max": s.period_max,
-                       "lyapunov": s.lyapunov, "convergence_check": s.convergence_check,
-                       "chunk_variants": s.chunk_variants or "auto", "memory_budget_mb": s.memory_budget_mb,
-                       **({"period_q": s.period_q, "continuation_step_rpm": s.continuation_step_rpm}
-                          if s.method != "integrate" else {})},
+            "solver": s.to_study("solver"),
             "sweep": ({"factor": self.sweep.factor, "direction": self.sweep.direction} if self.sweep else None),
             "outputs": {"poincare_points": self.outputs.poincare_points or "record_periods",
-                        "harmonics": self.outputs.harmonics, "subharmonics": self.outputs.subharmonics,
+                        **s.to_study("outputs"),
                         "time_series": {"rows": list(self.outputs.time_series.rows),
                                         "decimate": self.outputs.time_series.decimate,
                                         "periods": self.outputs.time_series.periods or "record_periods"}},
@@ -170,6 +146,20 @@ class Study:
         return hashlib.sha256(blob).hexdigest()[:16]
 
 
+def count_variants(study: Study) -> int:
+    """Number of runs: design rows, twice over for a sweep in both directions."""
+    d = study.design
+    f = study.factors
+    if d.kind == "full_factorial":
+        n = math.prod(len(x.levels) for x in f) if f else 1
+        return 2 * n if (study.sweep is not None and study.sweep.direction == "both") else n
+    if d.kind == "zip":
+        return len(f[0].levels) if f else 1
+    if d.kind == "sensitivity":
+        return d.n * (len(f) + 2)
+    return d.n
+
+
 # ------------------------------------------------------------------------------------------ checks
 class _Ctx:
     def __init__(self, source: str, lines: dict):
@@ -177,8 +167,6 @@ class _Ctx:
         self.lines = lines
 
     def error(self, key: str | None, problem: str) -> InputError:
-        from herringbone.errors import lookup_line
-
         return InputError(problem, source=self.source, key=key,
                           line=lookup_line(self.lines, key) if key else None)
 
@@ -289,8 +277,7 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
             if n > 10_000_000:
                 raise ctx.error(k2, f"{n} levels is too many")
             vals = [a + i * st for i in range(n)]
-            if name in ("n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "halves",
-                        "steps_per_period"):
+            if name in INTEGER_PARAMETERS or name in INTEGER_SETTINGS:
                 vals = [int(round(v)) for v in vals]
             return Factor(name=name, levels=tuple(vals), low=min(a, b), high=max(a, b), spec={kind: list(arg)})
         # uniform / loguniform: continuous, for sampling designs
@@ -310,16 +297,20 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
 
 def _check_levels(ctx: _Ctx, f: Factor, spec: Any) -> None:
     """Type and range of every level on its own (the physics of whole variants is checked before a run)."""
-    from herringbone.parameters.gearset import _INT, _coerce
-
-    if f.name == "steps_per_period":
+    if f.name in FACTOR_SETTINGS:
         vals = list(f.levels) if f.levels is not None else [f.low, f.high]
         for i, v in enumerate(vals):
-            ctx.integer(v, f"factors.{f.name}" + (f"[{i}]" if isinstance(spec, list) else ""), lo=8, hi=1_000_000)
+            try:
+                coerce_setting(f.name, v)
+                if v is None or v == "auto":
+                    raise InputError("a factor needs explicit values, not auto", key=f.name)
+            except InputError as exc:
+                raise ctx.error(f"factors.{f.name}" + (f"[{i}]" if isinstance(spec, list) else ""),
+                                exc.problem) from None
         return
     if f.levels is None or not isinstance(spec, list):
         # generated levels lie between the endpoints: those decide the range; integers need every level
-        vals = list(f.levels) if (f.levels is not None and f.name in _INT) else \
+        vals = list(f.levels) if (f.levels is not None and f.name in INTEGER_PARAMETERS) else \
             [v for v in (f.low, f.high) if v is not None] or list(f.levels or ())
         keys = [f"factors.{f.name}"] * len(vals)
     else:
@@ -329,7 +320,7 @@ def _check_levels(ctx: _Ctx, f: Factor, spec: Any) -> None:
         if f.name == "helix_angle_deg" and isinstance(v, str):
             continue                       # a named angle, resolved per variant
         try:
-            _coerce(f.name, v)
+            check_value(f.name, v)
         except InputError as exc:
             raise ctx.error(key, exc.problem) from None
 
@@ -487,40 +478,21 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     design = _design(ctx, top.get("design"), factors)
 
     # --- solver
+    # The solver block and outputs.harmonics / subharmonics: checked by the RunSettings declarations.
     sv = ctx.mapping(top.get("solver") or {}, "solver", SOLVER_KEYS)
+    om = ctx.mapping(top.get("outputs") or {}, "outputs", OUTPUT_KEYS)
     kw: dict = {}
-    if "method" in sv:
-        kw["method"] = ctx.choice(sv["method"], "solver.method", METHODS)
-    if "steps_per_period" in sv and sv["steps_per_period"] != "auto":
-        kw["steps_per_period"] = ctx.integer(sv["steps_per_period"], "solver.steps_per_period", lo=8, hi=1_000_000)
-    if "transient_periods" in sv and sv["transient_periods"] != "auto":
-        kw["transient_periods"] = ctx.integer(sv["transient_periods"], "solver.transient_periods", lo=0,
-                                              hi=10_000_000)
-    if "record_periods" in sv:
-        kw["record_periods"] = ctx.integer(sv["record_periods"], "solver.record_periods", lo=1, hi=1_000_000)
-    if "precision" in sv:
-        kw["precision"] = ctx.choice(sv["precision"], "solver.precision", ("f64", "f32"))
-    if "initial_state" in sv:
-        kw["initial_state"] = ctx.choice(sv["initial_state"], "solver.initial_state", ("static", "zero"))
-    if "period_tol" in sv:
-        kw["period_tol"] = ctx.number(sv["period_tol"], "solver.period_tol", lo=0.0, hi=0.5, lo_open=True)
-    if "period_max" in sv:
-        kw["period_max"] = ctx.integer(sv["period_max"], "solver.period_max", lo=1, hi=64)
-    for b in ("lyapunov", "convergence_check"):
-        if b in sv:
-            if not isinstance(sv[b], bool):
-                raise ctx.error(f"solver.{b}", f"expected true or false, got {sv[b]!r}")
-            kw[b] = sv[b]
-    if "chunk_variants" in sv and sv["chunk_variants"] != "auto":
-        kw["chunk_variants"] = ctx.integer(sv["chunk_variants"], "solver.chunk_variants", lo=1, hi=10_000_000)
-    if "memory_budget_mb" in sv:
-        kw["memory_budget_mb"] = ctx.number(sv["memory_budget_mb"], "solver.memory_budget_mb", lo=1.0)
-    if "period_q" in sv:
-        kw["period_q"] = ctx.integer(sv["period_q"], "solver.period_q", lo=1, hi=4)
-    if "continuation_step_rpm" in sv:
-        kw["continuation_step_rpm"] = ctx.number(sv["continuation_step_rpm"], "solver.continuation_step_rpm",
-                                                 lo=0.0, lo_open=True)
-    solver = Solver(**kw)
+    for block, section in ((sv, "solver"), (om, "outputs")):
+        for k in setting_names(section=section):
+            if k in block:
+                try:
+                    kw[k] = coerce_setting(k, block[k])
+                except InputError as exc:
+                    raise ctx.error(f"{section}.{k}", exc.problem) from None
+    if kw.get("initial_state") == "previous":
+        raise ctx.error("solver.initial_state", "'previous' is what a sweep does point by point; "
+                        "use static or zero, and 'sweep:' to start each point from its neighbour")
+    solver = RunSettings(**kw)
 
     # --- sweep
     sweep = None
@@ -545,16 +517,11 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
                         "speed_rpm ('sweep: {factor: speed_rpm}')")
 
     # --- outputs
-    om = ctx.mapping(top.get("outputs") or {}, "outputs", OUTPUT_KEYS)
     okw: dict = {}
     if om.get("poincare_points") == "record_periods":
         om = {k: v for k, v in om.items() if k != "poincare_points"}
     if "poincare_points" in om:
         okw["poincare_points"] = ctx.integer(om["poincare_points"], "outputs.poincare_points", lo=1, hi=100000)
-    if "harmonics" in om:
-        okw["harmonics"] = ctx.integer(om["harmonics"], "outputs.harmonics", lo=1, hi=256)
-    if "subharmonics" in om:
-        okw["subharmonics"] = ctx.integer(om["subharmonics"], "outputs.subharmonics", lo=1, hi=12)
     if "time_series" in om:
         ts = ctx.mapping(om["time_series"], "outputs.time_series", TIME_SERIES_KEYS)
         rows = ts.get("rows", [])
@@ -585,8 +552,6 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     study = Study(path=source, name=name.strip(), description=description, gearset_spec=spec_used, base=base,
                   overrides=dict(overrides), factors=factors, design=design, solver=solver, sweep=sweep,
                   outputs=outputs, record=record, confirm_large=confirm, lines=dict(ctx.lines))
-    from herringbone.study.designs import count_variants
-
     n = count_variants(study)
     if n == 0:
         raise ctx.error("factors", "the design has no variants")
@@ -603,8 +568,6 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
 
 
 def _known_output(name: str, planetary: bool) -> bool:
-    from herringbone.integrate.metrics import PER_KIND_METRICS
-
     kinds = ("sp", "rp") if planetary else ("",)
     names = {f"{m}_{k}" if k else m for m in PER_KIND_METRICS for k in kinds}
     return name in names or name.startswith(tuple(f"{m}_" for m in PER_KIND_METRICS))
