@@ -1,26 +1,35 @@
-"""``simulate``: a batch of variants in, one result table out (MODEL.md section 7 column names).
+"""``simulate``: a batch of variants in, one result table out (the columns of docs/results.md).
 
-This is the entry point the study runner and users call. It accepts gear-set objects or a table of
-parameter columns, runs them through the Taichi ensemble (:func:`herringbone.integrate.ensemble.run_batch`) or, on
-request, through the numpy/scipy reference integrator, and returns a pandas DataFrame with one row per
-variant: every parameter, the derived geometry, per-mesh and per-kind metrics, period, regime, dynamics,
-``lyapunov_1_s`` where computed, ``status`` and ``status_detail``.
+This is the Python entry point for a batch outside a study. It accepts gear-set objects or a table of
+parameter columns (on top of a base gear set), runs them through the Taichi ensemble
+(:func:`herringbone.integrate.ensemble.run_batch`) or, on request, through the numpy/scipy reference
+integrator, and returns a pandas DataFrame with one row per variant: every parameter, the derived
+geometry, per-mesh and per-kind metrics, period, regime, dynamics, ``lyapunov_1_s`` where computed,
+``status`` and ``status_detail``. Input is checked as strictly as a study file: an unknown column or
+solver key is an InputError naming it.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+import pandas as pd
 
-from herringbone.errors import InputError
-from herringbone.parameters.gearset import PARAMETER_NAMES, GearSet, gearset_from_mapping
-from herringbone.parameters.run_settings import RunSettings
-from herringbone.model.stiffness import tw_first_harmonic_phase
+from herringbone.errors import InputError, nearest
+from herringbone.integrate.ensemble import run_batch
+from herringbone.integrate.reference import simulate_reference
+from herringbone.model.assembly import assemble
+from herringbone.model.derived import summary_columns
+from herringbone.parameters.gearset import PARAMETER_NAMES, GearSet, gearset_from_mapping, gearset_mapping
+from herringbone.parameters.run_settings import RunSettings, setting_names
 
-RUN_SETTING_COLUMNS = ("initial_state", "transient_periods", "record_periods", "steps_per_period", "period_tol")
+RUN_SETTING_COLUMNS = setting_names(("run",))          # run settings a table may set per row
 OUTPUT_GROUPS = ("summary", "harmonics", "poincare", "final_state")
+METHODS = ("taichi", "reference", "rk4", "dop853")
+CALL_OPTIONS = ("method", "settings", "threads", "initial_states", "time_series_rows", "decimate")
 
 
 def _is_missing(v: Any) -> bool:
@@ -36,18 +45,41 @@ def _table_rows(table: Any) -> list[dict]:
     """Rows of a pandas DataFrame, a pyarrow Table or a dict of equal-length columns."""
     if hasattr(table, "to_pylist"):                      # pyarrow.Table
         return table.to_pylist()
-    if hasattr(table, "to_dict") and hasattr(table, "columns"):   # pandas.DataFrame
+    if isinstance(table, pd.DataFrame):
         return table.to_dict(orient="records")
     if isinstance(table, Mapping):
         cols = {k: list(v) for k, v in table.items()}
         n = {len(v) for v in cols.values()}
         if len(n) > 1:
-            raise InputError("columns of the variant table have different lengths")
+            raise InputError("columns of the variant table have different lengths", key="variants")
         return [{k: cols[k][i] for k in cols} for i in range(n.pop() if n else 0)]
-    raise TypeError(f"cannot read variants from {type(table).__name__}")
+    raise InputError(f"cannot read variants from {type(table).__name__}: give a GearSet, a list of GearSets "
+                     f"or mappings, a pandas DataFrame, a pyarrow Table or a dict of columns", key="variants")
 
 
-def _variants(variants: Any) -> tuple[list[GearSet | None], list[dict], list[str]]:
+def _check_columns(rows: Sequence[Mapping]) -> None:
+    """Every column a gear-set parameter or a run setting: a misspelt one is named, never dropped."""
+    known = tuple(PARAMETER_NAMES) + RUN_SETTING_COLUMNS
+    unknown = sorted({str(k) for r in rows for k in r if k not in known})
+    if unknown:
+        hints = [f"{u} (did you mean '{h}'?)" if (h := nearest(u, known)) else u for u in unknown]
+        raise InputError(f"unknown column{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: columns are "
+                         f"gear-set parameters or run settings ({', '.join(RUN_SETTING_COLUMNS)})", key="variants")
+
+
+def _base_parameters(gearset: str | Mapping | GearSet | None) -> dict:
+    if gearset is None:
+        return {}
+    if isinstance(gearset, GearSet):
+        return gearset.to_dict()
+    raw, src, lines = gearset_mapping(gearset)
+    try:
+        return gearset_from_mapping(raw, source=src, lines=lines).to_dict()
+    except InputError as exc:
+        raise exc.located(key_prefix="gearset") from None
+
+
+def _variants(variants: Any, base: dict) -> tuple[list[GearSet | None], list[dict], list[str]]:
     """(gear sets or None where invalid, run-setting overrides per row, error text per row)."""
     if isinstance(variants, GearSet):
         variants = [variants]
@@ -55,6 +87,7 @@ def _variants(variants: Any) -> tuple[list[GearSet | None], list[dict], list[str
         rows = list(variants)
     else:
         rows = _table_rows(variants)
+    _check_columns([r for r in rows if not isinstance(r, GearSet)])
     out, runs, errs = [], [], []
     for i, row in enumerate(rows):
         if isinstance(row, GearSet):
@@ -64,9 +97,13 @@ def _variants(variants: Any) -> tuple[list[GearSet | None], list[dict], list[str
             continue
         data = {k: v for k, v in row.items() if not _is_missing(v)}
         run = {k: data.pop(k) for k in RUN_SETTING_COLUMNS if k in data}
-        data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items() if k in PARAMETER_NAMES}
+        data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items()}
+        if base and data.get("topology", base.get("topology")) != base.get("topology"):
+            merged = data                 # another topology: the base's parameters do not apply
+        else:
+            merged = {**base, **data}
         try:
-            out.append(gearset_from_mapping(data, source=f"variant {i}"))
+            out.append(gearset_from_mapping(merged, source=f"variant {i}"))
             errs.append("")
         except InputError as exc:
             out.append(None)
@@ -75,58 +112,66 @@ def _variants(variants: Any) -> tuple[list[GearSet | None], list[dict], list[str
     return out, runs, errs
 
 
-def derived_columns(gs: GearSet, model) -> dict:
-    """Derived geometry of one variant (MODEL.md 7): contact ratios, helix cases, critical angles."""
-    geo = model.geometry
-    out = {"eps_beta": next(iter(geo.meshes.values())).eps_beta, "beta_b_deg": geo.beta_b_deg}
-    for kind, mg in geo.meshes.items():
-        sfx = f"_{kind}" if kind else ""
-        out[f"eps_alpha{sfx}"] = mg.eps_alpha
-        out[f"beta0_deg{sfx}"] = mg.beta0_deg
-        out[f"beta0_paper_deg{sfx}"] = mg.beta0_paper_deg
-        out[f"case{sfx}"] = mg.case
-        out[f"sw_phase_deg{sfx}"] = math.degrees(tw_first_harmonic_phase(mg.eps_alpha, mg.eps_beta))
-    out["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
-    out["n_dof"] = model.n_dof
-    return out
+def _solver_options(solver: str | Mapping[str, Any] | None) -> tuple[str, RunSettings, dict]:
+    """(method, base run settings, call options) from ``solver``; unknown keys are an InputError."""
+    if solver is None:
+        return "taichi", RunSettings(), {}
+    if isinstance(solver, str):
+        opts: dict = {"method": solver}
+    elif isinstance(solver, Mapping):
+        opts = dict(solver)
+    else:
+        raise InputError(f"expected a method name or a mapping, got {type(solver).__name__}", key="solver")
+    method = opts.pop("method", "taichi")
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r} ({' | '.join(METHODS)})", key="solver.method")
+    flat = {k: opts.pop(k) for k in list(opts) if k not in CALL_OPTIONS}
+    base = opts.pop("settings", None)
+    try:
+        if isinstance(base, Mapping):
+            try:
+                base = RunSettings.from_mapping(base, scopes=("run",))
+            except InputError as exc:
+                raise exc.located(key_prefix="settings") from None
+        elif base is not None and not isinstance(base, RunSettings):
+            raise InputError(f"expected RunSettings or a mapping, got {type(base).__name__}", key="settings")
+        base = base or RunSettings()
+        if flat:
+            RunSettings.from_mapping(flat, scopes=("run",))       # names and values checked here
+            base = replace(base, **flat)
+    except InputError as exc:
+        raise exc.located(key_prefix="solver") from None
+    return method, base, opts
 
 
 def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
-             outputs: Iterable[str] | None = None):
-    """Simulate a batch of variants; one row per variant, MODEL.md section 7 columns.
+             outputs: Iterable[str] | None = None, *, gearset: str | Mapping | GearSet | None = None):
+    """Simulate a batch of variants; one row per variant, the columns of docs/results.md.
 
     variants: a GearSet, a list of GearSets or parameter mappings, or a table (pandas DataFrame,
-      pyarrow Table, dict of columns) whose columns are MODEL.md 7 parameter names; run-setting columns
-      (initial_state, transient_periods, record_periods, steps_per_period, period_tol) apply per row.
-      Rows that are not a valid gear set come back with status 'failed' and the reason.
-    solver: None or 'taichi' (the ensemble, f64), 'reference' (numpy RK4, one variant at a time),
-      'dop853' (scipy, rtol 1e-10), or a mapping {'method': ..., 'precision': 'f64'|'f32',
-      'lyapunov': bool, 'settings': RunSettings or mapping, 'memory_budget_mb': float,
-      'threads': int, 'initial_states': [...], 'time_series_rows': [...], 'decimate': int}.
+      pyarrow Table, dict of columns) whose columns are gear-set parameter names (docs/model.md) or
+      run settings (RunSettings fields such as transient_periods, steps_per_period), per row. Missing
+      values (None, NaN) take the base's. An unknown column is an InputError naming it. Rows that are
+      not a valid gear set come back with status 'failed' and the reason.
+    solver: None or 'taichi' (the ensemble), 'reference' (numpy RK4, one variant at a time), 'dop853'
+      (scipy, rtol 1e-10), or a mapping of {'method': one of those, any RunSettings field
+      (steps_per_period, precision, lyapunov, memory_budget_mb, ...), 'settings': a RunSettings or
+      mapping to start from, 'threads': int, 'initial_states': [...], 'time_series_rows': [...],
+      'decimate': int}. An unknown key is an InputError naming it.
     outputs: extra column groups: 'harmonics' (harm_um_{mesh}_l{l}q{q}), 'poincare' (array columns
       poincare_defl_um, poincare_rate_mm_s of shape (P, meshes)), 'final_state' (final_q_m,
       final_qd_m_s arrays). The summary is always included.
+    gearset: the base gear set of the table rows (a preset name, a YAML file, a mapping or a GearSet):
+      a table of the varied columns alone is then enough.
     """
-    import pandas as pd
-
-    from herringbone.model.assembly import assemble
-
-    opts: dict[str, Any] = {}
-    if isinstance(solver, str):
-        opts["method"] = solver
-    elif solver is not None:
-        opts = dict(solver)
-    method = opts.pop("method", "taichi")
+    method, base, opts = _solver_options(solver)
     want = set(outputs or ())
     bad = want - set(OUTPUT_GROUPS)
     if bad:
         raise InputError(f"unknown outputs {sorted(bad)}; choose from {', '.join(OUTPUT_GROUPS)}", key="outputs")
-    base = opts.pop("settings", None)
-    if isinstance(base, Mapping):
-        base = RunSettings.from_mapping(base)
-    base = base or RunSettings()
+    base_params = _base_parameters(gearset)
 
-    gsets, run_over, errs = _variants(variants)
+    gsets, run_over, errs = _variants(variants, base_params)
     rows: list[dict] = [{} for _ in gsets]
     ok_idx, models, settings = [], [], []
     for i, (gs, over, err) in enumerate(zip(gsets, run_over, errs)):
@@ -138,8 +183,8 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
             row["planet_angles_deg"] = list(row["planet_angles_deg"])
         try:
             model = assemble(gs)
-            row.update(derived_columns(gs, model))
-            st = RunSettings.from_mapping({**_settings_dict(base), **over}) if over else base
+            row.update(summary_columns(model))
+            st = replace(base, **over) if over else base
         except (InputError, ValueError, np.linalg.LinAlgError) as exc:
             row.update(status="failed", status_detail=str(exc))
             rows[i] = row
@@ -152,26 +197,15 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     if ok_idx:
         if method == "taichi":
             _run_taichi(models, settings, ok_idx, rows, want, opts)
-        elif method in ("reference", "rk4", "dop853"):
-            _run_reference(models, settings, ok_idx, rows, want, "dop853" if method == "dop853" else "rk4")
         else:
-            raise InputError(f"unknown solver {method!r} (taichi | reference | dop853)", key="solver")
+            _run_reference(models, settings, ok_idx, rows, want, "dop853" if method == "dop853" else "rk4")
     return pd.DataFrame(rows)
 
 
-def _settings_dict(st: RunSettings) -> dict:
-    from dataclasses import asdict
-
-    return asdict(st)
-
-
 def _run_taichi(models, settings, ok_idx, rows, want, opts) -> None:
-    from herringbone.integrate.ensemble import run_batch
-
-    res = run_batch(models, settings, precision=opts.get("precision", "f64"), lyapunov=opts.get("lyapunov", False),
-                    initial_states=opts.get("initial_states"), time_series_rows=opts.get("time_series_rows", ()),
-                    decimate=opts.get("decimate", 1),
-                    memory_budget_mb=opts.get("memory_budget_mb", 256.0), threads=opts.get("threads"))
+    res = run_batch(models, settings, initial_states=opts.get("initial_states"),
+                    time_series_rows=opts.get("time_series_rows", ()), decimate=opts.get("decimate", 1),
+                    threads=opts.get("threads"))
     for k, (i, row) in enumerate(zip(ok_idx, res.rows())):
         rows[i].update(row)
         m = models[k].n_meshes
@@ -187,8 +221,6 @@ def _run_taichi(models, settings, ok_idx, rows, want, opts) -> None:
 
 
 def _run_reference(models, settings, ok_idx, rows, want, method) -> None:
-    from herringbone.integrate.reference import simulate_reference
-
     for k, i in enumerate(ok_idx):
         ref = simulate_reference(models[k], settings[k], method=method)
         rows[i].update(ref.row)

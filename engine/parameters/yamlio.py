@@ -34,6 +34,9 @@ def _walk(node, prefix: str, lines: dict) -> None:
         for knode, vnode in node.value:
             key = str(knode.value)
             path = f"{prefix}.{key}" if prefix else key
+            if path in lines:           # YAML would keep the last one without a word
+                raise InputError(f"duplicate key (first on line {lines[path]})", key=path,
+                                 line=knode.start_mark.line + 1)
             lines[path] = knode.start_mark.line + 1
             _walk(vnode, path, lines)
     elif isinstance(node, yaml.SequenceNode):
@@ -48,14 +51,18 @@ def load_yaml_text(text: str, source: str) -> tuple[object, dict]:
     try:
         node = yaml.compose(text, Loader=Loader)
         data = yaml.load(text, Loader=Loader)
+        lines: dict = {}
+        if node is not None:
+            _walk(node, "", lines)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise InputError(f"invalid YAML: {problem}", source=source,
                          line=(mark.line + 1) if mark else None) from None
-    lines: dict = {}
-    if node is not None:
-        _walk(node, "", lines)
+    except RecursionError:
+        raise InputError("invalid YAML: nested too deeply", source=source) from None
+    except InputError as exc:
+        raise exc.located(source=source) from None
     return data, lines
 
 
