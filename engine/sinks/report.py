@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 import herringbone.results.reader as results_mod
+from herringbone.sinks.common import factor_names, fmt_value
 
 MAX_LINES = 12
 
@@ -26,10 +27,6 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def _factor_names(res) -> list[str]:
-    return list((res.study.get("factors") or {}).keys())
 
 
 def _kinds(summary) -> list[str]:
@@ -46,24 +43,18 @@ def _groups(summary, others: list[str]):
         return
     for key, sub in summary.groupby(others, sort=True, dropna=False):
         key = key if isinstance(key, tuple) else (key,)
-        yield ", ".join(f"{k}={_fmt(v)}" for k, v in zip(others, key)), sub
-
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
+        yield ", ".join(f"{k}={fmt_value(v, '.4g')}" for k, v in zip(others, key)), sub
 
 
 def fig_kv_speed(res, out: Path, notes: list[str]) -> Path | None:
     s = res.summary[res.summary["status"] == "ok"]
-    if "speed_rpm" not in _factor_names(res) or s.empty:
+    if "speed_rpm" not in factor_names(res) or s.empty:
         notes.append("peak Kv against speed: speed_rpm is not a factor of this study")
         return None
     plt = _plt()
     kinds = _kinds(s)
-    others = [f for f in _factor_names(res) if f not in ("speed_rpm", "helix_angle_deg")]
-    if "helix_angle_deg" in _factor_names(res):
+    others = [f for f in factor_names(res) if f not in ("speed_rpm", "helix_angle_deg")]
+    if "helix_angle_deg" in factor_names(res):
         others = ["helix_angle_level"] + others if "helix_angle_level" in s else ["helix_angle_deg"] + others
     if "sweep_direction" in s:
         others.append("sweep_direction")
@@ -89,7 +80,7 @@ def fig_kv_speed(res, out: Path, notes: list[str]) -> Path | None:
 
 def fig_tw_sw(res, out: Path, notes: list[str]) -> Path | None:
     s = res.summary[res.summary["status"] == "ok"]
-    if "waveform" not in _factor_names(res) or "speed_rpm" not in _factor_names(res):
+    if "waveform" not in factor_names(res) or "speed_rpm" not in factor_names(res):
         notes.append("TW against SW: the study varies neither waveform and speed together")
         return None
     plt = _plt()
@@ -119,13 +110,13 @@ def fig_tw_sw(res, out: Path, notes: list[str]) -> Path | None:
 
 def fig_bifurcation(res, out: Path, notes: list[str]) -> Path | None:
     s = res.summary
-    if "speed_rpm" not in _factor_names(res) or "poincare_defl_um" not in res.arrays:
+    if "speed_rpm" not in factor_names(res) or "poincare_defl_um" not in res.arrays:
         notes.append("bifurcation diagram: speed_rpm is not a factor of this study")
         return None
     plt = _plt()
     P = res.arrays["poincare_defl_um"]
     var_pos = {int(v): k for k, v in enumerate(res.arrays["variant"])}
-    others = [f for f in _factor_names(res) if f != "speed_rpm"]
+    others = [f for f in factor_names(res) if f != "speed_rpm"]
     if "sweep_direction" in s:
         others.append("sweep_direction")
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -155,7 +146,7 @@ def fig_bifurcation(res, out: Path, notes: list[str]) -> Path | None:
 
 def fig_helix_map(res, out: Path, notes: list[str]) -> Path | None:
     s = res.summary[res.summary["status"] == "ok"]
-    f = _factor_names(res)
+    f = factor_names(res)
     if not ("helix_angle_deg" in f and "speed_rpm" in f):
         notes.append("helix-angle map: the study does not vary helix_angle_deg and speed_rpm together")
         return None
@@ -195,7 +186,7 @@ def fig_helix_map(res, out: Path, notes: list[str]) -> Path | None:
 
 def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
     s = res.summary[res.summary["status"] == "ok"]
-    if "speed_rpm" not in _factor_names(res) or s.empty:
+    if "speed_rpm" not in factor_names(res) or s.empty:
         notes.append("Campbell diagram: speed_rpm is not a factor of this study")
         return None
     from herringbone.model.assembly import assemble
@@ -315,7 +306,7 @@ def write_report(path: Path) -> Path:
     s = res.summary
     m = res.manifest
     counts = m.get("counts", {})
-    cols = [c for c in s.columns if not any(c.endswith(x) for x in ("L", "R")) or c in _factor_names(res)]
+    cols = [c for c in s.columns if not any(c.endswith(x) for x in ("L", "R")) or c in factor_names(res)]
     preview = s[cols].head(40)
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'>",

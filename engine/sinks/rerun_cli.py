@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from herringbone.errors import InputError
+from herringbone.sinks.common import parse_rerun_mode
 
 EXIT_NO_VIEWER = 2
 
@@ -28,9 +29,10 @@ def cmd_record(args) -> int:
     from herringbone.sinks.rerun_sink import record_results
 
     d = _results_dir(args.dir)
-    mode = args.mode
-    if not (mode in ("save", "spawn") or mode.startswith("connect")):
-        raise InputError(f"must be save, spawn or connect=ADDR, got {mode!r}", source="--mode")
+    try:
+        mode = parse_rerun_mode(args.mode, allow_off=False)
+    except InputError as exc:
+        raise exc.located(source="--mode") from None
     mesh = args.mesh
     if mesh is not None and mesh.isdigit():
         mesh = int(mesh)

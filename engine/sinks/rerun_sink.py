@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import rerun as _rerun  # noqa: F401 - without rerun-sdk this module does not import (the run skips recording)
 
+from herringbone.sinks.common import DEFAULT_VIEWER_URL, RerunMode, factor_names, fmt_value, parse_rerun_mode
+
 APP_ID = "herringbone"
 DEFAULT_FILE = "recording.rrd"
 MAX_LEVEL_GROUPS = 64          # per-level entities at most (beyond: grouped by the first factor only)
@@ -89,14 +91,10 @@ def _versions() -> dict:
     return {"rerun_sdk": rr.__version__, "herringbone": __version__}
 
 
-def _factor_names(res) -> list[str]:
-    return [f for f in (res.study.get("factors") or {})]
-
-
 def sweep_axis(res) -> str | None:
     """The control parameter of the study plots: speed_rpm when it varies, else the first numeric factor."""
     s = res.summary
-    cand = (["speed_rpm"] if "speed_rpm" in s.columns else []) + _factor_names(res)
+    cand = (["speed_rpm"] if "speed_rpm" in s.columns else []) + factor_names(res)
     for name in cand:
         if name in s.columns and np.issubdtype(s[name].dtype, np.number) and s[name].nunique() > 1:
             return name
@@ -107,7 +105,7 @@ def level_groups(res, axis: str | None) -> list[tuple[str, np.ndarray]]:
     """(label, row indices) per combination of the factors other than the sweep axis."""
     s = res.summary
     others = ["helix_angle_level" if f == "helix_angle_deg" and "helix_angle_level" in s.columns else f
-              for f in _factor_names(res) if f != axis] + ["sweep_direction"]
+              for f in factor_names(res) if f != axis] + ["sweep_direction"]
     others = [f for f in others if f in s.columns and s[f].nunique() > 1]
     if not others:
         return [("all", np.arange(len(s)))]
@@ -119,25 +117,19 @@ def level_groups(res, axis: str | None) -> list[tuple[str, np.ndarray]]:
     out = []
     for key, idx in s.groupby(others, sort=True).indices.items():
         key = key if isinstance(key, tuple) else (key,)
-        label = ",".join(f"{f}={_fmt(k)}" for f, k in zip(others, key))
+        label = ",".join(f"{f}={fmt_value(k)}" for f, k in zip(others, key))
         out.append((_slug(label), np.sort(np.asarray(idx))))
     return out
 
 
-def _fmt(v) -> str:
-    if isinstance(v, (float, np.floating)):
-        return f"{float(v):g}"
-    return str(v)
-
-
 def _markdown_table(pairs) -> str:
     lines = ["| name | value |", "|---|---|"]
-    lines += [f"| {k} | {_fmt(v)} |" for k, v in pairs]
+    lines += [f"| {k} | {fmt_value(v)} |" for k, v in pairs]
     return "\n".join(lines)
 
 
 def variant_text(res, row: dict) -> str:
-    factors = [(f, row[f]) for f in _factor_names(res) if f in row]
+    factors = [(f, row[f]) for f in factor_names(res) if f in row]
     if "helix_angle_level" in row:
         factors.append(("helix_angle_level", row["helix_angle_level"]))
     status = [(k, row.get(k)) for k in ("status", "status_detail", "diverged_at_s", "period", "regime",
@@ -276,7 +268,7 @@ def log_study(rec, res, mesh: int) -> dict:
 
     tw_sw = False
     if "waveform" in s.columns and kv_col and {"trapezoid", "sinusoid"} <= set(s["waveform"].unique()):
-        others = [f for f in _factor_names(res) + ["sweep_direction"] if f != "waveform" and f in s.columns]
+        others = [f for f in factor_names(res) + ["sweep_direction"] if f != "waveform" and f in s.columns]
         tw = s[s["waveform"] == "trapezoid"]
         sw = s[s["waveform"] == "sinusoid"]
         pair = tw.merge(sw, on=others, suffixes=("_tw", "_sw")) if others else None
@@ -495,18 +487,15 @@ def record_results(out_dir, mode: str = "save", *, out: str | Path | None = None
     # The blueprint needs facts of the content (axis, level groups): computed without logging.
     bp = blueprint(res, _facts(res), recorded, mesh_name)
     live_url = None
+    parsed = mode if isinstance(mode, RerunMode) else parse_rerun_mode(mode, allow_off=False)
+    mode = parsed.kind
     if mode == "spawn":
         if has_display():
-            live_url = "rerun+http://127.0.0.1:9876/proxy"
+            live_url = DEFAULT_VIEWER_URL
         else:
             print("herringbone: no display for a rerun viewer; wrote the recording file only", file=sys.stderr)
-    elif mode.startswith("connect"):
-        addr = mode.partition("=")[2] or None
-        if addr and "://" not in addr:
-            addr = f"rerun+http://{addr}/proxy"
-        live_url = addr or "rerun+http://127.0.0.1:9876/proxy"
-    elif mode != "save":
-        raise ValueError(f"mode must be save, spawn or connect=ADDR, got {mode!r}")
+    elif mode == "connect":
+        live_url = parsed.url
 
     # The file first, on a stream of its own: a viewer that is slow or absent never holds it up.
     rec = rr.RecordingStream(APP_ID, recording_id=rid)
@@ -556,6 +545,6 @@ def _facts(res) -> dict:
     summary = [f"study/summary/{ent}" for ent, stems in SUMMARY_GROUPS.items()
                if any(st + k in s.columns for st in stems for k in _KIND_SUFFIXES)]
     tw_sw = bool("waveform" in s.columns and {"trapezoid", "sinusoid"} <= set(s["waveform"].unique())
-                 and len([f for f in _factor_names(res) if f != "waveform"]))
+                 and len([f for f in factor_names(res) if f != "waveform"]))
     return {"axis": axis, "axis_timeline": ax_tl, "groups": groups, "summary": summary, "tw_sw": tw_sw,
             "branches": branch_tables(res)[0] is not None}

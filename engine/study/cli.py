@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 from herringbone.errors import InputError
+from herringbone.sinks.common import parse_rerun_mode
+from herringbone.study.runner import run_study
+from herringbone.study.schema import load_study
 
 
 def cmd_run(args) -> int:
-    from herringbone.study.runner import run_study
-    from herringbone.study.schema import load_study
-
     study = load_study(args.study)
     if args.workers is not None and args.workers < 1:
         raise InputError("must be >= 1", source="--workers")
@@ -27,11 +28,11 @@ def cmd_run(args) -> int:
 
 
 def _with_record(study, mode):
-    import dataclasses
-
-    if not (mode in ("save", "spawn", "off") or mode.startswith("connect")):
-        raise InputError(f"must be save, spawn, connect=ADDR or off, got {mode!r}", source="--rerun")
-    return dataclasses.replace(study, record={**study.record, "rerun": mode})
+    try:
+        parsed = parse_rerun_mode(mode)
+    except InputError as exc:
+        raise exc.located(source="--rerun") from None
+    return dataclasses.replace(study, record={**study.record, "rerun": "off" if parsed.kind == "off" else mode})
 
 
 def _after_run(study, out: Path, args) -> None:

@@ -21,6 +21,7 @@ from herringbone.parameters.gearset import (INTEGER_PARAMETERS, PARAMETER_NAMES,
 from herringbone.parameters.run_settings import (FACTOR_SETTINGS, INTEGER_SETTINGS, RunSettings, coerce_setting,
                                                  setting_names)
 from herringbone.parameters.yamlio import load_yaml_file
+from herringbone.sinks.common import parse_rerun_mode
 
 SCHEMA_VERSION = 1
 TOP_KEYS = ("schema", "name", "description", "gearset", "base_parameters", "set", "factors", "design", "solver", "sweep",
@@ -540,12 +541,11 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     rec = ctx.mapping(rec_spec, "record", RECORD_KEYS)
     record = {}
     if "rerun" in rec:
-        v = rec["rerun"]
-        if v is False or v is None:
-            v = "off"
-        if not isinstance(v, str) or not (v in ("save", "spawn", "off") or v.startswith("connect")):
-            raise ctx.error("record.rerun", f"must be save, spawn, connect=ADDR or off, got {v!r}")
-        record["rerun"] = v
+        try:
+            mode = parse_rerun_mode(rec["rerun"])
+            record["rerun"] = "off" if mode.kind == "off" else rec["rerun"]      # as written
+        except InputError as exc:
+            raise ctx.error("record.rerun", exc.problem) from None
     confirm = top.get("confirm_large", False)
     if not isinstance(confirm, bool):
         raise ctx.error("confirm_large", f"expected true or false, got {confirm!r}")
