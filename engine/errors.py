@@ -58,6 +58,12 @@ def lookup_line(lines: dict, key: str) -> int | None:
     return None
 
 
+def brief(value, limit: int = 60) -> str:
+    """repr of a value for a one-line message, cut short (a 100 000-element list is not echoed back)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
+
+
 def nearest(name: str, candidates) -> str | None:
     """The candidate closest to a misspelt name, if any is close."""
     import difflib

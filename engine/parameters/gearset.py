@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from herringbone.errors import InputError, nearest
+from herringbone.errors import InputError, brief, nearest
 from herringbone.parameters.yamlio import load_yaml_file
 
 TOPOLOGIES = ("planetary", "pair")
@@ -182,16 +182,16 @@ _RANGE: dict[str, tuple[float | None, bool, float | None, bool]] = {
 def _check_number(name: str, value: Any) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         kind = "an integer" if name in _INT else "a number"
-        raise InputError(f"expected {kind}, got {value!r}", key=name)
+        raise InputError(f"expected {kind}, got {brief(value)}", key=name)
     if name in _INT:
         if isinstance(value, float):
             if not value.is_integer():
-                raise InputError(f"expected an integer, got {value!r}", key=name)
+                raise InputError(f"expected an integer, got {brief(value)}", key=name)
             value = int(value)
     else:
         value = float(value)
         if not math.isfinite(value):
-            raise InputError(f"expected a finite number, got {value!r}", key=name)
+            raise InputError(f"expected a finite number, got {brief(value)}", key=name)
     lo, lo_inc, hi, hi_inc = _RANGE.get(name, (None, False, None, False))
     if lo is not None and (value < lo or (value == lo and not lo_inc)):
         rel = ">=" if lo_inc else ">"
@@ -208,11 +208,11 @@ def check_value(name: str, value: Any) -> Any:
         return None
     if name in _CHOICE:
         if not isinstance(value, str) or value not in _CHOICE[name]:
-            raise InputError(f"must be one of {', '.join(_CHOICE[name])}, got {value!r}", key=name)
+            raise InputError(f"must be one of {', '.join(_CHOICE[name])}, got {brief(value)}", key=name)
         return value
     if name in _STIFFNESS and isinstance(value, str):
         if value != "iso":
-            raise InputError(f"expected a stiffness in GN/m or 'iso', got {value!r}", key=name)
+            raise InputError(f"expected a stiffness in GN/m or 'iso', got {brief(value)}", key=name)
         return value
     if name == "planet_angles_deg":
         if not isinstance(value, (list, tuple)) or not value:
@@ -220,7 +220,7 @@ def check_value(name: str, value: Any) -> Any:
         out = []
         for i, v in enumerate(value):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InputError(f"expected a number, got {v!r}", key=f"{name}[{i}]")
+                raise InputError(f"expected a number, got {brief(v)}", key=f"{name}[{i}]")
             out.append(float(v))
         return tuple(out)
     return _check_number(name, value)
@@ -286,7 +286,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     from herringbone.parameters.yamlio import parse_scalar
 
     if "=" not in text:
-        raise InputError(f"expected key=value, got {text!r}", source="--set")
+        raise InputError(f"expected key=value, got {brief(text)}", source="--set")
     key, raw = text.split("=", 1)
     key = key.strip()
     try:

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
-from herringbone.errors import InputError, nearest
+from herringbone.errors import InputError, brief, nearest
 
 INITIAL_STATES = ("static", "zero", "previous")
 METHODS = ("integrate", "shooting", "continuation")   # shooting, continuation: herringbone.orbits
@@ -126,22 +126,22 @@ def coerce_setting(name: str, value: Any) -> Any:
         return None
     if sp.kind is bool:
         if not isinstance(value, bool):
-            raise InputError(f"expected true or false, got {value!r}", key=name)
+            raise InputError(f"expected true or false, got {brief(value)}", key=name)
         return value
     if sp.kind is str:
         if not isinstance(value, str) or value not in sp.choices:
             hint = nearest(value, sp.choices) if isinstance(value, str) else None
-            raise InputError(f"must be one of {', '.join(sp.choices)}, got {value!r}"
+            raise InputError(f"must be one of {', '.join(sp.choices)}, got {brief(value)}"
                              + (f" (did you mean '{hint}'?)" if hint else ""), key=name)
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         what = "an integer" if sp.kind is int else "a number"
-        raise InputError(f"expected {what}{' or auto' if sp.auto else ''}, got {value!r}", key=name)
+        raise InputError(f"expected {what}{' or auto' if sp.auto else ''}, got {brief(value)}", key=name)
     if not math.isfinite(value):
-        raise InputError(f"expected a finite number, got {value!r}", key=name)
+        raise InputError(f"expected a finite number, got {brief(value)}", key=name)
     if sp.kind is int:
         if isinstance(value, float) and not value.is_integer():
-            raise InputError(f"expected an integer, got {value!r}", key=name)
+            raise InputError(f"expected an integer, got {brief(value)}", key=name)
         value = int(value)
     else:
         value = float(value)

@@ -14,14 +14,16 @@ class Loader(yaml.SafeLoader):
     """SafeLoader that also reads ``1e7`` and ``1.3e7`` as floats (YAML 1.2 style), as users write them."""
 
 
-Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+# The same rules on libyaml's parser where PyYAML was built with it (several times faster on files).
+FastLoader = type("FastLoader", (yaml.CSafeLoader,), {}) if getattr(yaml, "__with_libyaml__", False) else Loader
+
+_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                 |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
                 |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                 |[-+]?\.(?:inf|Inf|INF)
-                |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
+                |\.(?:nan|NaN|NAN))$""", re.X)
+for _cls in {Loader, FastLoader}:
+    _cls.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 
 def parse_scalar(text: str):
@@ -49,8 +51,12 @@ def _walk(node, prefix: str, lines: dict) -> None:
 def load_yaml_text(text: str, source: str) -> tuple[object, dict]:
     """Parse YAML text; return (data, {dotted key path: line number})."""
     try:
-        node = yaml.compose(text, Loader=Loader)
-        data = yaml.load(text, Loader=Loader)
+        loader = FastLoader(text)
+        try:
+            node = loader.get_single_node()         # one parse: the data and the line marks from one tree
+            data = loader.construct_document(node) if node is not None else None
+        finally:
+            loader.dispose()
         lines: dict = {}
         if node is not None:
             _walk(node, "", lines)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from herringbone.errors import InputError, lookup_line, nearest
+from herringbone.errors import InputError, brief, lookup_line, nearest
 from herringbone.integrate.metrics import PER_KIND_METRICS
 from herringbone.parameters.gearset import (INTEGER_PARAMETERS, PARAMETER_NAMES, check_value, gearset_from_mapping,
                                             gearset_mapping)
@@ -34,6 +34,7 @@ DESIGNS = ("full_factorial", "zip", "lhs", "sobol", "sensitivity")
 NAMED_HELIX = ("beta0_sp", "beta0_rp", "beta0")
 FACTOR_EXTRA = FACTOR_SETTINGS             # run settings that may also be varied
 LARGE_DESIGN = 1_000_000                    # variants beyond this need confirm_large: true
+MAX_LEVELS = 10_000_000                     # levels one generator may make (linspace, logspace, range)
 
 
 @dataclass(frozen=True)
@@ -185,7 +186,7 @@ class _Ctx:
     def integer(self, value: Any, key: str, lo: int | None = None, hi: int | None = None) -> int:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or (
                 isinstance(value, float) and not value.is_integer()):
-            raise self.error(key, f"expected an integer, got {value!r}")
+            raise self.error(key, f"expected an integer, got {brief(value)}")
         v = int(value)
         if lo is not None and v < lo:
             raise self.error(key, f"must be >= {lo}, got {v}")
@@ -196,7 +197,7 @@ class _Ctx:
     def number(self, value: Any, key: str, lo: float | None = None, hi: float | None = None,
                lo_open: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(key, f"expected a number, got {value!r}")
+            raise self.error(key, f"expected a number, got {brief(value)}")
         v = float(value)
         if lo is not None and (v < lo or (lo_open and v == lo)):
             raise self.error(key, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
@@ -207,7 +208,7 @@ class _Ctx:
     def choice(self, value: Any, key: str, options: tuple[str, ...]) -> str:
         if not isinstance(value, str) or value not in options:
             hint = nearest(str(value), options) if isinstance(value, str) else None
-            raise self.error(key, f"must be one of {', '.join(options)}, got {value!r}"
+            raise self.error(key, f"must be one of {', '.join(options)}, got {brief(value)}"
                              + (f" (did you mean '{hint}'?)" if hint else ""))
         return value
 
@@ -232,7 +233,7 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
         for i, v in enumerate(spec):
             if isinstance(v, str) and name == "helix_angle_deg":
                 if v not in NAMED_HELIX:
-                    raise ctx.error(f"{key}[{i}]", f"unknown named helix angle {v!r}; use a number or one "
+                    raise ctx.error(f"{key}[{i}]", f"unknown named helix angle {brief(v)}; use a number or one "
                                     f"of {', '.join(NAMED_HELIX)}")
             elif isinstance(v, (dict, list)):
                 raise ctx.error(f"{key}[{i}]", f"expected a value, got {_tname(v)}")
@@ -257,7 +258,7 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
                 raise ctx.error(k2, "expected [first, last, count]")
             a = ctx.number(arg[0], f"{k2}[0]")
             b = ctx.number(arg[1], f"{k2}[1]")
-            n = ctx.integer(arg[2], f"{k2}[2]", lo=1)
+            n = ctx.integer(arg[2], f"{k2}[2]", lo=1, hi=MAX_LEVELS)
             if kind == "logspace":
                 if a <= 0 or b <= 0:
                     raise ctx.error(k2, "logspace needs positive first and last values")
@@ -275,7 +276,7 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
             if st == 0 or (b - a) / st < 0:
                 raise ctx.error(f"{k2}[2]", "step must be nonzero and point from start to stop")
             n = int(math.floor((b - a) / st + 1e-9)) + 1
-            if n > 10_000_000:
+            if n > MAX_LEVELS:
                 raise ctx.error(k2, f"{n} levels is too many")
             vals = [a + i * st for i in range(n)]
             if name in INTEGER_PARAMETERS or name in INTEGER_SETTINGS:
@@ -406,7 +407,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     if "schema" not in top:
         raise ctx.error("schema", f"missing; write 'schema: {SCHEMA_VERSION}' at the top")
     if top["schema"] != SCHEMA_VERSION:
-        raise ctx.error("schema", f"unsupported schema version {top['schema']!r}; this herringbone reads "
+        raise ctx.error("schema", f"unsupported schema version {brief(top['schema'])}; this herringbone reads "
                         f"schema {SCHEMA_VERSION}")
     name = top.get("name")
     if not isinstance(name, str) or not name.strip():
@@ -548,7 +549,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
             raise ctx.error("record.rerun", exc.problem) from None
     confirm = top.get("confirm_large", False)
     if not isinstance(confirm, bool):
-        raise ctx.error("confirm_large", f"expected true or false, got {confirm!r}")
+        raise ctx.error("confirm_large", f"expected true or false, got {brief(confirm)}")
     study = Study(path=source, name=name.strip(), description=description, gearset_spec=spec_used, base=base,
                   overrides=dict(overrides), factors=factors, design=design, solver=solver, sweep=sweep,
                   outputs=outputs, record=record, confirm_large=confirm, lines=dict(ctx.lines))
@@ -563,7 +564,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     if design.kind == "sensitivity":
         for i, o in enumerate(design.outputs):
             if not _known_output(o, base_gs.is_planetary):
-                raise ctx.error(f"design.sensitivity.outputs[{i}]", f"unknown result column {o!r}")
+                raise ctx.error(f"design.sensitivity.outputs[{i}]", f"unknown result column {brief(o)}")
     return study
 
 
