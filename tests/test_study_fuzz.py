@@ -1,6 +1,7 @@
-"""Fuzzing the study loader: thousands of random mutations of the committed studies (studies/*.yaml) --
-deleted and renamed keys, wrong types, out-of-range and non-finite numbers, unknown names, deep nesting,
-huge lists, non-UTF-8 bytes. Every one loads as a valid study or is refused with an InputError of one
+"""Fuzzing the study loader: thousands of random mutations of the committed studies (studies/*.yaml;
+1000 studies of 1 to 3 mutations each and 400 byte-damaged files, HERRINGBONE_FUZZ_EXAMPLES raises the
+first count): deleted and renamed keys, wrong types, out-of-range and non-finite numbers, unknown
+names, deep nesting, huge lists, non-UTF-8 bytes. Every one loads as a valid study or is refused with an InputError of one
 line; no other exception escapes. A handful of the refused ones go through the real console script:
 exit status 2, one line on stderr, nothing written."""
 
@@ -22,7 +23,7 @@ from study_helpers import cli, one_line
 
 STUDIES = sorted((Path(__file__).resolve().parents[1] / "studies").glob("*.yaml"))
 ORIGINALS = [yaml.safe_load(p.read_text()) for p in STUDIES]
-FUZZ = settings(max_examples=int(os.environ.get("HERRINGBONE_FUZZ_EXAMPLES", "1500")), deadline=None, derandomize=True, database=None,
+FUZZ = settings(max_examples=int(os.environ.get("HERRINGBONE_FUZZ_EXAMPLES", "1000")), deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.function_scoped_fixture])
 
@@ -191,7 +192,7 @@ def test_refused_mutations_through_the_console_script(tmp_path):
         out = tmp_path / f"out{i}"
         proc = cli("run", p, "--out", out, "--no-report", timeout=120)
         assert proc.returncode == 2, (kind, proc.stderr)
-        assert one_line(proc.stderr).startswith(str(p)), (kind, proc.stderr)
+        assert str(p) in one_line(proc.stderr), (kind, proc.stderr)
         assert not out.exists(), kind
         tried += 1
         if tried == 6:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from herringbone.errors import InputError
 from herringbone.sinks.common import parse_rerun_mode
+from herringbone.sinks.report import write_report
 from herringbone.study.runner import run_study
 from herringbone.study.schema import load_study
 
@@ -37,14 +38,12 @@ def _with_record(study, mode):
 
 def _after_run(study, out: Path, args) -> None:
     if not args.no_report:
-        from herringbone.sinks.report import write_report
-
         page = write_report(out)
         print(f"report: {page}", file=sys.stderr)
     mode = study.record.get("rerun", "off")
     if mode != "off":
         try:
-            from herringbone.sinks.rerun_sink import record_results
+            from herringbone.sinks.rerun_sink import record_results    # rerun-sdk: optional, heavy
         except ImportError:
             return
         path = record_results(out, mode=mode)
@@ -53,8 +52,6 @@ def _after_run(study, out: Path, args) -> None:
 
 
 def cmd_report(args) -> int:
-    from herringbone.sinks.report import write_report
-
     page = write_report(Path(args.dir))
     print(page)
     return 0
