@@ -38,7 +38,7 @@ stable, n_unstable, bifurcation) and ``special_points()`` (BifurcationKit-like: 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -258,7 +258,7 @@ def _point(stepper, b, idx, speed, u, mono, stats, model, period) -> Point:
 
 def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options: ContinuationOptions | None = None, *,
                       u0: np.ndarray | None = None, initial_states: Sequence | None = None,
-                      steps_per_period=None, settings: RunSettings | None = None,
+                      settings: RunSettings | Sequence[RunSettings] | None = None,
                       branch_ids: Sequence[int] | None = None) -> ContinuationResult:
     """Continue one branch per variant in speed, all in lock step; detect, locate and classify bifurcations.
 
@@ -269,7 +269,7 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
     speed is what the ensemble does too).
     """
     o = options or ContinuationOptions()
-    batch = items if isinstance(items, ShootingBatch) else ShootingBatch(items, steps_per_period, settings)
+    batch = items if isinstance(items, ShootingBatch) else ShootingBatch(items, settings)
     V = len(batch.models)
     bids = list(branch_ids) if branch_ids is not None else list(range(V))
     stepper = _Stepper(batch, range(V), o)

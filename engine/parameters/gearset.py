@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from herringbone.errors import InputError, nearest
+from herringbone.errors import InputError, brief, nearest
 from herringbone.parameters.yamlio import load_yaml_file
 
 TOPOLOGIES = ("planetary", "pair")
@@ -173,7 +173,9 @@ _TWIST = {
 }
 PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(GearSet))
 
-_INT = {"halves", "n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear"}
+# The integer parameters: the one list (study designs round generated levels of these).
+INTEGER_PARAMETERS: tuple[str, ...] = ("halves", "n_planets", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear")
+_INT = frozenset(INTEGER_PARAMETERS)
 _CHOICE = {"topology": TOPOLOGIES, "waveform": WAVEFORMS, "sinusoid_phase": SINUSOID_PHASES,
            "mesh_damping": MESH_DAMPING}
 _STIFFNESS = {"k_mean_sp_gn_m", "k_mean_rp_gn_m", "k_mean_gn_m"}
@@ -215,16 +217,16 @@ _RANGE: dict[str, tuple[float | None, bool, float | None, bool]] = {
 def _check_number(name: str, value: Any) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         kind = "an integer" if name in _INT else "a number"
-        raise InputError(f"expected {kind}, got {value!r}", key=name)
+        raise InputError(f"expected {kind}, got {brief(value)}", key=name)
     if name in _INT:
         if isinstance(value, float):
             if not value.is_integer():
-                raise InputError(f"expected an integer, got {value!r}", key=name)
+                raise InputError(f"expected an integer, got {brief(value)}", key=name)
             value = int(value)
     else:
         value = float(value)
         if not math.isfinite(value):
-            raise InputError(f"expected a finite number, got {value!r}", key=name)
+            raise InputError(f"expected a finite number, got {brief(value)}", key=name)
     lo, lo_inc, hi, hi_inc = _RANGE.get(name, (None, False, None, False))
     if lo is not None and (value < lo or (value == lo and not lo_inc)):
         rel = ">=" if lo_inc else ">"
@@ -235,18 +237,19 @@ def _check_number(name: str, value: Any) -> float | int:
     return value
 
 
-def _coerce(name: str, value: Any) -> Any:
+def check_value(name: str, value: Any) -> Any:
+    """One parameter's value checked on its own (type, range, choices); InputError with the key."""
     if value is None:
         return None
     if name in TRANSLATIONAL_NAMES:
         return _coerce_translational(name, value)
     if name in _CHOICE:
         if not isinstance(value, str) or value not in _CHOICE[name]:
-            raise InputError(f"must be one of {', '.join(_CHOICE[name])}, got {value!r}", key=name)
+            raise InputError(f"must be one of {', '.join(_CHOICE[name])}, got {brief(value)}", key=name)
         return value
     if name in _STIFFNESS and isinstance(value, str):
         if value != "iso":
-            raise InputError(f"expected a stiffness in GN/m or 'iso', got {value!r}", key=name)
+            raise InputError(f"expected a stiffness in GN/m or 'iso', got {brief(value)}", key=name)
         return value
     if name == "planet_angles_deg":
         if not isinstance(value, (list, tuple)) or not value:
@@ -254,7 +257,7 @@ def _coerce(name: str, value: Any) -> Any:
         out = []
         for i, v in enumerate(value):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InputError(f"expected a number, got {v!r}", key=f"{name}[{i}]")
+                raise InputError(f"expected a number, got {brief(v)}", key=f"{name}[{i}]")
             out.append(float(v))
         return tuple(out)
     return _check_number(name, value)
@@ -352,7 +355,7 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
         if not isinstance(data, Mapping):
             raise InputError(f"expected a mapping of gear-set parameters, got {type(data).__name__}")
         topology = data.get("topology", "planetary")
-        topology = _coerce("topology", topology)
+        topology = check_value("topology", topology)
         values: dict[str, Any] = {}
         for key, value in data.items():
             if not isinstance(key, str) or key not in PARAMETER_NAMES:
@@ -362,7 +365,7 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
             other = _PAIR_ONLY if topology == "planetary" else _PLANETARY_ONLY
             if key in other and value is not None:
                 raise InputError(f"not a parameter of topology '{topology}'", key=key)
-            values[key] = _coerce(key, value)
+            values[key] = check_value(key, value)
         if topology == "pair":
             values.setdefault("n_planets", None)
             values["n_planets"] = None
@@ -405,7 +408,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     from herringbone.parameters.yamlio import parse_scalar
 
     if "=" not in text:
-        raise InputError(f"expected key=value, got {text!r}", source="--set")
+        raise InputError(f"expected key=value, got {brief(text)}", source="--set")
     key, raw = text.split("=", 1)
     key = key.strip()
     try:
@@ -461,6 +464,6 @@ def load_gearset(spec: str | Mapping[str, Any], overrides: Mapping[str, Any] | N
 
 __all__ = [
     "GearSet", "PARAMETER_NAMES", "TOPOLOGIES", "WAVEFORMS", "gearset_from_mapping", "load_gearset",
-    "preset_names", "parse_override", "gearset_mapping",
+    "preset_names", "parse_override", "gearset_mapping", "INTEGER_PARAMETERS", "check_value",
 ]
 

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 from herringbone.errors import InputError
+from herringbone.sinks.common import parse_rerun_mode
+from herringbone.sinks.report import write_report
+from herringbone.study.runner import run_study
+from herringbone.study.schema import load_study
 
 
 def cmd_run(args) -> int:
-    from herringbone.study.runner import run_study
-    from herringbone.study.schema import load_study
-
     study = load_study(args.study)
     if args.workers is not None and args.workers < 1:
         raise InputError("must be >= 1", source="--workers")
@@ -27,23 +29,21 @@ def cmd_run(args) -> int:
 
 
 def _with_record(study, mode):
-    import dataclasses
-
-    if not (mode in ("save", "spawn", "off") or mode.startswith("connect")):
-        raise InputError(f"must be save, spawn, connect=ADDR or off, got {mode!r}", source="--rerun")
-    return dataclasses.replace(study, record={**study.record, "rerun": mode})
+    try:
+        parsed = parse_rerun_mode(mode)
+    except InputError as exc:
+        raise exc.located(source="--rerun") from None
+    return dataclasses.replace(study, record={**study.record, "rerun": "off" if parsed.kind == "off" else mode})
 
 
 def _after_run(study, out: Path, args) -> None:
     if not args.no_report:
-        from herringbone.sinks.report import write_report
-
         page = write_report(out)
         print(f"report: {page}", file=sys.stderr)
     mode = study.record.get("rerun", "off")
     if mode != "off":
         try:
-            from herringbone.sinks.rerun_sink import record_results
+            from herringbone.sinks.rerun_sink import record_results    # rerun-sdk: optional, heavy
         except ImportError:
             return
         path = record_results(out, mode=mode)
@@ -52,8 +52,6 @@ def _after_run(study, out: Path, args) -> None:
 
 
 def cmd_report(args) -> int:
-    from herringbone.sinks.report import write_report
-
     page = write_report(Path(args.dir))
     print(page)
     return 0

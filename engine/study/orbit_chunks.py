@@ -9,7 +9,7 @@ variants into batches of one topology shape (shooting) or into branches over the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -68,8 +68,7 @@ def run_orbit_chunk(study, indices: list[int], gearsets: list, cols: list[dict],
 
     if sv.method == "shooting":
         for members in groups.values():
-            steps = [settings[k].steps_per_period for k in members]
-            batch = ShootingBatch([models[k] for k in members], steps, settings[members[0]])
+            batch = ShootingBatch([models[k] for k in members], [settings[k] for k in members])
             init = None
             if initial_states is not None:
                 init = [initial_states[k] for k in members]
@@ -115,14 +114,14 @@ def run_orbit_chunk(study, indices: list[int], gearsets: list, cols: list[dict],
             hi = max(lo_hi[bi][1] for bi in bis)
             spacing = min(lo_hi[bi][2] for bi in bis)
             # steps per period: the largest of the range (resolved at the lowest speed), fixed on a branch
-            steps = []
+            fixed = []
             for k in ks:
-                if settings[k].steps_per_period:
-                    steps.append(settings[k].steps_per_period)
-                else:
+                st = settings[k]
+                if st.steps_per_period is None:
                     m_lo = assemble(models[k].gearset.replace(speed_rpm=lo))
-                    steps.append(resolve_for(m_lo, settings[k]).steps_per_period)
-            batch = ShootingBatch([models[k] for k in ks], steps, settings[ks[0]])
+                    st = replace(st, steps_per_period=resolve_for(m_lo, st).steps_per_period)
+                fixed.append(st)
+            batch = ShootingBatch([models[k] for k in ks], fixed)
             opts = ContinuationOptions(period=q, step_rpm=float(sv_step(sv)), direction=direction,
                                        speed_min_rpm=lo - 1e-6, speed_max_rpm=hi + 1e-6,
                                        max_points=max(200, int(40 * (hi - lo) / max(sv_step(sv), 1.0))),
