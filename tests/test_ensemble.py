@@ -473,9 +473,9 @@ from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.kernels.rk4 import LANES
 from herringbone.parameters.gearset import load_gearset
 from herringbone.parameters.run_settings import RunSettings
-paper = load_gearset("paper2016")
-sets = [paper.replace(speed_rpm=s, backlash_um=b) for s in (5000.0, 9000.0, 11600.0) for b in (0.0, 10.0, 20.0)]
-sets += [paper.replace(speed_rpm=7000.0, helix_angle_deg=0.0)]
+pair = load_gearset("pair_helical")          # two half-meshes: a kernel that compiles in seconds at 8 lanes
+sets = [pair.replace(speed_rpm=s, backlash_um=b) for s in (3000.0, 6000.0, 9000.0) for b in (0.0, 10.0, 20.0)]
+sets += [pair.replace(speed_rpm=7000.0, helix_angle_deg=0.0)]
 st = [RunSettings(transient_periods=10 + 5 * (v % 3), record_periods=12, steps_per_period=64 + 16 * (v % 2))
       for v in range(len(sets))]
 res = run_batch(sets, st)
@@ -488,7 +488,8 @@ print(LANES, h.hexdigest())
 
 
 def test_results_do_not_depend_on_the_lane_count():
-    """The lanes never mix: the same batch (mixed step counts, transients, a spur variant) run with 4
+    """The lanes never mix: the same batch of double-helical pairs (mixed step counts, transients,
+    backlash, a spur variant) run with 4
     and with 8 f64 lanes per pack (each in a fresh process, HERRINGBONE_LANES) gives bit-identical
     results, so the lane count a host picks does not change any number."""
     import os
