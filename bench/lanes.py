@@ -3,7 +3,7 @@
 The kernel integrates four variants per thread in SIMD lanes; a pack's lanes share one time loop.
 On a grid over speed, variants of one speed share their steps per period and transient and fill
 packs with one clock; with speeds drawn at random (a Latin-hypercube or Sobol study) every variant has
-its own steps per period (they follow the mesh frequency, MODEL.md 5) and the lanes of a pack keep
+its own steps per period (they follow the mesh frequency, docs/model.md (5.1)) and the lanes of a pack keep
 their own clocks. Both runs go through herringbone.integrate.ensemble.run_batch with the resolved default steps.
 
 Lane count (``--widths 1 2 4 8``): the same batch in a fresh process per f64 lane count

@@ -13,7 +13,7 @@ period with 2(n-1) = 16 tangent vectors). Brute force: :func:`herringbone.integr
 state with transients 25, 50, 100, ... periods until every variant's peak Kv is within 1e-6 of the
 shooting value; its time is that of the first transient that reaches it (record window 12 periods,
 the shortest the ensemble allows with Q = 4), and the table also shows the default transient
-(MODEL.md 5: the longer of 200 periods and 20 / min(zeta omega)). Both warm (kernels compiled).
+(docs/model.md (5.2): the longer of 200 periods and 20 / min(zeta omega)). Both warm (kernels compiled).
 """
 
 from __future__ import annotations

@@ -66,7 +66,7 @@ def make_variants(V: int, S: int, T: int, P: int):
 
 
 def dense_blocks(models, shape, pr, z0):
-    """Reduced basis in the scaled variables: x = Phi y, Phi^T M Phi = I (MODEL.md 3)."""
+    """Reduced basis in the scaled variables: x = Phi y, Phi^T M Phi = I (docs/model.md (3.14))."""
     from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)

@@ -1,4 +1,4 @@
-"""herringbone engine: nonlinear dynamics of double-helical planetary gear sets (see MODEL.md)."""
+"""herringbone engine: nonlinear dynamics of double-helical planetary gear sets (see docs/model.md)."""
 
 from herringbone.errors import InputError as InputError
 from herringbone.parameters.gearset import GearSet as GearSet, load_gearset as load_gearset, gearset_from_mapping as gearset_from_mapping

@@ -88,7 +88,7 @@ def cmd_inspect(args) -> int:
         from herringbone.parameters.run_settings import RunSettings
 
         out = dict(d)
-        # The full resolved parameter set: every gear-set name and the run settings of MODEL.md 7, the
+        # The full resolved parameter set: every gear-set name and the run settings of docs/model.md section 7, the
         # latter with their defaults resolved for this set at its speed (transient, steps per period).
         run = resolve_for(assemble(gs), RunSettings())
         out["parameters"] = {**gs.to_dict(), "initial_state": run.initial_state,
@@ -218,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     def gearset_args(sp):
         sp.add_argument("gearset", metavar="GEARSET", help="a preset name (e.g. paper2016) or a YAML file")
         sp.add_argument("--set", action="append", metavar="KEY=VALUE",
-                        help="override a parameter (MODEL.md section 7 names); repeatable")
+                        help="override a parameter (docs/model.md section 7 names); repeatable")
         sp.add_argument("--json", action="store_true", help="machine-readable output")
 
     sp = sub.add_parser("inspect", help="derived geometry, cases, phases, stiffness, DOF")

@@ -1,5 +1,5 @@
 # Jumps and hysteresis: speed swept up and down through the resonance with the state continued from
-# one speed to the next, at a light load so the teeth separate (MODEL.md 5: coexisting steady states).
+# one speed to the next, at a light load so the teeth separate (docs/model.md section 5: coexisting steady states).
 schema: 1
 name: hysteresis-sweep
 gearset: paper2016

@@ -14,7 +14,7 @@ from herringbone.parameters.gearset import load_gearset
 
 @pytest.fixture(scope="session")
 def paper():
-    """The paper2016 preset (MODEL.md section 6)."""
+    """The paper2016 preset (docs/model.md section 6)."""
     return load_gearset("paper2016")
 
 

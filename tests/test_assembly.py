@@ -1,4 +1,4 @@
-"""Equations of motion (MODEL.md 3): G, K_t, F_ext and the rigid-body mode, the torque balance, the
+"""Equations of motion (docs/model.md section 3): G, K_t, F_ext and the rigid-body mode, the torque balance, the
 reduced basis and projector, and the static solution that loads every half-mesh with F_0."""
 
 from __future__ import annotations

@@ -59,14 +59,14 @@ def test_inspect_json_has_stable_keys(inspect_paper):
 
 def test_inspect_json_parameters_cover_section7(inspect_paper):
     """inspect --json includes the full resolved parameter set under 'parameters': every gear-set and run
-    name of MODEL.md section 7 (null where it does not apply to the topology)."""
+    name of docs/model.md section 7 (null where it does not apply to the topology)."""
     params = inspect_paper["parameters"]
     for name in SECTION7_GEARSET:
         assert name in params, name
     assert params["z_sun"] == 23 and params["z_pinion"] is None
     assert params["helix_angle_deg"] == 16.0
     # run settings resolved for this set: at least 200 mesh periods of transient, 48 recorded, and steps
-    # per period from the highest natural frequency (MODEL.md 5)
+    # per period from the highest natural frequency (docs/model.md (5.1))
     assert params["initial_state"] == "static"
     assert params["record_periods"] == 48 and params["transient_periods"] >= 200
     assert params["steps_per_period"] >= 64 and params["period_tol"] == 1e-6

@@ -1,4 +1,4 @@
-"""Continuation in speed, bifurcation detection and branch switching (herringbone.orbits.continuation; MODEL.md 5).
+"""Continuation in speed, bifurcation detection and branch switching (herringbone.orbits.continuation; docs/model.md section 5).
 
 The backlash case is the paper's set at 400 N m (studies/hysteresis_sweep.yaml). What the continuation
 finds there (docs/periodic_orbits.md): the period-1 branch has a fold pair (about 9 070 and 10 900 r/min);
@@ -71,7 +71,7 @@ def test_detect_classifies_multiplier_crossings():
 
 
 def test_branch_table_columns_and_stability(branch):
-    """The branch table has one row per point with MODEL.md 7's orbit columns, and a stable orbit is one
+    """The branch table has one row per point with docs/model.md section 7's orbit columns, and a stable orbit is one
     whose largest multiplier lies inside the unit circle (n_unstable = 0)."""
     _, res = branch
     tb = res.table()
@@ -172,7 +172,7 @@ def _study(method: str, **solver):
 
 def test_studies_with_shooting_and_continuation(tmp_path):
     """`solver: {method: shooting}` and `{method: continuation}` run through the study runner: the summary
-    has MODEL.md 7's orbit columns per variant, continuation also writes branches.parquet and
+    has docs/model.md section 7's orbit columns per variant, continuation also writes branches.parquet and
     special_points.parquet (with the fold pair), a continuation without a speed sweep is refused at
     load, and the default method's resolved study (its fingerprint) is unchanged by the new keys."""
     import io

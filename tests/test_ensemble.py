@@ -289,7 +289,7 @@ def test_convergence_check_halving_the_step(paper):
 
 
 def test_simulate_returns_model_section7_table(paper):
-    """simulate() on a table of parameter columns returns one row per variant with the MODEL.md 7
+    """simulate() on a table of parameter columns returns one row per variant with the docs/model.md section 7
     columns: parameters, derived geometry, per-mesh and per-kind metrics, period, regime, dynamics,
     status; an impossible gear set is a 'failed' row with its reason, not an exception."""
     base = paper.to_dict()

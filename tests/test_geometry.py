@@ -1,4 +1,4 @@
-"""Derived gear geometry (MODEL.md section 1): the paper's numbers, the path of contact from first
+"""Derived gear geometry (docs/model.md section 1): the paper's numbers, the path of contact from first
 principles, the overlap ratio, and the self-consistent critical helix angle beta0 with the three cases."""
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def path_internal(module, alpha_n_deg, beta_deg, z_planet, z_ring, ha):
 # ---------------------------------------------------------------------------------------- tests
 def test_paper_explicit_beta0_is_48_5_deg(paper):
     """With m_n = 4.70 mm the paper's explicit criterion atan(eps_alpha p_bt / B) on the S-P mesh gives
-    its beta0 = 48.5 deg (MODEL.md 6)."""
+    its beta0 = 48.5 deg (docs/model.md section 6)."""
     geo = geometry(paper)
     assert geo.meshes["sp"].beta0_paper_deg == pytest.approx(48.5, abs=0.05)
     m = geo.meshes["sp"]
@@ -104,7 +104,7 @@ def test_paper_transverse_quantities(paper):
 
 
 def test_overlap_ratio_formula(paper):
-    """eps_beta = B tan(beta_b) / p_bt equals B sin(beta) / (pi m_n) (MODEL.md 1), for several angles."""
+    """eps_beta = B tan(beta_b) / p_bt equals B sin(beta) / (pi m_n) (docs/model.md (1.7)), for several angles."""
     for beta in (5.0, 16.0, 30.0):
         gs = paper.replace(helix_angle_deg=beta)
         geo = geometry(gs)
@@ -167,7 +167,7 @@ def test_beta0_is_root_of_eps_beta_equals_eps_alpha(paper, kind):
 
 def test_beta0_differs_from_paper_explicit_value(paper):
     """The self-consistent beta0 (root in beta of both sides) is not the paper's explicit value, which
-    compares tan(beta) instead of tan(beta_b) and freezes eps_alpha at the variant's beta (MODEL.md 1)."""
+    compares tan(beta) instead of tan(beta_b) and freezes eps_alpha at the variant's beta (docs/model.md section 1)."""
     geo = geometry(paper)
     for m in geo.meshes.values():
         assert m.beta0_deg < m.beta0_paper_deg - 1.0

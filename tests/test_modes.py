@@ -1,4 +1,4 @@
-"""Modal analysis of the mean-stiffness system and Campbell data (MODEL.md 3 and 5): mode count with
+"""Modal analysis of the mean-stiffness system and Campbell data (docs/model.md sections 3 and 5): mode count with
 the rigid mode removed, planet modes and their closed forms, rotational modes, damping ratios, and the
 phasing rule that decides which mesh harmonic excites which mode."""
 
@@ -122,7 +122,7 @@ def test_modes_are_mass_normalised_and_solve_the_eigenproblem(paper_model):
 
 
 def test_paper_modal_damping_ratios(paper_model):
-    """The modal damping ratios of the paper's set (zeta_m = zeta_t = 0.02) lie in 0.02-0.04 (MODEL.md 3)."""
+    """The modal damping ratios of the paper's set (zeta_m = zeta_t = 0.02) lie in 0.02-0.04 (docs/model.md section 3)."""
     for mode in modal_analysis(paper_model):
         assert 0.02 <= mode.damping_ratio <= 0.04
 
@@ -156,7 +156,7 @@ def _rule(model, group, l):
 @pytest.mark.parametrize("stagger", [0.0, 0.5])
 def test_campbell_phasing_rule(n, stagger):
     """Harmonic l excites rotational modes iff l z_s / N is an integer and planet modes iff it is not; the
-    in-phase family iff cos(pi l s) != 0 and the twist family iff sin(pi l s) != 0 (MODEL.md 5), for
+    in-phase family iff cos(pi l s) != 0 and the twist family iff sin(pi l s) != 0 (docs/model.md (5.15)), for
     stagger 0 and 0.5 and N = 3, 4, 5."""
     m = assemble(_gs(n, stagger=stagger))
     modes = modal_analysis(m)

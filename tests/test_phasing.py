@@ -1,4 +1,4 @@
-"""Mesh phasing (MODEL.md 2, Parker & Lin 2004): planet phases, the ring-sun phase gamma_rs, the stagger
+"""Mesh phasing (docs/model.md section 2, Parker & Lin 2004): planet phases, the ring-sun phase gamma_rs, the stagger
 of the two helix halves, and the assembly condition for explicit planet angles."""
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def test_gamma_rs_override_is_honoured(paper):
 def test_gamma_rs_derived_from_tooth_geometry(paper):
     """gamma_rs = frac(AP_sp/p_bt - AP_rp/p_bt + (0 for odd z_p, 1/2 for even)), with AP_sp =
     sqrt(r_ap^2 - r_bp^2) - r_bp tan(alpha_t) and AP_rp = r_br tan(alpha_t) - sqrt(r_ar^2 - r_br^2),
-    recomputed here from the radii (MODEL.md 2)."""
+    recomputed here from the radii (docs/model.md (1.8), (2.11))."""
     for zp, zs, zr in ((43, 23, 109), (44, 22, 110)):
         gs = paper.replace(z_sun=zs, z_planet=zp, z_ring=zr)
         geo = geometry(gs)

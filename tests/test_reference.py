@@ -1,4 +1,4 @@
-"""The numpy reference integrator (MODEL.md 5): Kv = 1 under constant stiffness, mean Kv = 1 in a periodic
+"""The numpy reference integrator (docs/model.md section 5): Kv = 1 under constant stiffness, mean Kv = 1 in a periodic
 steady state, agreement with scipy's DOP853 at two tolerances, closed-form linear harmonic responses of the
 planetary set and of the single-mesh oscillator, and tooth separation with backlash near resonance.
 Runs are kept short (a few thousand RK4 steps each)."""
@@ -31,7 +31,7 @@ def test_constant_stiffness_settles_to_kv_one():
 
 def test_converged_equilibrium_is_period_one():
     """A response that has decayed to the static equilibrium (a fixed point of the Poincare map) is
-    period 1 by MODEL.md 5's test max_k |P_n - P_(n-1)|_k <= tol max_k |P_n|_k."""
+    period 1 by the test of docs/model.md (5.10), max_k |P_n - P_(n-1)|_k <= tol max_k |P_n|_k."""
     gs = load_gearset("paper2016", {"waveform": "constant", "backlash_um": 0.0})
     r = simulate_reference(gs, RunSettings(initial_state="zero", transient_periods=90, record_periods=12,
                                            steps_per_period=64))

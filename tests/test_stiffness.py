@@ -1,4 +1,4 @@
-"""Time-varying mesh stiffness (MODEL.md 2): the trapezoid waveform from the contact-line length (M1) in
+"""Time-varying mesh stiffness (docs/model.md section 2): the trapezoid waveform from the contact-line length (2.1) in
 all three helix cases and the spur limit, its Fourier coefficients, and the aligned sinusoid."""
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ ALL = {"case1": CASE1, "case2": CASE2, "case3": CASE3, "spur": SPUR, "case1_ea_a
 
 
 def _kinks(ea, eb):
-    """Where one period of the TW can change slope or jump, derived here from (M1): the pair shape
+    """Where one period of the TW can change slope or jump, derived here from docs/model.md (2.1): the pair shape
     has corners at 0, min(ea, eb), max(ea, eb), ea + eb (spur: 0 and ea), folded into [0, 1)."""
     edges = [0.0, ea] if eb == 0.0 else [0.0, min(ea, eb), max(ea, eb), ea + eb]
     return np.unique(np.concatenate([[0.0, 1.0], np.mod(np.array(edges), 1.0)]))
@@ -96,7 +96,7 @@ def test_spur_from_gearset_is_rectangular():
 
 
 def _physical_plateau(gs, kind):
-    """Plateau of one pair's k_1 / k_m from (M1) in physical lengths: l = B tan(beta_b)/sin(beta_b) =
+    """Plateau of one pair's k_1 / k_m from docs/model.md (2.1) in physical lengths: l = B tan(beta_b)/sin(beta_b) =
     B / cos(beta_b) in case 1 and g / sin(beta_b) in case 3; k_1 = xi l with xi = k_m / L_m, L_m =
     eps_alpha B / cos(beta_b)."""
     geo = geometry(gs)
@@ -164,7 +164,7 @@ def test_tw_is_sum_of_shifted_single_pairs():
 
 
 def test_paper_tw_peaks(paper):
-    """The paper's k_m = 0.32 / 0.45 GN/m give TW peaks 2 k_m / eps_alpha = 0.407 / 0.498 GN/m (MODEL.md 6;
+    """The paper's k_m = 0.32 / 0.45 GN/m give TW peaks 2 k_m / eps_alpha = 0.407 / 0.498 GN/m (docs/model.md section 6;
     the paper reports 0.41 / 0.49)."""
     from herringbone.model.derived import derived_quantities
 
@@ -219,7 +219,7 @@ def _first_harmonic_phase(samples):
 @pytest.mark.parametrize("name", ["case1", "case2", "case3", "spur"])
 def test_sinusoid_shares_mean_range_and_phase_with_tw(name):
     """The aligned SW k_m (1 + r cos(omega t - phi_1)) has the TW's mean, by default its range (r = half
-    the TW peak-to-peak over k_m) and the phase phi_1 of the TW's first harmonic (MODEL.md 2)."""
+    the TW peak-to-peak over k_m) and the phase phi_1 of the TW's first harmonic (docs/model.md section 2)."""
     ea, eb = ALL[name]
     n = 1 << 14
     u = (np.arange(n) + 0.5) / n
@@ -236,7 +236,7 @@ def test_sinusoid_shares_mean_range_and_phase_with_tw(name):
 
 def test_paper_sw_phase_and_ratio(paper):
     """For the paper's geometry phi_1 is about 0.48 period (S-P) and 0.60 period (R-P), and the default
-    SW ratios are 0.318 and about 0.14 (MODEL.md 2)."""
+    SW ratios are 0.318 and about 0.14 (docs/model.md section 2)."""
     geo = geometry(paper)
     sp, rp = geo.meshes["sp"], geo.meshes["rp"]
     assert tw_first_harmonic_phase(sp.eps_alpha, sp.eps_beta) / (2 * np.pi) == pytest.approx(0.48, abs=0.01)

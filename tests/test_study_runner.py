@@ -104,7 +104,7 @@ def test_summary_columns_and_arrays(layout_run):
         assert c in s.columns, c
     assert (s["status"] == "ok").all()
     assert np.all(np.isfinite(s[per_kind].to_numpy(dtype=float)))
-    # mean Kv ~ 1 in a bounded steady state (MODEL.md 5), the per-kind max is the max over the meshes
+    # mean Kv ~ 1 in a bounded steady state (docs/model.md section 5), the per-kind max is the max over the meshes
     assert np.allclose(s["kv_mean_sp"], 1.0, atol=0.05)
     np.testing.assert_array_equal(s["kv_max_sp"], s[[f"kv_max_{m}" for m in MESHES[:6]]].max(axis=1))
     # the named helix angles sit exactly on case 2 of their mesh

@@ -4,7 +4,7 @@ mesh-force colours and the contact-zone markers of the 4N half-meshes.
 Frame: ring fixed, sun input turning counter-clockwise about +z, carrier and planets orbiting with
 the carrier, planets spinning clockwise (absolute). Lengths in mm, angles in rad, time in s.
 
-Placement (from the parameters, MODEL.md 1-2): the sun is turned so that at t = 0 a tooth pair of
+Placement (from the parameters, docs/model.md sections 1-2): the sun is turned so that at t = 0 a tooth pair of
 sp1L enters the zone of action at its leading face (t = 0 is the start of a cycle on sp1L, as in
 :mod:`herringbone.model.phasing`); every planet is turned to mesh with the sun without backlash, and the ring is
 turned to mesh with planet 1. Nothing else is imposed: the phases of the other meshes are what the

@@ -1,4 +1,4 @@
-"""Tooth geometry of the drawn gear set, built from the gear-set parameters (MODEL.md section 1).
+"""Tooth geometry of the drawn gear set, built from the gear-set parameters (docs/model.md section 1).
 
 Everything here is in millimetres and radians, in the transverse plane (x, y) with the gear axis along
 z. Gears carry standard teeth (no profile shift, tooth thickness and space width half the transverse

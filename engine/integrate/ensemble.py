@@ -1,4 +1,4 @@
-"""Ensemble driver: many variants through the Taichi RK4 kernel at once (MODEL.md 3 and 5).
+"""Ensemble driver: many variants through the Taichi RK4 kernel at once (docs/model.md sections 3 and 5).
 
 The driver assembles every variant (:func:`herringbone.model.assembly.assemble`), resolves its run settings
 (:func:`herringbone.parameters.run_settings.resolve_run` with the modal data of :mod:`herringbone.model.modes`), packs the
@@ -141,7 +141,7 @@ class BatchResult:
         return self.final_q_m[v, :n].copy(), self.final_qd_m_s[v, :n].copy()
 
     def dynamics(self) -> np.ndarray:
-        """periodic | quasi_periodic | chaotic | aperiodic (MODEL.md 5); '' where not ok."""
+        """periodic | quasi_periodic | chaotic | aperiodic (docs/model.md (5.11)); '' where not ok."""
         out = []
         for v in range(len(self)):
             if self.status[v] != "ok":
@@ -156,7 +156,7 @@ class BatchResult:
         return np.array(out, dtype=object)
 
     def rows(self) -> list[dict]:
-        """One dict of MODEL.md section 7 result columns per variant (metrics, regime, period, ...)."""
+        """One dict of docs/model.md section 7 result columns per variant (metrics, regime, period, ...)."""
         out: list[dict] = [{} for _ in range(len(self))]
         for members, cols in self._column_groups():
             keys = list(cols)
@@ -219,7 +219,7 @@ class BatchResult:
 
 # ---------------------------------------------------------------------------------------- packing
 def resolve_for(model: Model, settings: RunSettings) -> ResolvedRun:
-    """Steps from the highest natural frequency, transient from the slowest modal decay (MODEL.md 5)."""
+    """Steps from the highest natural frequency, transient from the slowest modal decay (docs/model.md (5.1), (5.2))."""
     modes = modal_analysis(model)
     return resolve_run(settings, model.T_m, max(m.frequency_hz for m in modes), slowest_decay_rate(modes))
 
@@ -260,7 +260,7 @@ def _initial(model: Model, how: str, previous) -> tuple[np.ndarray, np.ndarray]:
         q, qd = np.zeros(model.n_coords), np.zeros(model.n_coords)
     else:
         raise ValueError("initial_state 'previous' needs initial_states= from a neighbouring run")
-    P = model.projector   # no momentum (and no offset) along the rigid mode (MODEL.md 3)
+    P = model.projector   # no momentum (and no offset) along the rigid mode (docs/model.md (3.13))
     return P @ q, P @ qd
 
 
@@ -454,7 +454,7 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
 def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None, *,
               initial_states: Sequence | None = None, time_series_rows: Sequence[int] = (), decimate: int = 1,
               threads: int | None = None, share_preparation: bool = True) -> BatchResult:
-    """Integrate a batch of variants with fixed-step RK4 and reduce their record windows (MODEL.md 5).
+    """Integrate a batch of variants with fixed-step RK4 and reduce their record windows (docs/model.md section 5).
 
     items: GearSet or assembled Model per variant; they may differ in every parameter, including the
       topology and the number of planets (variants are grouped by kernel shape; each shape compiles
@@ -671,7 +671,7 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
 
 def convergence_check(items: Sequence[GearSet | Model],
                       settings: RunSettings | Sequence[RunSettings] | None = None, *, factor: int = 2):
-    """Halve the step (``factor`` x the resolved steps per period) and compare the peak Kv (MODEL.md 5).
+    """Halve the step (``factor`` x the resolved steps per period) and compare the peak Kv (docs/model.md section 5).
 
     settings: one RunSettings for all, or one per variant (each variant is refined from its own
     resolved steps per period).

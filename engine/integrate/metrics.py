@@ -1,4 +1,4 @@
-"""Reductions over the record window and their result columns (MODEL.md 5 and 7).
+"""Reductions over the record window and their result columns (docs/model.md sections 5 and 7).
 
 The definitions here are the contract that every integrator (the numpy reference, the Taichi kernels)
 implements: samples at the start of each of the P*S fixed steps of the record window, means by the
@@ -38,12 +38,12 @@ def interval_fractions(d0: np.ndarray, d1: np.ndarray, b: float) -> tuple[np.nda
 
 def detect_period(defl: np.ndarray, rate: np.ndarray, tol: float, q_max: int,
                   omega_m: float | None = None) -> int:
-    """Smallest q <= q_max with |P_{n-m} - P_{n-m-q}| <= tol max|P_n| for m = 0..3, else 0 (MODEL.md 5).
+    """Smallest q <= q_max with |P_{n-m} - P_{n-m-q}| <= tol max|P_n| for m = 0..3, else 0 (docs/model.md (5.10)).
 
     ``defl`` (um) and ``rate`` (mm/s) are the Poincare points (points, meshes): the section state in
     mesh coordinates, equivalent to the reduced state (y, y'). With ``omega_m`` (rad/s) the rates are
     brought to lengths (rate / omega_m, um) and one scale, the largest entry of the whole state P_n,
-    serves both, as the specification writes it; a state settled at rest then counts as period 1.
+    serves both, as docs/model.md (5.10) writes it; a state settled at rest then counts as period 1.
     Without it, deflections and rates are compared each against its own scale.
     """
     n = defl.shape[0]

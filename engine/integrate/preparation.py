@@ -8,10 +8,10 @@ distinct value of a key over exactly the inputs it reads, and shared by the vari
 ===============================  ==========================================================================
 what                             key (the inputs it is a function of)
 ===============================  ==========================================================================
-geometry (MODEL.md 1)            the gear-set fields of :data:`GEOMETRY_FIELDS`
-modal data (MODEL.md 5)          M, rigid mode, K_t, C_t, G, k_mean, c_mesh (:func:`structure_key`)
+geometry (docs/model.md section 1)            the gear-set fields of :data:`GEOMETRY_FIELDS`
+modal data (docs/model.md section 5)          M, rigid mode, K_t, C_t, G, k_mean, c_mesh (:func:`structure_key`)
 default run settings             the run settings, T_m, the highest natural frequency, the slowest decay
-static state (MODEL.md 3)        the structure, F_ext and the half backlash
+static state (docs/model.md section 3)        the structure, F_ext and the half backlash
 kernel parameters of a topology  the structure, omega_0, mesh delays, waveforms, damping rule
 ===============================  ==========================================================================
 
@@ -60,7 +60,7 @@ def shape_key(model: Model) -> tuple:
             tuple(model.kind_index), len(model.kinds))
 
 class GeometryCache:
-    """check_gearset once per distinct geometry (MODEL.md 1); an unphysical set raises every time."""
+    """check_gearset once per distinct geometry (docs/model.md section 1); an unphysical set raises every time."""
 
     def __init__(self) -> None:
         self._geo: dict = {}
@@ -76,7 +76,7 @@ class GeometryCache:
 
 
 # The operating-point fields that enter the assembled model in one place each (herringbone.model.assembly):
-# speed only through omega_m, backlash only through b and the length scale b_hat (MODEL.md 3, P12).
+# speed only through omega_m, backlash only through b and the length scale b_hat (docs/model.md section 3, P12).
 OPERATING_POINT_FIELDS = ("speed_rpm", "backlash_um")
 _STRUCTURE_FIELDS = tuple(f.name for f in dataclasses.fields(GearSet) if f.name not in OPERATING_POINT_FIELDS)
 
@@ -180,7 +180,7 @@ class Preparation:
 
     # ------------------------------------------------------------------ static state and projector
     def static(self, v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(static q, G q, P q) of variant v (MODEL.md 3), once per structure, F_ext and backlash."""
+        """(static q, G q, P q) of variant v (docs/model.md section 3), once per structure, F_ext and backlash."""
         mdl = self.models[v]
         key = (self.skeys[v], mdl.f_ext.tobytes(), mdl.backlash_m)
         out = self._static.get(key)

@@ -1,7 +1,7 @@
 """Reference integrator: one variant, numpy right-hand side, fixed-step RK4 or scipy DOP853.
 
 This is the oracle the Taichi ensemble is tested against, so it favours clarity over speed. It
-integrates (M3) in physical coordinates in the dimensionless form of (P12): lengths over b_hat
+integrates docs/model.md (3.6) in physical coordinates in the dimensionless form of (P12): lengths over b_hat
 (the backlash b, or 1 um without backlash) and time over 1/omega_0 (omega_0 = sqrt(k_m / m_e) of the
 first mesh kind), starting with no momentum along the rigid mode, and reduces the record window
 exactly as :mod:`herringbone.integrate.metrics` defines.
@@ -27,7 +27,7 @@ DIVERGENCE_FACTOR = 1e4   # |delta| beyond this many static deflections (plus b)
 
 @dataclass
 class ReferenceResult:
-    row: dict                          # scalar result columns (MODEL.md 7)
+    row: dict                          # scalar result columns (docs/model.md section 7)
     per_mesh: dict                     # metric -> (meshes,) array
     poincare_defl_um: np.ndarray       # (P, meshes) deflection at t = n T_m
     poincare_rate_mm_s: np.ndarray     # (P, meshes) deflection rate at t = n T_m
@@ -56,7 +56,7 @@ def initial_state(model: Model, how: str, previous: tuple[np.ndarray, np.ndarray
 
 
 class _Scaled:
-    """(M3) as a first-order system in the dimensionless variables of (P12)."""
+    """docs/model.md (3.6) as a first-order system in the dimensionless variables of (P12)."""
 
     def __init__(self, model: Model):
         self.m = model
@@ -102,7 +102,7 @@ def _rk4_step(f, k, S, z, h):
 def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None, *, method: str = "rk4",
                        rtol: float = 1e-10, atol: float = 1e-12, previous=None,
                        keep_series: bool = False) -> ReferenceResult:
-    """Integrate one variant through its transient and reduce its record window (MODEL.md 5).
+    """Integrate one variant through its transient and reduce its record window (docs/model.md section 5).
 
     ``method``: ``rk4`` (fixed steps, the same steps as the Taichi kernels) or ``dop853`` (scipy,
     adaptive, sampled at the same instants through its dense output).

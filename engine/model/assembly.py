@@ -1,7 +1,7 @@
-"""Equations of motion (MODEL.md section 3): M q'' + C_t q' + K_t q + G^T F(t) = F_ext   (M3).
+"""Equations of motion (docs/model.md section 3): M q'' + C_t q' + K_t q + G^T F(t) = F_ext   (3.6).
 
 One code path builds both topologies. Coordinates are u = r_b theta of every helix half (translational
-units, SI), planet angles absolute, u_c = a theta_c for the carrier (MODEL.md M2):
+units, SI), planet angles absolute, u_c = a theta_c for the carrier (docs/model.md (3.1)):
 
     planetary: q = [u_s^L, u_s^R, u_1^L, u_1^R, ..., u_N^L, u_N^R, u_c]      (2N + 3 with two halves)
     pair:      q = [u_1^L, u_1^R, u_2^L, u_2^R]
@@ -33,7 +33,7 @@ GN = 1e9
 
 
 def mesh_frequency_rad_s(gs: GearSet) -> float:
-    """omega_m: one mesh frequency shared by both kinds (ring fixed, sun input; MODEL.md 2)."""
+    """omega_m: one mesh frequency shared by both kinds (ring fixed, sun input; docs/model.md (2.8))."""
     omega_in = 2.0 * math.pi * gs.speed_rpm / 60.0
     if gs.is_planetary:
         omega_c = omega_in * gs.z_sun / (gs.z_sun + gs.z_ring)
@@ -173,7 +173,7 @@ class Model:
         return out
 
     def transmission_error(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(e, de/dt) of every half-mesh (MODEL.md 4), m and m/s."""
+        """(e, de/dt) of every half-mesh (docs/model.md (4.1)), m and m/s."""
         return self.transmission_error_at_phase(np.asarray(t, dtype=float) / self.T_m)
 
     def transmission_error_at_phase(self, base: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,11 +195,11 @@ class Model:
                                  self.damping_always)
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
-        """q'' from (M3)."""
+        """q'' from docs/model.md (3.6)."""
         return self.acceleration_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
 
     def acceleration_at_phase(self, q: np.ndarray, qd: np.ndarray, base) -> np.ndarray:
-        """q'' from (M3) at ``base`` mesh periods after a period start."""
+        """q'' from docs/model.md (3.6) at ``base`` mesh periods after a period start."""
         _, F = self.mesh_forces_at_phase(q, qd, base)
         return (self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ F) / self.mass
 
@@ -212,7 +212,7 @@ def _twist(n: int, i: int, j: int, value: float, mat: np.ndarray) -> None:
 
 
 def assemble(gs: GearSet, geo: Geometry | None = None) -> Model:
-    """Assemble M, G, K_t, C_t, F_ext, the mesh data and the rigid mode of a gear set (MODEL.md 3).
+    """Assemble M, G, K_t, C_t, F_ext, the mesh data and the rigid mode of a gear set (docs/model.md section 3).
 
     ``model: translational`` returns a :class:`herringbone.model.translational.TranslationalModel`
     (docs/model.md, "Translational model") with the same kind of data.
@@ -332,7 +332,7 @@ def assemble(gs: GearSet, geo: Geometry | None = None) -> Model:
 
 
 def static_solution(model: Model) -> np.ndarray:
-    """Static equilibrium q with mean stiffness and every mesh in drive-side contact (MODEL.md 3).
+    """Static equilibrium q with mean stiffness and every mesh in drive-side contact (docs/model.md (3.15)).
 
     (K_t + G^T K_m G) q = F_ext + G^T K_m b, solved in the reduced basis (the full matrix is singular
     along the rigid mode) and returned with no rigid-mode content (Phi^T M phi = 0). A translational

@@ -1,4 +1,4 @@
-"""Derived quantities of one gear set, under the stable names of MODEL.md section 7 and the README.
+"""Derived quantities of one gear set, under the stable names of docs/model.md section 7 and the README.
 
 Used by ``herringbone inspect`` and by the result tables, so both report the same numbers.
 """
@@ -85,7 +85,7 @@ def derived_quantities(gs: GearSet | Model) -> dict:
 
 
 def summary_columns(model: Model) -> dict:
-    """The derived scalar columns of a result row (MODEL.md 7)."""
+    """The derived scalar columns of a result row (docs/model.md section 7)."""
     d = derived_quantities(model)
     keys = ["beta_b_deg", "eps_beta", "mesh_frequency_hz"]
     for kind in model.kinds:

@@ -1,4 +1,4 @@
-"""Derived gear geometry in the transverse plane (MODEL.md section 1) and the three helix cases (P17).
+"""Derived gear geometry in the transverse plane (docs/model.md section 1) and the three helix cases (P17).
 
 All lengths here are in millimetres and angles in radians unless a name says otherwise; this module
 is pure geometry (no stiffness, no dynamics). A planetary set has two mesh kinds, ``sp`` (external,
@@ -16,7 +16,7 @@ from scipy.optimize import brentq
 from herringbone.errors import InputError
 from herringbone.parameters.gearset import GearSet
 
-CASE2_REL_TOL = 1e-9  # MODEL.md 1: case 2 where |eps_beta - eps_alpha| <= 1e-9 eps_alpha
+CASE2_REL_TOL = 1e-9  # docs/model.md section 1: case 2 where |eps_beta - eps_alpha| <= 1e-9 eps_alpha
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class MeshGeometry:
     eps_alpha: float    # transverse contact ratio g / p_bt
     eps_beta: float     # overlap ratio B tan(beta_b) / p_bt
     ap: float           # start of active contact to pitch point along the line of action, mm
-    beta0_deg: float    # self-consistent critical helix angle: B tan(beta_b) = g (MODEL.md 1)
+    beta0_deg: float    # self-consistent critical helix angle: B tan(beta_b) = g (docs/model.md (1.10))
     beta0_paper_deg: float  # the paper's explicit atan(eps_alpha p_bt / B) at this beta (P17)
     case: int           # 1: eps_beta < eps_alpha, 2: equal, 3: eps_beta > eps_alpha
 
@@ -186,7 +186,7 @@ def classify_case(eps_alpha: float, eps_beta: float) -> int:
 
 
 def geometry(gs: GearSet) -> Geometry:
-    """All derived geometry of a gear set (MODEL.md section 1)."""
+    """All derived geometry of a gear set (docs/model.md section 1)."""
     tr = transverse(gs.module_mm, gs.pressure_angle_deg, gs.helix_angle_deg)
     gears, a = _set_gears(gs, tr)
     B = gs.face_width_mm

@@ -1,4 +1,4 @@
-"""Modal analysis of the mean-stiffness linear system and Campbell data (MODEL.md 3 and 5).
+"""Modal analysis of the mean-stiffness linear system and Campbell data (docs/model.md sections 3 and 5).
 
 The rigid-body rotation is removed by working in the reduced basis Phi (Phi^T M Phi = I), so every
 mode returned is vibratory: 2N + 2 of them for a double-helical planetary set. Each mode is labelled
@@ -69,7 +69,7 @@ def _label(model: Model, shape: np.ndarray) -> tuple[str, str]:
 
 def spectrum(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(natural frequencies in Hz, damping ratios, undamped reduced mode shapes Y), sorted by frequency:
-    the numbers of :func:`modal_analysis` without its labels (what the run settings need, MODEL.md 5)."""
+    the numbers of :func:`modal_analysis` without its labels (what the run settings need, docs/model.md section 5)."""
     K_red, C_red = model.reduced_matrices()
     lam, Y = eigh(K_red)
     lam = np.maximum(lam, 0.0)
@@ -211,8 +211,8 @@ def harmonic_excites(model: Model, group: list[Mode], order: int, rel_tol: float
 
     Harmonic l of mesh m carries the phase exp(-2 pi i l gamma_m). For each mesh kind the generalised
     force on the group's eigenspace is sum_m (G psi)_m exp(-2 pi i l gamma_m); the harmonic excites the
-    group iff that vector is nonzero for some kind. For equally spaced planets this reproduces MODEL.md
-    5: rotational modes iff l z_s / N is an integer, planet modes iff not, in-phase iff cos(pi l s) != 0,
+    group iff that vector is nonzero for some kind. For equally spaced planets this reproduces docs/model.md
+    section 5: rotational modes iff l z_s / N is an integer, planet modes iff not, in-phase iff cos(pi l s) != 0,
     twist iff sin(pi l s) != 0.
     """
     phases = np.exp(-2j * np.pi * order * model.delays)
@@ -242,7 +242,7 @@ class CampbellEntry:
 
 
 def campbell(model: Model, modes: list[Mode] | None = None, harmonics: int = 4) -> list[CampbellEntry]:
-    """Resonance speed of every mode group and mesh harmonic l: l f_m(n) = f (MODEL.md 5)."""
+    """Resonance speed of every mode group and mesh harmonic l: l f_m(n) = f (docs/model.md (5.14))."""
     modes = modes if modes is not None else modal_analysis(model)
     per_rpm = mesh_frequency_per_rpm_hz(model.gearset)
     out = []

@@ -1,4 +1,4 @@
-"""Mesh phasing of the planets and of the two helix halves (MODEL.md 2, Parker & Lin 2004).
+"""Mesh phasing of the planets and of the two helix halves (docs/model.md section 2, Parker & Lin 2004).
 
 Every per-mesh quantity is the base waveform of its kind delayed by ``gamma`` mesh periods:
 k_m(t) = k_kind(t - gamma_m T_m), e_m(t) likewise. t = 0 is the start of a tooth-pair cycle on sp1L.
@@ -27,7 +27,7 @@ def planet_angles_rad(gs: GearSet) -> tuple[float, ...]:
 
 
 def derived_gamma_rs(gs: GearSet, geo: Geometry) -> float:
-    """Phase of the ring mesh behind the sun mesh of one planet, from tooth geometry (MODEL.md 2).
+    """Phase of the ring mesh behind the sun mesh of one planet, from tooth geometry (docs/model.md (2.11)).
 
     The two meshes use opposite flanks of the planet teeth; their pitch points are diametrically
     opposite, so pitch-point passages coincide for odd z_p and are half a period apart for even z_p.

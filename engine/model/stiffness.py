@@ -1,8 +1,8 @@
-"""Time-varying mesh stiffness: trapezoid waveform from contact-line length, and the sinusoid (MODEL.md 2).
+"""Time-varying mesh stiffness: trapezoid waveform from contact-line length, and the sinusoid (docs/model.md section 2).
 
 Everything is written in base pitches: u = x / p_bt is the position of a tooth pair along the line of
 action, and one mesh period is u in [0, 1). With ea = eps_alpha and eb = eps_beta the contact-line
-length of one tooth pair (M1) is
+length of one tooth pair (docs/model.md (2.1)) is
 
     l(u) = p_bt / sin(beta_b) * max(0, min(u, eb, ea, ea + eb - u))     (beta_b > 0)
     l(u) = B  for 0 <= u < ea, else 0                                   (spur)
@@ -145,7 +145,7 @@ def tw_first_harmonic_phase(ea: float, eb: float) -> float:
 
 
 def default_sinusoid_ratio(ea: float, eb: float) -> float:
-    """Half the peak-to-peak of the trapezoid waveform over its mean (MODEL.md 2)."""
+    """Half the peak-to-peak of the trapezoid waveform over its mean (docs/model.md section 2)."""
     lo, hi = tw_extremes(ea, eb)
     return 0.5 * (hi - lo)
 

@@ -1,4 +1,4 @@
-"""Continuation of periodic orbits in speed, for a batch of branches in lock step (MODEL.md 5).
+"""Continuation of periodic orbits in speed, for a batch of branches in lock step (docs/model.md section 5).
 
 Each branch is one variant (a gear set; its ``speed_rpm`` is the parameter) and one orbit period q.
 Every continuation step predicts and corrects all active branches at once: one batched shooting

@@ -1,4 +1,4 @@
-"""Periodic orbits by batched shooting, with Floquet multipliers (MODEL.md 3 and 5).
+"""Periodic orbits by batched shooting, with Floquet multipliers (docs/model.md sections 3 and 5).
 
 For many variants at once: Newton iterations on P^q(u) - u = 0, u the reduced state (y, y') at a
 section t = n T_m (t = 0 the start of a tooth-pair cycle of mesh sp1L, as the ensemble's Poincare
@@ -229,7 +229,7 @@ class ShootingResult:
         return len(self.u)
 
     def rows(self) -> list[dict]:
-        """Result columns per variant (MODEL.md 7): orbit_converged, floquet_max_abs, ... per kind."""
+        """Result columns per variant (docs/model.md section 7): orbit_converged, floquet_max_abs, ... per kind."""
         out = []
         for v in range(len(self)):
             mdl = self.batch.models[v]

@@ -1,7 +1,7 @@
-"""Gear-set parameters: one immutable, validated object per variant (MODEL.md sections 1-4, names of section 7).
+"""Gear-set parameters: one immutable, validated object per variant (docs/model.md sections 1-4, names of section 7).
 
 A :class:`GearSet` holds the physical parameters and the operating point of one planetary set or one
-gear pair, in the user-facing units of MODEL.md section 7 (mm, um, deg, r/min, N*m, GN/m, kg*m^2).
+gear pair, in the user-facing units of docs/model.md section 7 (mm, um, deg, r/min, N*m, GN/m, kg*m^2).
 It is built from a mapping (a preset, a YAML file, ``--set`` overrides, a study row) by
 :func:`gearset_from_mapping`, which checks names, types and ranges and then the physics (concentric
 tooth numbers, equal spacing, contact ratio, tip interference) through :mod:`herringbone.model.geometry`.
@@ -27,7 +27,7 @@ MESH_DAMPING = ("always", "contact")
 
 @dataclass(frozen=True)
 class GearSet:
-    """One gear set and its operating point. Field names and units: MODEL.md section 7.
+    """One gear set and its operating point. Field names and units: docs/model.md section 7.
 
     Per-half quantities (``face_width_mm``, inertias of sun, planet, pinion and gear) refer to one
     helix half; with ``halves: 1`` the single half is the whole gear. ``None`` marks a parameter that
@@ -345,7 +345,7 @@ def _check_translational(values: dict[str, Any], topology: str) -> None:
 
 def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
                          lines: dict | None = None, check_physics: bool = True) -> GearSet:
-    """Build and validate a GearSet from a mapping of MODEL.md section 7 names.
+    """Build and validate a GearSet from a mapping of docs/model.md section 7 names.
 
     Raises :class:`InputError` naming the key for an unknown name (with the nearest valid one), a wrong
     type, a value out of range, a parameter of the other topology, a missing required value, or an

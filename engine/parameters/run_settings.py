@@ -21,7 +21,7 @@ from herringbone.errors import InputError, brief, nearest
 INITIAL_STATES = ("static", "zero", "previous")
 METHODS = ("integrate", "shooting", "continuation")   # shooting, continuation: herringbone.orbits
 PRECISIONS = ("f64", "f32")
-MIN_TRANSIENT_PERIODS = 200        # docs/model.md 5: at least 200 mesh periods ...
+MIN_TRANSIENT_PERIODS = 200        # docs/model.md (5.2): at least 200 mesh periods ...
 DECAY_TIME_CONSTANTS = 20.0        # ... and 20 / min(zeta_j omega_j) seconds
 MIN_STEPS_PER_PERIOD = 64
 STEPS_PER_FASTEST_MODE = 32        # RK4 steps per period of the highest natural frequency
@@ -169,7 +169,7 @@ class ResolvedRun:
     notes: tuple[str, ...] = ()
 
     def step_s(self, mesh_period_s: float) -> float:
-        """The RK4 step h = T_m / S (docs/model.md 5): the one place the step follows from S."""
+        """The RK4 step h = T_m / S (docs/model.md section 5): the one place the step follows from S."""
         return mesh_period_s / self.steps_per_period
 
 
@@ -189,7 +189,7 @@ def default_transient_periods(decay_rate: float, T_m: float) -> int:
 
 
 def resolve_run(settings: RunSettings, T_m: float, f_max_hz: float, decay_rate: float) -> ResolvedRun:
-    """Apply docs/model.md 5's defaults: transient from the slowest modal decay, record window a multiple
+    """Apply the defaults of docs/model.md (5.1)-(5.3): transient from the slowest modal decay, record window a multiple
     of lcm(1..Q), steps per period from the highest natural frequency."""
     notes = []
     needed = default_transient_periods(decay_rate, T_m)

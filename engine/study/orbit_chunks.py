@@ -1,4 +1,4 @@
-"""Study chunks solved for periodic orbits: ``solver.method`` shooting or continuation (MODEL.md 5).
+"""Study chunks solved for periodic orbits: ``solver.method`` shooting or continuation (docs/model.md section 5).
 
 The adapter between a study's variants (resolved by :mod:`herringbone.study.execute`) and the orbit
 algorithms of :mod:`herringbone.orbits.shooting` and :mod:`herringbone.orbits.continuation`: it groups the

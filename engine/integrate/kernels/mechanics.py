@@ -1,7 +1,7 @@
-"""Taichi functions shared by the ensemble and shooting kernels: stiffness, TE, mesh forces, (M3).
+"""Taichi functions shared by the ensemble and shooting kernels: stiffness, TE, mesh forces, docs/model.md (3.6).
 
-The right-hand side of (M3) in physical coordinates, scaled as in (P12), for one variant: the trapezoid
-or sinusoidal stiffness of each half-mesh (MODEL.md 2, M1), the TE and its rate (MODEL.md 4), the mesh
+The right-hand side of docs/model.md (3.6) in physical coordinates, scaled as in (P12), for one variant: the trapezoid
+or sinusoidal stiffness of each half-mesh (docs/model.md (2.4), (2.6)), the TE and its rate (docs/model.md section 4), the mesh
 deflections and signed forces with the backlash dead zone (P5-P9) and the accelerations (diagonal M,
 twist pairs, sparse G); the contact-interval shares of metrics.py. They are built per kernel shape and
 precision, so the loops over meshes, coordinates and G's nonzeros unroll with ``ti.static``. The
@@ -60,7 +60,7 @@ def mesh_functions(shape, real):
 
     @ti.func
     def wave_ratio(u, code, ea, eb, ratio, phase):
-        """k / k_m at mesh position u (mesh periods); herringbone.model.stiffness.Waveform, MODEL.md 2 (M1, P15)."""
+        """k / k_m at mesh position u (mesh periods); herringbone.model.stiffness.Waveform, docs/model.md (2.4) and (2.6)."""
         w = u - ti.floor(u)
         res = ti.cast(1.0, ti.f64)
         if code == 0:
@@ -83,7 +83,7 @@ def mesh_functions(shape, real):
     @ti.func
     def excitation(base, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi):
         """Stiffness (scaled), TE and its rate of every half-mesh at ``base`` mesh periods after the
-        start of the current period (u = base - gamma_m, MODEL.md 2 and 4)."""
+        start of the current period (u = base - gamma_m, docs/model.md (2.9) and (4.1))."""
         kv = ti.Vector.zero(real, m)
         e = ti.Vector.zero(real, m)
         ed = ti.Vector.zero(real, m)
@@ -117,7 +117,7 @@ def mesh_functions(shape, real):
 
     @ti.func
     def accel(x, xd, F, minv, fext, gval, kt, ct):
-        """q'' of (M3), scaled: M diagonal, twist springs as pairs, G^T F from the sparse rows."""
+        """q'' of docs/model.md (3.6), scaled: M diagonal, twist springs as pairs, G^T F from the sparse rows."""
         acc = fext
         for p in ti.static(range(NP)):
             i, j = ti.static(pairs[p][0], pairs[p][1])

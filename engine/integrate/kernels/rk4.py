@@ -1,14 +1,14 @@
 """Fixed-step RK4 ensemble kernel: variants in SIMD lanes, one parallel loop, the time loop inside
-(MODEL.md 3, 5).
+(docs/model.md sections 3 and 5).
 
-Each variant integrates (M3), M q'' + C_t q' + K_t q + G^T F(t) = F_ext, in physical coordinates and the
+Each variant integrates docs/model.md (3.6), M q'' + C_t q' + K_t q + G^T F(t) = F_ext, in physical coordinates and the
 dimensionless form of (P12) (x = q / b_hat, tau = omega_0 t, exactly as :mod:`herringbone.integrate.reference`), with
 its own parameters, and reduces its record window on the fly as :mod:`herringbone.integrate.metrics` defines: nothing
 of size O(steps) is stored per variant.
 
 Why physical coordinates and not the reduced basis q = Phi y: M is diagonal and every row of G has at
 most three nonzeros, so one right-hand side costs O(meshes) instead of the O(dof^2) of a dense basis
-(MODEL.md 3). The rigid coordinate carries no force, so deflections and Kv do not see it; the driver
+(docs/model.md section 3). The rigid coordinate carries no force, so deflections and Kv do not see it; the driver
 starts every variant without rigid momentum, and in f32 the projector P is re-applied every mesh period.
 
 Lanes. The driver packs variants that share their step counts (steps per period S, transient and
@@ -198,7 +198,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     def advance(acc, l, wgt, hc, minv: ti.template(), y: ti.template(), yd: ti.template(), ys: ti.template(),
                 yds: ti.template(), sy: ti.template(), syd: ti.template()):
         # One RK4 stage of lane l: its share of the weighted sums, and the state for the next stage
-        # (acc holds the stage's forces; dividing by the diagonal mass here is M^-1 of (M3)).
+        # (acc holds the stage's forces; dividing by the diagonal mass here is M^-1 of docs/model.md (3.6)).
         for i in ti.static(range(n)):
             a = acc[i] * minv[i * W + l]
             v_ = yds[i * W + l]
@@ -446,7 +446,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         po = ti.select(stage == 0, 0, ti.select(stage == 3, 2, 1)) * 3 * MW
                         wgt = ti.cast(ti.select((stage == 0) | (stage == 3), 1.0, 2.0), real)
                         cnext = ti.cast(ti.select(stage == 2, 1.0, 0.5), real)
-                        # (M3) for all lanes: mesh deflections, the dead zone h(delta) of (P5), forces,
+                        # docs/model.md (3.6) for all lanes: mesh deflections, the dead zone h(delta) of (P5), forces,
                         # twist pairs, G^T F; then the stage's share of the RK4 sums and the next stage.
                         for l in range(W):
                             acc = ti.Vector.zero(real, n)
@@ -473,7 +473,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             advance(acc, l, wgt, cnext * h[l], minv, x, xd, xs, xds, sx, sv)
                         if ti.static(LYAP):
                             if any_ly == 1:
-                                # Variational equations of (M3): dh/ddelta = 1 outside the gap, 0 inside.
+                                # Variational equations of docs/model.md (3.6): dh/ddelta = 1 outside the gap, 0 inside.
                                 for l in range(W):
                                     tac = ti.Vector.zero(real, n)
                                     for p in ti.static(range(NP)):
@@ -611,7 +611,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             if rl[l] == 0 and kk <= ENDl[l]:
                                 # The end of one of the lane's mesh periods.
                                 if ti.static(is_f32):
-                                    # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (MODEL.md 3).
+                                    # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (docs/model.md section 3).
                                     s1 = ti.cast(0.0, real)
                                     s2 = ti.cast(0.0, real)
                                     for i in ti.static(range(n)):

@@ -1,10 +1,10 @@
 """Taichi kernel for batched shooting: the orbit over q mesh periods with its variational equations.
 
 For every variant (one parallel loop over variants, the time loop inside)
-the kernel integrates (M3) in the dimensionless physical coordinates of (P12) with fixed-step RK4,
+the kernel integrates docs/model.md (3.6) in the dimensionless physical coordinates of (P12) with fixed-step RK4,
 **the same steps, stage times and excitation evaluation as the ensemble kernel**, so its discrete
 period map is the brute-force integrator's discrete period map, and alongside it a set of tangent
-vectors (the variational equations, MODEL.md 5):
+vectors (the variational equations, docs/model.md (5.17)):
 
     M v'' + C_t v' + K_t v + G^T dF = 0,   dF_m = c_m (G v')_m + k_m(t) h'(delta_m) (G v)_m,
 
@@ -199,7 +199,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
                         cnext = ti.select(stage == 2, 1.0, 0.5) * h
                         for l in range(TL):
-                            # Variational equations: h' = 1 outside the gap, 0 inside (MODEL.md 5).
+                            # Variational equations: h' = 1 outside the gap, 0 inside (docs/model.md (5.17)).
                             acc = ti.Vector.zero(real, n)
                             for p in ti.static(range(NP)):
                                 i, j = ti.static(pairs[p][0], pairs[p][1])

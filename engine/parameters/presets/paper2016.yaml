@@ -1,4 +1,4 @@
-# The example of Lin, Wang, Dowell et al. (J. Harbin Inst. Tech. 23(4), 2016), MODEL.md section 6.
+# The example of Lin, Wang, Dowell et al. (J. Harbin Inst. Tech. 23(4), 2016), docs/model.md section 6.
 # Values the paper gives are marked "paper". Its Table 1 (module, inertias, torque, twist stiffness,
 # stagger) is missing; each assumed value says why it was chosen.
 topology: planetary
@@ -43,7 +43,7 @@ speed_rpm: 6000.0              # paper's example speed
 te_amplitude_um: 0.0           # paper: errors enter only as "tooth space errors"; none given
 te_phase_deg: 0.0
 waveform: trapezoid            # the paper's TW (compare: waveform: sinusoid)
-sinusoid_phase: aligned        # SW shares mean, range and fundamental phase with the TW (MODEL.md 2)
+sinusoid_phase: aligned        # SW shares mean, range and fundamental phase with the TW (docs/model.md section 2)
 stagger: 0.0                   # assumed: aligned apex
 # --- translational model (docs/model.md, "Translational model"). The paper's model is rotational, and
 # so is this preset's default; the values below are used only with `--set model=translational`.
