@@ -17,11 +17,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
-
-
 
 WIDTH_PROBE = r"""
 import hashlib, sys, time
@@ -58,7 +55,7 @@ def widths(V: int, T: int, P: int, lanes) -> None:
     import os
     import subprocess
 
-    print(f"| f64 lanes | first call s (compile) | kernel s | variant-steps/s | digest of all results |")
+    print("| f64 lanes | first call s (compile) | kernel s | variant-steps/s | digest of all results |")
     print("|---:|---:|---:|---:|---|")
     digests = set()
     for W in lanes:

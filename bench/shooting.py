@@ -25,9 +25,9 @@ import time
 import numpy as np
 
 from herringbone.integrate.ensemble import ensure_taichi, run_batch
+from herringbone.orbits.shooting import ShootingBatch, shoot
 from herringbone.parameters.gearset import load_gearset
 from herringbone.parameters.run_settings import RunSettings
-from herringbone.orbits.shooting import ShootingBatch, shoot
 
 TARGET = 1e-6
 REPEATS = 3            # wall times are the best of REPEATS (the machine is shared)

@@ -45,8 +45,8 @@ L_HARM, Q_SUB = 8, 4
 
 # ------------------------------------------------------------------------------------------ variants
 def make_variants(V: int, S: int, T: int, P: int):
-    from herringbone.model.assembly import assemble
     from herringbone.integrate.ensemble import kernel_shape_of, pack_variant, resolve_for
+    from herringbone.model.assembly import assemble
     from herringbone.parameters.gearset import load_gearset
     from herringbone.parameters.run_settings import RunSettings
 
@@ -93,6 +93,7 @@ def dense_blocks(models, shape, pr, z0):
 # ------------------------------------------------------------------------------------------ numba peers
 def build_numba(shape):
     import numba as nb
+
     from herringbone.integrate.kernels.rk4 import param_layout
 
     lay = param_layout(shape)

@@ -23,8 +23,8 @@ sys.path.insert(0, str(ROOT))
 
 from herringbone import results as results_mod  # noqa: E402
 from herringbone.model.assembly import assemble  # noqa: E402
-from herringbone.parameters.gearset import load_gearset  # noqa: E402
 from herringbone.model.modes import campbell, modal_analysis, mode_groups  # noqa: E402
+from herringbone.parameters.gearset import load_gearset  # noqa: E402
 from herringbone.study.runner import run_study  # noqa: E402
 from herringbone.study.schema import load_study  # noqa: E402
 
@@ -61,8 +61,9 @@ def run_all(results_root: Path, reuse: bool) -> dict:
 
 # ------------------------------------------------------------------------------------------ figures
 def fig_stiffness(out: Path, numbers: dict) -> None:
-    from herringbone.sinks.figures import sinusoid_twin, stiffness_figure
     import dataclasses
+
+    from herringbone.sinks.figures import sinusoid_twin, stiffness_figure
 
     model = assemble(load_gearset("paper2016"))
     t = np.linspace(0.0, 4 * model.T_m, 1601)
@@ -274,12 +275,11 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
     the brute-force sweeps of the same set (the base set and speed range of the continuation study)."""
     import pandas as pd
 
-    from herringbone.sinks.figures import bifurcation_diagram
-    from herringbone.orbits.continuation import (ContinuationOptions, continue_branches,
-                                     switch_period_doubling)
-    from herringbone.parameters.gearset import gearset_from_mapping
+    from herringbone.orbits.continuation import ContinuationOptions, continue_branches, switch_period_doubling
     from herringbone.orbits.shooting import ShootingBatch
+    from herringbone.parameters.gearset import gearset_from_mapping
     from herringbone.parameters.run_settings import RunSettings
+    from herringbone.sinks.figures import bifurcation_diagram
 
     study = load_study(ROOT / "studies" / "hysteresis_continuation.yaml")
     levels = [f for f in study.factors if f.name == "speed_rpm"][0].levels

@@ -83,8 +83,8 @@ def cmd_inspect(args) -> int:
     if gs.is_translational:
         d.update(_translational_quantities(gs))
     if args.json:
-        from herringbone.model.assembly import assemble
         from herringbone.integrate.reference import resolve_for
+        from herringbone.model.assembly import assemble
         from herringbone.parameters.run_settings import RunSettings
 
         out = dict(d)

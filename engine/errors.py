@@ -36,7 +36,7 @@ class InputError(ValueError):
         return f"{head}: {self.problem}" if head else self.problem
 
     def located(self, *, source: str | None = None, key_prefix: str | None = None,
-                lines: dict | None = None) -> "InputError":
+                lines: dict | None = None) -> InputError:
         """The same error with a source file, an outer key path and a line number filled in."""
         key = self.key
         if key_prefix:

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import yaml
-
 from conftest import herringbone_exe
 
 SOLVER_FAST = {"steps_per_period": 64, "transient_periods": 40, "record_periods": 12}

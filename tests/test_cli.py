@@ -11,7 +11,6 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import herringbone_exe
 
 SECTION7_GEARSET = (

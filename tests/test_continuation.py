@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from herringbone.orbits.continuation import (ContinuationOptions, continue_branches, detect, switch_period_doubling)
 from herringbone.integrate.ensemble import run_batch
-from herringbone.parameters.run_settings import RunSettings
+from herringbone.orbits.continuation import ContinuationOptions, continue_branches, detect, switch_period_doubling
 from herringbone.orbits.shooting import ShootingBatch
+from herringbone.parameters.run_settings import RunSettings
 
 
 @pytest.fixture(scope="module")

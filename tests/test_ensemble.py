@@ -13,15 +13,15 @@ import math
 import numpy as np
 import pytest
 
-from herringbone.model.assembly import Model, assemble
 from herringbone.integrate.ensemble import convergence_check, run_batch
-from herringbone.parameters.gearset import load_gearset
-from herringbone.model.geometry import beta0_deg
 from herringbone.integrate.kernels.rk4 import get_kernel
-from herringbone.model.modes import modal_analysis
 from herringbone.integrate.reference import simulate_reference
-from herringbone.parameters.run_settings import RunSettings
 from herringbone.integrate.simulate import simulate
+from herringbone.model.assembly import Model, assemble
+from herringbone.model.geometry import beta0_deg
+from herringbone.model.modes import modal_analysis
+from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.run_settings import RunSettings
 
 SHORT = RunSettings(transient_periods=40, record_periods=12, steps_per_period=64)
 

@@ -7,7 +7,6 @@ import subprocess
 from importlib import resources
 
 import pytest
-
 from conftest import herringbone_exe
 
 

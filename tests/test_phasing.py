@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from herringbone.model.assembly import assemble
 from herringbone.errors import InputError
+from herringbone.model.assembly import assemble
 from herringbone.model.geometry import geometry
 from herringbone.model.phasing import frac, phasing
 

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import herringbone_exe
 
 rr = pytest.importorskip("rerun")
@@ -290,8 +289,8 @@ def test_record_subset_of_variants(study_dir, tmp_path):
 
 def test_connect_streams_to_a_running_grpc_server(study_dir, tmp_path):
     """``--mode connect=ADDR`` against the wheel's own viewer binary serving gRPC on 127.0.0.1 (no GUI)."""
-    import socket
     import signal
+    import socket
 
     from herringbone.sinks.rerun_cli import viewer_binary
 
@@ -342,8 +341,8 @@ outputs: {poincare_points: 4, time_series: {rows: [1]}}
 def test_named_helix_levels_rebuild_the_variant_gear_set(tmp_path):
     """variants.parquet stores a column mixing numbers and named levels as text: the stiffness of a
     beta0_sp variant is rebuilt from it (the level groups are named after the levels)."""
-    from herringbone.model.assembly import assemble
     import herringbone.results
+    from herringbone.model.assembly import assemble
     from herringbone.study.execute import variant
     from herringbone.study.schema import load_study
 

@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from herringbone.model.assembly import assemble, static_solution
-from herringbone.parameters.gearset import load_gearset
-from herringbone.model.modes import modal_analysis
 from herringbone.integrate.reference import simulate_reference
+from herringbone.model.assembly import assemble, static_solution
+from herringbone.model.modes import modal_analysis
+from herringbone.parameters.gearset import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
 

@@ -11,8 +11,13 @@ import pytest
 
 from herringbone.errors import InputError
 from herringbone.integrate.simulate import simulate
-from herringbone.parameters.run_settings import (DEFAULT_MEMORY_BUDGET_MB, SPECS, RunSettings, coerce_setting,
-                                                 setting_names)
+from herringbone.parameters.run_settings import (
+    DEFAULT_MEMORY_BUDGET_MB,
+    SPECS,
+    RunSettings,
+    coerce_setting,
+    setting_names,
+)
 from herringbone.study.schema import OUTPUT_KEYS, SOLVER_KEYS, load_study
 
 GOOD = """\

@@ -11,12 +11,12 @@ import math
 import numpy as np
 import pytest
 
-from herringbone.model.assembly import assemble
 from herringbone.integrate.ensemble import run_batch
-from herringbone.parameters.gearset import load_gearset
+from herringbone.model.assembly import assemble
 from herringbone.model.modes import modal_analysis
-from herringbone.parameters.run_settings import RunSettings
 from herringbone.orbits.shooting import ShootingBatch, linear_multipliers, shoot
+from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.run_settings import RunSettings
 
 
 @pytest.fixture(scope="module")

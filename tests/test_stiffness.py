@@ -10,8 +10,15 @@ import pytest
 
 from herringbone.model.assembly import assemble
 from herringbone.model.geometry import geometry
-from herringbone.model.stiffness import (harmonic_coefficients, make_waveform, pairs_in_contact, single_pair_ratio,
-                              stiffness_ratio, tw_extremes, tw_first_harmonic_phase)
+from herringbone.model.stiffness import (
+    harmonic_coefficients,
+    make_waveform,
+    pairs_in_contact,
+    single_pair_ratio,
+    stiffness_ratio,
+    tw_extremes,
+    tw_first_harmonic_phase,
+)
 
 # (ea, eb) of the three helix cases and the spur limit, plus the paper's two meshes
 CASE1 = (1.57, 0.37)

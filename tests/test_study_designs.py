@@ -11,10 +11,10 @@ import pytest
 
 from herringbone.model.assembly import assemble
 from herringbone.model.derived import summary_columns
-from herringbone.study.designs import count_variants, design_table, resolve_row
-from herringbone.study.sensitivity import sobol_indices
-from herringbone.study.schema import study_from_mapping
 from herringbone.results.store import new_manifest
+from herringbone.study.designs import count_variants, design_table, resolve_row
+from herringbone.study.schema import study_from_mapping
+from herringbone.study.sensitivity import sobol_indices
 
 
 def make(factors: dict, design="full_factorial", **extra):

@@ -13,8 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-
-from study_helpers import (assert_results_identical, cli, one_line, run_inprocess, study_dict, write_study)
+from study_helpers import assert_results_identical, cli, one_line, run_inprocess, study_dict, write_study
 
 pytest.importorskip("distributed")
 

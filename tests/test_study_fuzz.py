@@ -16,10 +16,10 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from study_helpers import cli, one_line
 
 from herringbone.errors import InputError
 from herringbone.study.schema import Study, load_study
-from study_helpers import cli, one_line
 
 STUDIES = sorted((Path(__file__).resolve().parents[1] / "studies").glob("*.yaml"))
 ORIGINALS = [yaml.safe_load(p.read_text()) for p in STUDIES]

@@ -12,13 +12,13 @@ import sys
 
 import numpy as np
 import pytest
+from study_helpers import cli, one_line, popen, run_inprocess, study_dict, wait_for, write_study
 
 import herringbone.results
 from herringbone.errors import InputError
 from herringbone.results.store import ResultsDir
 from herringbone.study.runner import run_study
 from herringbone.study.schema import study_from_mapping
-from study_helpers import cli, one_line, popen, run_inprocess, study_dict, wait_for, write_study
 
 
 class _InterruptAfterFirstChunk(io.StringIO):

@@ -18,13 +18,24 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from study_helpers import (
+    assert_arrays_identical,
+    assert_frames_identical,
+    assert_results_identical,
+    cli,
+    load_npz,
+    one_line,
+    popen,
+    run_inprocess,
+    study_dict,
+    wait_for,
+    write_study,
+)
 
 import herringbone.results
 from herringbone.study.designs import design_table
 from herringbone.study.execute import run_chunk
 from herringbone.study.schema import load_study
-from study_helpers import (assert_arrays_identical, assert_frames_identical, assert_results_identical, cli,
-                           load_npz, one_line, popen, run_inprocess, study_dict, wait_for, write_study)
 
 MESHES = [f"{k}{p}{s}" for k in ("sp", "rp") for p in (1, 2, 3) for s in ("L", "R")]
 

@@ -12,8 +12,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-
 from conftest import herringbone_exe
+
 from herringbone.errors import InputError
 from herringbone.study.designs import count_variants
 from herringbone.study.schema import LARGE_DESIGN, load_study, study_from_mapping

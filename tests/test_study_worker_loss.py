@@ -9,7 +9,6 @@ import sys
 import time
 
 import pytest
-
 from study_helpers import assert_results_identical, popen, run_inprocess, study_dict, write_study
 from test_study_distributed import DASK, _cluster
 

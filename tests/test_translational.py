@@ -12,12 +12,11 @@ from collections import Counter
 
 import numpy as np
 import pytest
-
 from conftest import herringbone_exe
+
 from herringbone.model.assembly import assemble, static_solution
 from herringbone.model.modes import campbell, modal_analysis, mode_groups
-from herringbone.model.translational import (
-    load_sharing_factor, static_load_sharing, static_mesh_forces)
+from herringbone.model.translational import load_sharing_factor, static_load_sharing, static_mesh_forces
 from herringbone.parameters.gearset import SUPPORT_STIFFNESS_NAMES, load_gearset
 
 # Lin & Parker (1999), Table 1 set with three planets: natural frequencies (Hz) by mode type.

@@ -18,10 +18,10 @@ import pytest
 from matplotlib.path import Path as MplPath
 
 from herringbone.model.assembly import assemble
-from herringbone.parameters.gearset import load_gearset
 from herringbone.model.geometry import beta0_deg
 from herringbone.model.phasing import derived_gamma_rs
 from herringbone.model.stiffness import SPUR_EPS_BETA, pairs_in_contact
+from herringbone.parameters.gearset import load_gearset
 from herringbone.viewer.animation import Kinematics
 from herringbone.viewer.teeth import build
 

@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 import pytest
-
 from study_helpers import cli, study_dict, write_study
 
 pytest.importorskip("viser")

@@ -30,7 +30,6 @@ import numpy as np
 
 from herringbone.model.assembly import Model
 from herringbone.model.phasing import planet_angles_rad
-
 from herringbone.viewer.teeth import GearSetDrawing, half_z_range, section_twist
 
 # ------------------------------------------------------------------------------------------ colours

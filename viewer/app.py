@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from herringbone.model.assembly import Model, assemble
 from herringbone.errors import InputError
+from herringbone.model.assembly import Model, assemble
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
-
-from herringbone.viewer.animation import (KV_RANGE, Kinematics, legend_html, mesh_colors, quat_z, vibratory_coordinates)
+from herringbone.viewer.animation import KV_RANGE, Kinematics, legend_html, mesh_colors, quat_z, vibratory_coordinates
 from herringbone.viewer.teeth import build, cylinder
 
 MM = 1e-3                      # scene units are metres

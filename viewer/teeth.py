@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from herringbone.parameters.gearset import GearSet
 from herringbone.model.geometry import Geometry
+from herringbone.parameters.gearset import GearSet
 
 
 def inv(alpha: np.ndarray | float):

@@ -30,18 +30,18 @@ from __future__ import annotations
 import math
 import os
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
-from herringbone.model.assembly import Model, assemble, static_solution
-from herringbone.parameters.gearset import GearSet
 from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
-from herringbone.model.modes import modal_analysis, slowest_decay_rate
-from herringbone.parameters.run_settings import DEFAULT_MEMORY_BUDGET_MB, ResolvedRun, RunSettings, resolve_run
-from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
 from herringbone.integrate.preparation import Preparation, assemble_all, shape_key, twist_pairs
+from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.model.modes import modal_analysis, slowest_decay_rate
+from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
+from herringbone.parameters.gearset import GearSet
+from herringbone.parameters.run_settings import DEFAULT_MEMORY_BUDGET_MB, ResolvedRun, RunSettings, resolve_run
 
 UM = 1e-6
 DIVERGENCE_FACTOR = 1e4            # as herringbone.integrate.reference: |delta| beyond 1e4 (max static deflection + b)
@@ -418,8 +418,20 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     """Run the kernel on rows of packed parameters (:func:`pack_variant`), one row per variant: packs
     the rows into lanes, provides the worker slots' work rows and returns the raw per-row outputs
     (dimensionless, the kernel's layout): stats, harm, poinc, final, status, status_tau, lyap, series."""
-    from herringbone.integrate.kernels.rk4 import (LI_RECORD, LI_ROW, LI_SERIES, LI_STEPS, LI_TRANSIENT, N_LINT, N_STATS, PI_RECORD,
-                              PI_SERIES_SLOT, PI_STEPS, PI_TRANSIENT, lanes_for)
+    from herringbone.integrate.kernels.rk4 import (
+        LI_RECORD,
+        LI_ROW,
+        LI_SERIES,
+        LI_STEPS,
+        LI_TRANSIENT,
+        N_LINT,
+        N_STATS,
+        PI_RECORD,
+        PI_SERIES_SLOT,
+        PI_STEPS,
+        PI_TRANSIENT,
+        lanes_for,
+    )
 
     V = pr.shape[0]
     m, n = shape.m, shape.n
@@ -474,12 +486,28 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
       False prepares every variant on its own (the same numbers, bit for bit, only slower).
     """
     ensure_taichi(threads)
-    from herringbone.integrate.kernels.rk4 import (N_PINT, N_STATS, PI_DECIMATE, PI_RECORD, PI_SERIES_SLOT, PI_STEPS,
-                              PI_TRANSIENT, STAT_BACK_KV_MIN, STAT_BACK_SUM, STAT_D_MAX, STAT_D_MIN,
-                              STAT_KV2_SUM, STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_SEP_SUM, STATUS_OK,
-                              get_kernel)
-
     import time
+
+    from herringbone.integrate.kernels.rk4 import (
+        N_PINT,
+        N_STATS,
+        PI_DECIMATE,
+        PI_RECORD,
+        PI_SERIES_SLOT,
+        PI_STEPS,
+        PI_TRANSIENT,
+        STAT_BACK_KV_MIN,
+        STAT_BACK_SUM,
+        STAT_D_MAX,
+        STAT_D_MIN,
+        STAT_KV2_SUM,
+        STAT_KV_MAX,
+        STAT_KV_MIN,
+        STAT_KV_SUM,
+        STAT_SEP_SUM,
+        STATUS_OK,
+        get_kernel,
+    )
 
     t_prep = time.perf_counter()
     timings = {"prepare": 0.0, "kernel": 0.0}
@@ -679,9 +707,9 @@ def convergence_check(items: Sequence[GearSet | Model],
     Returns a pandas DataFrame, one row per variant: steps_per_period, steps_refined, kv_max (worst
     mesh) at both, and rel_change = max over meshes |kv_max_fine - kv_max| / |kv_max_fine|.
     """
-    import pandas as pd
-
     from dataclasses import replace
+
+    import pandas as pd
 
     coarse = run_batch(items, settings)
     base = [settings or RunSettings()] * len(coarse) if isinstance(settings, RunSettings) or settings is None \

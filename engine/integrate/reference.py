@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.model.mesh_force import mesh_force
-from herringbone.parameters.gearset import GearSet
-from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
+from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import ResolvedRun, RunSettings, resolve_run
 
 DIVERGENCE_FACTOR = 1e4   # |delta| beyond this many static deflections (plus b) is divergence

@@ -20,12 +20,12 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import null_space
 
-from herringbone.parameters.gearset import GearSet
-from herringbone.model.mesh_force import mesh_force
 from herringbone.model.geometry import Geometry, check_gearset
+from herringbone.model.mesh_force import mesh_force
 from herringbone.model.phasing import Phasing, mesh_sides, phasing
 from herringbone.model.stiffness import Waveform, make_waveform
 from herringbone.model.translational import assemble_translational, static_solution_translational
+from herringbone.parameters.gearset import GearSet
 
 MM = 1e-3
 UM = 1e-6

@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import math
 
-
 from herringbone.model.assembly import Model, assemble, mesh_frequency_per_rpm_hz
+from herringbone.model.stiffness import default_sinusoid_ratio, tw_extremes, tw_first_harmonic_phase
 from herringbone.parameters.gearset import GearSet
-from herringbone.model.stiffness import tw_extremes, tw_first_harmonic_phase, default_sinusoid_ratio
 
 
 def _sfx(kind: str) -> str:

@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from herringbone.parameters.gearset import GearSet
 from herringbone.model.geometry import Geometry
+from herringbone.parameters.gearset import GearSet
 
 
 def frac(x: float) -> float:

@@ -38,15 +38,15 @@ stable, n_unstable, bifurcation) and ``special_points()`` (BifurcationKit-like: 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from herringbone.model.assembly import Model
+from herringbone.orbits.shooting import DEFAULT_TOL, ShootingBatch, floquet, orbit_metrics, orbit_row
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
-from herringbone.orbits.shooting import DEFAULT_TOL, ShootingBatch, floquet, orbit_metrics, orbit_row
 
 REAL_TOL = 1e-7
 BIFURCATIONS = ("none", "fold", "period_doubling", "neimark_sacker")

@@ -16,8 +16,8 @@ u = [Phi^T M x, Phi^T M x']. Linear solves on the host: ``numpy.linalg.solve`` o
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -43,7 +43,7 @@ class ShootingBatch:
     """
 
     def __init__(self, items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None):
-        from herringbone.integrate.ensemble import n_terms_for, ensure_taichi, kernel_shape_of, resolve_for
+        from herringbone.integrate.ensemble import ensure_taichi, kernel_shape_of, n_terms_for, resolve_for
 
         ensure_taichi()
         self.models = [it if isinstance(it, Model) else assemble(it) for it in items]
@@ -148,7 +148,14 @@ class ShootingBatch:
         the batch (of ``pr`` and of the bases); ``members`` names the batch variant of each row when
         ``pr`` holds rows of other parameters (a speed branch: same variant, same basis).
         """
-        from herringbone.integrate.kernels.shooting import N_SPINT, N_SSTATS, SP_PERIODS, SP_STEPS, SP_TANGENTS, get_shooting_kernel
+        from herringbone.integrate.kernels.shooting import (
+            N_SPINT,
+            N_SSTATS,
+            SP_PERIODS,
+            SP_STEPS,
+            SP_TANGENTS,
+            get_shooting_kernel,
+        )
 
         pr = self.pr if pr is None else pr
         S = self.S

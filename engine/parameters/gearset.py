@@ -11,10 +11,11 @@ Conversion to SI happens in :mod:`herringbone.model.geometry` and :mod:`herringb
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from herringbone.errors import InputError, brief, nearest
 from herringbone.parameters.yamlio import load_yaml_file
@@ -120,7 +121,7 @@ class GearSet:
     mass_gear_kg: float | None = None
 
     # ------------------------------------------------------------------ convenience
-    def replace(self, **changes: Any) -> "GearSet":
+    def replace(self, **changes: Any) -> GearSet:
         """A validated copy with some parameters changed (same rules as a mapping)."""
         data = self.to_dict()
         data.update(changes)

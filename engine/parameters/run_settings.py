@@ -13,8 +13,9 @@ validates and writes it, ``simulate`` accepts it, the fingerprint of a study cov
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 from herringbone.errors import InputError, brief, nearest
 
@@ -78,7 +79,7 @@ class RunSettings:
             object.__setattr__(self, f.name, coerce_setting(f.name, getattr(self, f.name)))
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, scopes: tuple[str, ...] = ("run", "study")) -> "RunSettings":
+    def from_mapping(cls, data: Mapping[str, Any], *, scopes: tuple[str, ...] = ("run", "study")) -> RunSettings:
         """Settings from a mapping of names to values; unknown names (and names outside ``scopes``) are
         an InputError naming the key."""
         if not isinstance(data, Mapping):

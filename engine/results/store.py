@@ -160,7 +160,7 @@ class ResultsDir:
         _, summary = self.chunk_paths(index)
         return pd.read_parquet(summary)
 
-    def merge_chunks(self, indices: list[int] | None = None) -> "Merged":
+    def merge_chunks(self, indices: list[int] | None = None) -> Merged:
         """The one merge of chunks into variant order: summary rows, arrays (padded with NaN where chunks
         differ in width, e.g. mixed topologies) and time series. Default: every done chunk."""
         indices = self.done_chunk_indices() if indices is None else list(indices)
@@ -194,7 +194,7 @@ class ResultsDir:
         parts = [p for p in parts if len(p)]
         return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
-    def write_final(self, merged: "Merged", tables: dict | None = None) -> None:
+    def write_final(self, merged: Merged, tables: dict | None = None) -> None:
         """The merged files of a finished run (summary.parquet last: the complete flag is the manifest's)."""
         write_npz(self.path / "arrays.npz", merged.arrays)
         if merged.series:
@@ -210,7 +210,7 @@ class ResultsDir:
         write_parquet(self.path / name, frame)
 
     # ------------------------------------------------------------------ lock
-    def lock(self) -> "RunLock":
+    def lock(self) -> RunLock:
         """Take the directory's exclusive lock (see :class:`RunLock`); InputError if a live run holds it."""
         self.path.mkdir(parents=True, exist_ok=True)
         return RunLock(self.path / LOCK_NAME).acquire()
@@ -249,7 +249,7 @@ class RunLock:
         self.path = path
         self.fd: int | None = None
 
-    def acquire(self) -> "RunLock":
+    def acquire(self) -> RunLock:
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -273,7 +273,7 @@ class RunLock:
             os.close(self.fd)
             self.fd = None
 
-    def __enter__(self) -> "RunLock":
+    def __enter__(self) -> RunLock:
         return self
 
     def __exit__(self, *exc) -> bool:

@@ -190,8 +190,8 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
         notes.append("Campbell diagram: speed_rpm is not a factor of this study")
         return None
     from herringbone.model.assembly import assemble
-    from herringbone.parameters.gearset import gearset_from_mapping
     from herringbone.model.modes import campbell, modal_analysis
+    from herringbone.parameters.gearset import gearset_from_mapping
 
     base = dict(res.study.get("base_parameters") or {})
     gs = gearset_from_mapping(base)

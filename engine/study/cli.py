@@ -43,7 +43,7 @@ def _after_run(study, out: Path, args) -> None:
     mode = study.record.get("rerun", "off")
     if mode != "off":
         try:
-            from herringbone.sinks.rerun_sink import record_results    # rerun-sdk: optional, heavy
+            from herringbone.sinks.rerun_sink import record_results  # rerun-sdk: optional, heavy
         except ImportError:
             return
         path = record_results(out, mode=mode)

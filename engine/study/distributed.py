@@ -16,7 +16,6 @@ from herringbone.integrate.ensemble import ensure_taichi
 from herringbone.study.execute import run_chunk
 from herringbone.study.plan import initial_states, record_chunk
 
-
 try:                                        # distributed refuses duck-typed plugins (TypeError)
     from distributed.diagnostics.plugin import WorkerPlugin as _WorkerPlugin
 except ImportError:                         # no Dask: local runs never use this module's plugin

@@ -18,8 +18,16 @@ from herringbone.integrate.ensemble import resolve_for
 from herringbone.model.assembly import assemble
 from herringbone.model.derived import summary_columns
 from herringbone.orbits.continuation import ContinuationOptions, SubBatch, continue_branches
-from herringbone.orbits.shooting import (DEFAULT_WARMUP_PERIODS, ShootingBatch, floquet, newton, orbit_metrics,
-                                         orbit_row, shape_key, shoot)
+from herringbone.orbits.shooting import (
+    DEFAULT_WARMUP_PERIODS,
+    ShootingBatch,
+    floquet,
+    newton,
+    orbit_metrics,
+    orbit_row,
+    shape_key,
+    shoot,
+)
 
 
 @dataclass

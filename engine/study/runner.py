@@ -157,7 +157,7 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
     directory (or a ``--resume`` while this one runs) is refused with an InputError naming this pid."""
     out_dir = Path(out_dir)
     if scheduler:
-        from herringbone.study.distributed import check_scheduler    # imports dask: only when asked for
+        from herringbone.study.distributed import check_scheduler  # imports dask: only when asked for
 
         check_scheduler(scheduler)
     check_variants(study)               # every variant a valid gear set, before anything is written
@@ -194,7 +194,7 @@ def _run_locked(study: Study, out_dir: Path, *, resume: bool, restart: bool, wor
     stopped = False
     with _StopFlag() as stop:
         if scheduler or workers:
-            from herringbone.study.distributed import run_distributed    # imports dask
+            from herringbone.study.distributed import run_distributed  # imports dask
 
             stopped = run_distributed(study, store, todo, done_chunks, progress, stop, series_rows,
                                       n_coords_of, workers=workers, scheduler=scheduler, manifest=manifest)

@@ -11,7 +11,7 @@ ensemble kernel uses the stiffness and interval helpers and writes its lane-wise
 
 
 import math
-from functools import lru_cache
+from functools import cache
 from types import SimpleNamespace
 
 import taichi as ti
@@ -20,7 +20,7 @@ TWO_PI = 2.0 * math.pi
 SPUR_EPS_BETA = 1e-12        # the same spur switch as herringbone.model.stiffness.SPUR_EPS_BETA
 
 
-@lru_cache(maxsize=None)
+@cache
 def mesh_force_func(real):
     """The mesh-force law of (P5-P7) as a ``ti.func`` in precision ``real``: (deflection delta, its rate,
     stiffness k, half backlash b, damping c, damp_always) -> F = c delta' + k h(delta), the damper in

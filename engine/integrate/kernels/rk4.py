@@ -41,11 +41,12 @@ half-step time, and stage 4 of one step is stage 1 of the next, so two table row
 
 import os
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import taichi as ti
 
 from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
+
 STATUS_OK, STATUS_DIVERGED = 0, 1
 LANE_CHOICES = (1, 2, 4, 8)
 LANES_ENV = "HERRINGBONE_LANES"
@@ -160,7 +161,7 @@ def param_layout(shape: KernelShape) -> dict[str, tuple[int, int]]:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def get_kernel(shape: KernelShape):
     """The compiled-on-first-call kernel for one shape (cached per process)."""
     return _build(shape)

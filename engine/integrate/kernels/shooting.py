@@ -31,7 +31,7 @@ Kv max and min, deflection max and min.
 
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import taichi as ti
 
@@ -49,7 +49,7 @@ N_SSTATS = 4
 BIG = 1e300
 
 
-@lru_cache(maxsize=None)
+@cache
 def get_shooting_kernel(shape: KernelShape):
     """The compiled-on-first-call shooting kernel for one topology shape (cached per process)."""
     return _build(shape)
