@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from conftest import herringbone_exe
 
+pytestmark = pytest.mark.slow
+
 SECTION7_GEARSET = (
     "topology", "halves", "n_planets", "planet_angles_deg", "z_sun", "z_planet", "z_ring", "module_mm",
     "pressure_angle_deg", "helix_angle_deg", "face_width_mm", "addendum_coef", "k_mean_sp_gn_m",

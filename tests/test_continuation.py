@@ -17,6 +17,8 @@ from herringbone.orbits.continuation import ContinuationOptions, continue_branch
 from herringbone.orbits.shooting import ShootingBatch
 from herringbone.parameters.run_settings import RunSettings
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def light(paper):

@@ -23,6 +23,8 @@ from herringbone.model.modes import modal_analysis
 from herringbone.parameters.gearset import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
+pytestmark = pytest.mark.slow
+
 SHORT = RunSettings(transient_periods=40, record_periods=12, steps_per_period=64)
 
 

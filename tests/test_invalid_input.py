@@ -9,6 +9,8 @@ from importlib import resources
 import pytest
 from conftest import herringbone_exe
 
+pytestmark = pytest.mark.slow
+
 
 def _preset_text(name="paper2016"):
     return (resources.files("herringbone.parameters") / "presets" / f"{name}.yaml").read_text()

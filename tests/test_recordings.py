@@ -19,6 +19,8 @@ from conftest import herringbone_exe
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 TINY = """\
 schema: 1
 name: tiny-recording

@@ -16,6 +16,8 @@ from herringbone.model.modes import modal_analysis
 from herringbone.parameters.gearset import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
+pytestmark = pytest.mark.slow
+
 
 def test_constant_stiffness_settles_to_kv_one():
     """With constant stiffness and no backlash contact loss the response from rest (initial_state: zero)

@@ -18,6 +18,8 @@ from herringbone.orbits.shooting import ShootingBatch, linear_multipliers, shoot
 from herringbone.parameters.gearset import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def light(paper):

@@ -8,6 +8,8 @@ import pytest
 from herringbone.errors import InputError
 from herringbone.integrate.simulate import simulate
 
+pytestmark = pytest.mark.slow
+
 FAST = {"transient_periods": 20, "record_periods": 12, "steps_per_period": 64}
 
 

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 from study_helpers import assert_results_identical, cli, one_line, run_inprocess, study_dict, write_study
 
+pytestmark = [pytest.mark.slow, pytest.mark.dask]
+
 pytest.importorskip("distributed")
 
 DASK = Path(sys.executable).with_name("dask")

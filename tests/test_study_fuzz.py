@@ -21,6 +21,8 @@ from study_helpers import cli, one_line
 from herringbone.errors import InputError
 from herringbone.study.schema import Study, load_study
 
+pytestmark = pytest.mark.slow
+
 STUDIES = sorted((Path(__file__).resolve().parents[1] / "studies").glob("*.yaml"))
 ORIGINALS = [yaml.safe_load(p.read_text()) for p in STUDIES]
 FUZZ = settings(max_examples=int(os.environ.get("HERRINGBONE_FUZZ_EXAMPLES", "1000")), deadline=None, derandomize=True, database=None,

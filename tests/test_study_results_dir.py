@@ -20,6 +20,8 @@ from herringbone.results.store import ResultsDir
 from herringbone.study.runner import run_study
 from herringbone.study.schema import study_from_mapping
 
+pytestmark = pytest.mark.slow
+
 
 class _InterruptAfterFirstChunk(io.StringIO):
     """A progress stream that sends this process SIGINT when the first chunk is reported, as a user's

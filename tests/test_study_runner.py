@@ -37,6 +37,8 @@ from herringbone.study.designs import design_table
 from herringbone.study.execute import run_chunk
 from herringbone.study.schema import load_study
 
+pytestmark = pytest.mark.slow
+
 MESHES = [f"{k}{p}{s}" for k in ("sp", "rp") for p in (1, 2, 3) for s in ("L", "R")]
 
 

@@ -150,6 +150,7 @@ def bad_runs(tmp_path_factory):
     return {c[0]: r for c, r in zip(BAD, runs)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", BAD, ids=[c[0] for c in BAD])
 def test_malformed_study_exit_2_one_line_nothing_written(case, bad_runs):
     cid, text, key, marker = case
@@ -168,6 +169,7 @@ def test_malformed_study_exit_2_one_line_nothing_written(case, bad_runs):
     assert not (study.parent / "results").exists()
 
 
+@pytest.mark.slow
 def test_error_inside_a_gearset_file_names_that_file_and_line(tmp_path):
     study = tmp_path / "s.yaml"
     study.write_text(_sub("gearset: paper2016", f"gearset: {DATA / 'bad_gearset.yaml'}")

@@ -12,6 +12,8 @@ import pytest
 from study_helpers import assert_results_identical, popen, run_inprocess, study_dict, write_study
 from test_study_distributed import DASK, _cluster
 
+pytestmark = [pytest.mark.slow, pytest.mark.dask]
+
 pytest.importorskip("distributed")
 
 WAIT_S = 300.0

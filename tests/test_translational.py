@@ -376,6 +376,7 @@ BAD = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv,key", BAD, ids=[b[1] + str(i) for i, b in enumerate(BAD)])
 def test_bad_translational_input_is_one_line_naming_the_key(argv, key):
     """Negative or non-numeric stiffness, a pin-error list of the wrong length, contradicting lumped
@@ -477,6 +478,7 @@ def test_double_helical_pair_floating_axially_has_the_axial_rigid_mode():
     assert one.rigid_mode_names == ("rotation",) and one.n_dof == one.n_coords - 1
 
 
+@pytest.mark.slow
 def test_pair_floating_laterally_is_refused_through_the_cli():
     """A pair member with no bearing slides across the line of action (a mechanism): exit 2, one line."""
     p = cli("modes", "pair_helical", "--set", "model=translational", "--set", "bearing_stiffness_gear_n_m=0",
@@ -484,6 +486,7 @@ def test_pair_floating_laterally_is_refused_through_the_cli():
     assert p.returncode == 2 and "bearing_stiffness_gear_n_m" in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_translational_set_from_a_yaml_file(tmp_path):
     """model: translational and 'rigid' supports are read from a YAML file like any parameter."""
     from importlib import resources

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow
+
 CHROMIUM = Path("/usr/bin/chromium")
 FLAGS = ["--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
          "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
@@ -229,6 +231,7 @@ def _type_row(page, app, i: int):
     box.press("Enter")
 
 
+@pytest.mark.browser
 def test_page_loads_and_gears_are_drawn_where_they_are(session, tmp_path):
     app, page, client = session
     assert "viser" in page.title().lower() or page.locator("canvas").count() >= 1
@@ -277,6 +280,7 @@ def test_page_loads_and_gears_are_drawn_where_they_are(session, tmp_path):
     _wait_for_picture(page, problems, "sun orange, planets blue, ring grey and background white", tmp_path)
 
 
+@pytest.mark.browser
 def test_two_frames_apart_differ(session):
     app, page, client = session
     _play(app, page)
@@ -295,6 +299,7 @@ def test_two_frames_apart_differ(session):
     assert app.frames > f0 + 10
 
 
+@pytest.mark.browser
 def test_choosing_a_variant_in_the_gui_changes_the_server_selection(session):
     app, page, client = session
     start = app.selected
@@ -318,6 +323,7 @@ def test_choosing_a_variant_in_the_gui_changes_the_server_selection(session):
     assert "on demand" in app.data.status
 
 
+@pytest.mark.browser
 def test_high_force_mesh_colour_differs_from_low_force_mesh(session, tmp_path):
     app, page, client = session
     _type_row(page, app, 2)

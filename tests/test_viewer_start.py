@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 from study_helpers import cli, study_dict, write_study
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("viser")
 
 
