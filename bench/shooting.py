@@ -57,12 +57,13 @@ def measure(gss, warmup: int, label: str) -> list[dict]:
     def each(st):          # the shooting batch's steps per period, variant by variant
         return [dataclasses.replace(st, steps_per_period=s) for s in steps]
 
-    rows = [{"case": label, "method": "shooting", "periods": f"{warmup} + {res.iterations.max() + 1} x (1 + 16 tangents)",
+    rows = [{"case": label, "method": "shooting",
+             "periods": f"{warmup} + {res.iterations.max() + 1} x (1 + 16 tangents)",
              "wall_s": t_shoot, "max_dkv": 0.0}]
     run_batch(gss[:2], each(RunSettings(transient_periods=10, record_periods=12))[:2])
     found = None
     for T in (25, 50, 100, 200, 400, 800, 1600, 3200):
-        br, dt = timed(lambda: run_batch(gss, each(RunSettings(transient_periods=T, record_periods=12))))
+        br, dt = timed(lambda T=T: run_batch(gss, each(RunSettings(transient_periods=T, record_periods=12))))
         err = float(np.nanmax(np.abs(br.per_mesh["kv_max"][:, :m] - res.kv_max)))
         if err <= TARGET:
             found = {"case": label, "method": "brute force", "periods": f"{T} + 12", "wall_s": dt, "max_dkv": err}

@@ -109,7 +109,7 @@ def build_numba(shape):
     O = {k: v[0] for k, v in lay.items()}
     NT = shape.n_terms
     o_minv, o_fext, o_gval, o_kt, o_ct = O["minv"], O["fext"], O["gval"], O["kt"], O["ct"]
-    o_km, o_cm, o_delay, o_code, o_ea, o_eb = O["km"], O["cm"], O["delay"], O["wave_code"], O["wave_ea"], O["wave_eb"]
+    o_km, o_cm, o_delay, o_ea, o_eb = O["km"], O["cm"], O["delay"], O["wave_ea"], O["wave_eb"]
     o_b, o_h, o_f0, o_dstat = O["b"], O["h"], O["f0"], O["dstat"]
     npairs = pairs.shape[0]
     TWO_PI = 2.0 * math.pi
@@ -296,7 +296,8 @@ def build_numba(shape):
             dstat = p[o_dstat:o_dstat + m]
             y = y0[v, :r_dim].copy()
             yd = y0[v, r_dim:].copy()
-            ys = np.empty(r_dim); yds = np.empty(r_dim); acc = np.empty(r_dim); sx = np.empty(r_dim); sv = np.empty(r_dim)
+            ys = np.empty(r_dim); yds = np.empty(r_dim); acc = np.empty(r_dim)
+            sx = np.empty(r_dim); sv = np.empty(r_dim)
             k0 = np.empty(m); kh = np.empty(m); k1 = np.empty(m)
             d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
             for mi in range(m):
@@ -850,9 +851,11 @@ def taichi_first_call(cache_dir) -> float:
 
 
 PROBE = ("import time,sys; sys.path.insert(0, %r)\n"
-         "from herringbone.parameters.gearset import load_gearset; from herringbone.parameters.run_settings import RunSettings\n"
+         "from herringbone.parameters.gearset import load_gearset; "
+         "from herringbone.parameters.run_settings import RunSettings\n"
          "from herringbone.integrate.ensemble import run_batch\n"
-         "gs = load_gearset('paper2016'); st = RunSettings(transient_periods=0, record_periods=12, steps_per_period=8)\n"
+         "gs = load_gearset('paper2016'); "
+         "st = RunSettings(transient_periods=0, record_periods=12, steps_per_period=8)\n"
          "r = run_batch([gs], st); print(r.timings['kernel'])\n")
 
 
@@ -994,7 +997,8 @@ def main(argv=None) -> None:
         if V <= numpy_max:
             wall, cpu, stats = timed(lambda: run_numpy(shape, pr, z0, S, T, P), repeats=1)
             r = V * steps / wall
-            rows.append(("numpy", V, 0.0, wall, cpu, r, rate_ti / r, rel_agreement(stats[:, :, 0], kv_ti), r * fl_sparse))
+            rows.append(("numpy", V, 0.0, wall, cpu, r, rate_ti / r, rel_agreement(stats[:, :, 0], kv_ti),
+                         r * fl_sparse))
             ratio.setdefault("numpy", rate_ti / r)
         if V == counts[0]:
             from herringbone.integrate.reference import simulate_reference

@@ -261,7 +261,8 @@ def fig_hysteresis(res, out: Path, numbers: dict) -> None:
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, kind in zip(axes, ("sp", "rp")):
-        _sweep_plot(res, ax, None, lambda d: d.speed_rpm, lambda d: d[f"kv_max_{kind}"], f"peak Kv {kind.upper()}")
+        _sweep_plot(res, ax, None, lambda d: d.speed_rpm, lambda d, kind=kind: d[f"kv_max_{kind}"],
+                    f"peak Kv {kind.upper()}")
         ax.set_xlabel("input speed (r/min)")
     fig.suptitle("paper2016 at 400 N m: speed swept up and down with the state continued (hysteresis)")
     fig.tight_layout()
@@ -395,29 +396,48 @@ def write_numbers(numbers: dict, out: Path) -> None:
     lines = [
         "| quantity | paper | herringbone | remark |",
         "|---|---|---|---|",
-        f"| TW stiffness peak S-P / R-P (GN/m) | 0.41 / 0.49 | {n['tw_peak_sp_gn_m']:.3f} / {n['tw_peak_rp_gn_m']:.3f} | 2 k_m / eps_alpha on S-P; the paper rounds R-P down |",
-        f"| beta0 by the paper's formula (P17), S-P (deg) | 48.5 | {n['beta0_paper_deg_sp']:.2f} | with m_n = 4.70 mm (assumed, Table 1 missing) |",
-        f"| beta0 self-consistent S-P / R-P (deg) | - | {n['beta0_deg_sp']:.2f} / {n['beta0_deg_rp']:.2f} | root of B tan(beta_b) = g, both sides at the same beta |",
-        f"| mesh period at 6000 r/min (ms) | 2.7 (S-P), 1.6 (R-P) | {n['mesh_period_ms_6000']:.3f} (both) | fixed ring: both meshes share one mesh frequency |",
-        f"| peak Kv at 6000 r/min, TW | 1.93 / 1.87 | {n['kv_max_sp_6000_tw']:.2f} (S-P) / {n['kv_max_rp_6000_tw']:.2f} (R-P) | {n['regime_6000_tw']} |",
-        f"| peak Kv at 6000 r/min, SW | 1.26 / 1.23 | {n['kv_max_sp_6000_sw']:.2f} (S-P) / {n['kv_max_rp_6000_sw']:.2f} (R-P) | {n['regime_6000_sw']} |",
-        f"| mean dynamic factor TW / SW | 1.51 / 1.28 | {n['mean_dynamic_factor_tw']:.2f} / {n['mean_dynamic_factor_sw']:.2f} | kv_peak_mean averaged over 2000-16 000 r/min and both kinds (undefined in the paper) |",
-        f"| global resonance (r/min) | ~11 600 | {n['resonance_rpm_tw']:.0f} (TW), {n['resonance_rpm_sw']:.0f} (SW) | speed of the largest peak Kv on the 250 r/min grid |",
-        f"| largest peak Kv over the range S-P / R-P, TW | - | {n['kv_max_sp_range_tw']:.2f} / {n['kv_max_rp_range_tw']:.2f} | |",
-        f"| R-P more perturbed than S-P below 10 000 r/min | yes | {'yes' if n['rp_more_perturbed_below_10000_tw'] else 'no'} (TW), {'yes' if n['rp_more_perturbed_below_10000_sw'] else 'no'} (SW) | |",
-        f"| deflection amplitude at f_m, 6000 r/min, S-P / R-P (um) | 133.8 / 128.0 / 126.4 (TW) | {n['deflection_harmonic1_um_sp_tw']:.2f} / {n['deflection_harmonic1_um_rp_tw']:.2f} | the paper's values need ~40 kN per half-mesh |",
+        (f"| TW stiffness peak S-P / R-P (GN/m) | 0.41 / 0.49 | {n['tw_peak_sp_gn_m']:.3f} / "
+         f"{n['tw_peak_rp_gn_m']:.3f} "
+         "| 2 k_m / eps_alpha on S-P; the paper rounds R-P down |"),
+        (f"| beta0 by the paper's formula (P17), S-P (deg) | 48.5 | {n['beta0_paper_deg_sp']:.2f} "
+         "| with m_n = 4.70 mm (assumed, Table 1 missing) |"),
+        (f"| beta0 self-consistent S-P / R-P (deg) | - | {n['beta0_deg_sp']:.2f} / {n['beta0_deg_rp']:.2f} "
+         "| root of B tan(beta_b) = g, both sides at the same beta |"),
+        (f"| mesh period at 6000 r/min (ms) | 2.7 (S-P), 1.6 (R-P) | {n['mesh_period_ms_6000']:.3f} (both) "
+         "| fixed ring: both meshes share one mesh frequency |"),
+        (f"| peak Kv at 6000 r/min, TW | 1.93 / 1.87 | {n['kv_max_sp_6000_tw']:.2f} (S-P) / "
+         f"{n['kv_max_rp_6000_tw']:.2f} (R-P) | {n['regime_6000_tw']} |"),
+        (f"| peak Kv at 6000 r/min, SW | 1.26 / 1.23 | {n['kv_max_sp_6000_sw']:.2f} (S-P) / "
+         f"{n['kv_max_rp_6000_sw']:.2f} (R-P) | {n['regime_6000_sw']} |"),
+        (f"| mean dynamic factor TW / SW | 1.51 / 1.28 | {n['mean_dynamic_factor_tw']:.2f} / "
+         f"{n['mean_dynamic_factor_sw']:.2f} "
+         "| kv_peak_mean averaged over 2000-16 000 r/min and both kinds (undefined in the paper) |"),
+        (f"| global resonance (r/min) | ~11 600 | {n['resonance_rpm_tw']:.0f} (TW), "
+         f"{n['resonance_rpm_sw']:.0f} (SW) "
+         "| speed of the largest peak Kv on the 250 r/min grid |"),
+        (f"| largest peak Kv over the range S-P / R-P, TW | - | {n['kv_max_sp_range_tw']:.2f} / "
+         f"{n['kv_max_rp_range_tw']:.2f} | |"),
+        (f"| R-P more perturbed than S-P below 10 000 r/min | yes "
+         f"| {'yes' if n['rp_more_perturbed_below_10000_tw'] else 'no'} (TW), "
+         f"{'yes' if n['rp_more_perturbed_below_10000_sw'] else 'no'} (SW) | |"),
+        (f"| deflection amplitude at f_m, 6000 r/min, S-P / R-P (um) | 133.8 / 128.0 / 126.4 (TW) "
+         f"| {n['deflection_harmonic1_um_sp_tw']:.2f} / {n['deflection_harmonic1_um_rp_tw']:.2f} "
+         "| the paper's values need ~40 kN per half-mesh |"),
     ]
-    lines += ["", "| mode group | frequency (Hz) | kind | family | multiplicity | damping ratio |", "|---|---|---|---|---|---|"]
+    lines += ["", "| mode group | frequency (Hz) | kind | family | multiplicity | damping ratio |",
+              "|---|---|---|---|---|---|"]
     for i, m in enumerate(n["modes"]):
         lines.append(f"| {i + 1} | {m['frequency_hz']:.1f} | {m['kind']} | {m['family']} | {m['multiplicity']} | "
                      f"{m['damping_ratio']:.4f} |")
-    lines += ["", "| brute-force jump | from (r/min) | to (r/min) | peak Kv R-P before | after |", "|---|---|---|---|---|"]
+    lines += ["", "| brute-force jump | from (r/min) | to (r/min) | peak Kv R-P before | after |",
+              "|---|---|---|---|---|"]
     for d, j in n["paper_jumps"].items():
         lines.append(f"| sweep {d} | {j['from_rpm']:.0f} | {j['to_rpm']:.0f} | {j['from']:.2f} | {j['to']:.2f} |")
     lines += ["", "| special point (continuation) | branch period | speed (r/min) |", "|---|---|---|"]
     for p in n.get("special_points", []):
         lines.append(f"| {p['type']} | {p['period']} | {p['speed_rpm']:.1f} |")
-    lines += ["", "| scipy agreement | kind | peak Kv (ensemble, default steps) | peak Kv (DOP853, rtol 1e-10) | relative difference |",
+    lines += ["", "| scipy agreement | kind | peak Kv (ensemble, default steps) | peak Kv (DOP853, rtol 1e-10) "
+              "| relative difference |",
               "|---|---|---|---|---|"]
     for r in n["scipy_agreement"]:
         lines.append(f"| {r['waveform']} | {r['kind']} | {r['taichi']:.7f} | {r['dop853']:.7f} | {r['rel']:.1e} |")

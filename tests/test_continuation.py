@@ -1,4 +1,5 @@
-"""Continuation in speed, bifurcation detection and branch switching (herringbone.orbits.continuation; docs/model.md section 5).
+"""Continuation in speed, bifurcation detection and branch switching (herringbone.orbits.continuation;
+docs/model.md section 5).
 
 The backlash case is the paper's set at 400 N m (studies/hysteresis_sweep.yaml). What the continuation
 finds there (docs/periodic_orbits.md): the period-1 branch has a fold pair (about 9 070 and 10 900 r/min);
@@ -239,6 +240,7 @@ def test_orbit_algorithms_do_not_import_the_study_layer():
             "print(sorted(m for m in sys.modules if m.startswith(('herringbone.study', 'herringbone.sinks'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "[]", out
-    code = "import herringbone.study.execute as e, herringbone.study.orbit_chunks as o; print(e.run_orbit_chunk is o.run_orbit_chunk)"
+    code = ("import herringbone.study.execute as e, herringbone.study.orbit_chunks as o; "
+            "print(e.run_orbit_chunk is o.run_orbit_chunk)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "True"

@@ -122,7 +122,8 @@ def test_modes_are_mass_normalised_and_solve_the_eigenproblem(paper_model):
 
 
 def test_paper_modal_damping_ratios(paper_model):
-    """The modal damping ratios of the paper's set (zeta_m = zeta_t = 0.02) lie in 0.02-0.04 (docs/model.md section 3)."""
+    """The modal damping ratios of the paper's set (zeta_m = zeta_t = 0.02) lie in 0.02-0.04 (docs/model.md
+    section 3)."""
     for mode in modal_analysis(paper_model):
         assert 0.02 <= mode.damping_ratio <= 0.04
 

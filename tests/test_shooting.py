@@ -1,4 +1,5 @@
-"""Batched shooting and Floquet multipliers (herringbone.orbits.shooting, herringbone.integrate.kernels.shooting; docs/model.md sections 3 and 5).
+"""Batched shooting and Floquet multipliers (herringbone.orbits.shooting, herringbone.integrate.kernels.shooting;
+docs/model.md sections 3 and 5).
 
 Each test states the fact it checks. Kept lean: short orbits, few variants, one compile per shape.
 """

@@ -1,8 +1,8 @@
 """Fuzzing the study loader: thousands of random mutations of the committed studies (studies/*.yaml;
 1000 studies of 1 to 3 mutations each and 400 byte-damaged files, HERRINGBONE_FUZZ_EXAMPLES raises the
 first count): deleted and renamed keys, wrong types, out-of-range and non-finite numbers, unknown
-names, deep nesting, huge lists, non-UTF-8 bytes. Every one loads as a valid study or is refused with an InputError of one
-line; no other exception escapes. A handful of the refused ones go through the real console script:
+names, deep nesting, huge lists, non-UTF-8 bytes. Every one loads as a valid study or is refused with an
+InputError of one line; no other exception escapes. A handful of the refused ones go through the real console script:
 exit status 2, one line on stderr, nothing written."""
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ pytestmark = pytest.mark.slow
 
 STUDIES = sorted((Path(__file__).resolve().parents[1] / "studies").glob("*.yaml"))
 ORIGINALS = [yaml.safe_load(p.read_text()) for p in STUDIES]
-FUZZ = settings(max_examples=int(os.environ.get("HERRINGBONE_FUZZ_EXAMPLES", "1000")), deadline=None, derandomize=True, database=None,
+FUZZ = settings(max_examples=int(os.environ.get("HERRINGBONE_FUZZ_EXAMPLES", "1000")), deadline=None, derandomize=True,
+                database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.function_scoped_fixture])
 

@@ -274,7 +274,8 @@ def test_gearset_file_relative_to_the_study(tmp_path):
     assert s.base["z_gear"] == 50 and s.base["topology"] == "pair"
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[1] / "studies").glob("*.yaml")))
+@pytest.mark.parametrize("name",
+                         sorted(p.name for p in (Path(__file__).resolve().parents[1] / "studies").glob("*.yaml")))
 def test_resolved_study_loads_back_to_the_same_study(name, tmp_path):
     """The study.yaml a run writes (every default filled in, the base gear set's full parameter list) is
     itself a valid study with the same fingerprint: a results directory documents exactly what ran and

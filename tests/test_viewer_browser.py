@@ -221,7 +221,7 @@ def _wait_for_gui_in_sync(page, app, before: str):
     in the box (and typing that value again would then change nothing, so send nothing)."""
     _wait_for(lambda: (lambda s: s[0] == s[1])(_gui_state(page, app)),
               f"the page to show the server's row and factor values before {before}",
-              lambda: "page shows %s, server holds %s" % _gui_state(page, app))
+              lambda: "page shows {}, server holds {}".format(*_gui_state(page, app)))
 
 
 def _type_row(page, app, i: int):

@@ -220,7 +220,8 @@ class Kinematics:
                     z0, z1 = half_z_range(s, self.B, self.gap, self.halves)
                     centres.append([mid[0], mid[1], 0.5 * (z0 + z1)])
                     angles.append(math.atan2(d[1], d[0]))
-                    sizes.append([self.g[kind], 2.5 * self.model.gearset.module_mm, self.B + 2.0 * MARKER_PROTRUSION_MM])
+                    sizes.append([self.g[kind], 2.5 * self.model.gearset.module_mm,
+                                  self.B + 2.0 * MARKER_PROTRUSION_MM])
         return np.array(centres), np.array(angles), np.array(sizes)
 
 

@@ -449,17 +449,21 @@ class ViewerApp:
             for side in drawing.sides:
                 b = drawing.ring[side]
                 self._handles[f"ring_{side}"] = sc.add_mesh_simple(
-                    f"/gears/ring_{side}", b.vertices * MM, b.faces, color=COLORS["ring"], side="double", cast_shadow=False, receive_shadow=False)
+                    f"/gears/ring_{side}", b.vertices * MM, b.faces, color=COLORS["ring"], side="double",
+                    cast_shadow=False, receive_shadow=False)
                 b = drawing.sun[side]
                 self._handles[f"sun_{side}"] = sc.add_mesh_simple(
-                    f"/gears/sun_{side}", b.vertices * MM, b.faces, color=COLORS["sun"], side="double", cast_shadow=False, receive_shadow=False)
+                    f"/gears/sun_{side}", b.vertices * MM, b.faces, color=COLORS["sun"], side="double",
+                    cast_shadow=False, receive_shadow=False)
                 b = drawing.planet[side]
                 self._handles[f"planet_{side}"] = sc.add_batched_meshes_simple(
                     f"/gears/planet_{side}", b.vertices * MM, b.faces,
                     batched_wxyzs=np.tile([1.0, 0, 0, 0], (N, 1)), batched_positions=np.zeros((N, 3)),
-                    batched_colors=np.tile(COLORS["planet"], (N, 1)).astype(np.uint8), lod="off", side="double", cast_shadow=False, receive_shadow=False)
+                    batched_colors=np.tile(COLORS["planet"], (N, 1)).astype(np.uint8), lod="off", side="double",
+                    cast_shadow=False, receive_shadow=False)
             v, f = drawing.carrier
-            self._handles["carrier"] = sc.add_mesh_simple("/gears/carrier", v * MM, f, color=COLORS["carrier"], side="double", cast_shadow=False, receive_shadow=False)
+            self._handles["carrier"] = sc.add_mesh_simple("/gears/carrier", v * MM, f, color=COLORS["carrier"],
+                                                          side="double", cast_shadow=False, receive_shadow=False)
             unit_v, unit_f = _unit_box()
             M = 2 * N * len(drawing.sides)
             self._handles["markers"] = sc.add_batched_meshes_simple(
@@ -519,7 +523,8 @@ class ViewerApp:
                 self._update_kv_plot(d, k)
                 self._guard = True
                 try:
-                    self.scrub.value = float(min(self.scrub.max, (self.sim_t / d.model.T_m) % max(self.scrub.max, 1e-9)))
+                    self.scrub.value = float(min(self.scrub.max,
+                                                 (self.sim_t / d.model.T_m) % max(self.scrub.max, 1e-9)))
                 finally:
                     self._guard = False
 

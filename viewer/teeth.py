@@ -332,7 +332,9 @@ def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | No
         for side in sides:
             z0, z1 = half_z_range(side, B, gap, gs.halves)
             # |z| grows outwards on both halves, so one formula in |z| gives the halves opposite hands
-            twist = (lambda z, h=HANDS[name], rb=form.r_b: section_twist(z, h, tb, rb, gap))
+            def twist(z, h=HANDS[name], rb=form.r_b):
+                return section_twist(z, h, tb, rb, gap)
+
             off = stagger_offset[name] if side == "R" else 0.0
             bodies[name][side] = helix_half(f"{name}_{side}", ol, z0, z1, twist, off, sections(form),
                                             internal=form.internal,

@@ -1,9 +1,9 @@
 """Ensemble driver: many variants through the Taichi RK4 kernel at once (docs/model.md sections 3 and 5).
 
 The driver assembles every variant (:func:`herringbone.model.assembly.assemble`), resolves its run settings
-(:func:`herringbone.parameters.run_settings.resolve_run` with the modal data of :mod:`herringbone.model.modes`), packs the
-dimensionless per-variant parameters into numpy arrays, groups variants by kernel shape (topology, N,
-halves), chunks each group to a memory budget, packs each chunk's variants into SIMD lanes
+(:func:`herringbone.parameters.run_settings.resolve_run` with the modal data of :mod:`herringbone.model.modes`),
+packs the dimensionless per-variant parameters into numpy arrays, groups variants by kernel shape (topology,
+N, halves), chunks each group to a memory budget, packs each chunk's variants into SIMD lanes
 (:func:`lane_packs`, :func:`integrate_rows`), calls the kernel and turns its running reductions into
 the metrics of :mod:`herringbone.integrate.metrics`.
 
@@ -574,7 +574,8 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
             idx = members[c0:c0 + chunk]
             _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g,
                        per_mesh, pdefl, prate, harm_out, fq, fqd, status, detail, div_t, lyap, series,
-                       timings=timings, prep=prep, consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
+                       timings=timings, prep=prep,
+                       consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
                                    PI_SERIES_SLOT=PI_SERIES_SLOT, PI_STEPS=PI_STEPS, PI_TRANSIENT=PI_TRANSIENT,
                                    STATUS_OK=STATUS_OK, STAT=(STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM,
                                                               STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX,
@@ -662,7 +663,7 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     c_ok = np.flatnonzero(ok)
     v_ok = iv[c_ok]
     s = stats[c_ok]
-    Lo, wo, nr = L[c_ok, None], w[c_ok, None], nrec[c_ok, None]
+    Lo, nr = L[c_ok, None], nrec[c_ok, None]
     back = s[:, :, S_BACK]
     per_mesh["kv_max"][v_ok, :m] = s[:, :, S_MAX]
     per_mesh["kv_min"][v_ok, :m] = s[:, :, S_MIN]

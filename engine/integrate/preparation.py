@@ -198,7 +198,6 @@ class Preparation:
 
     def initial(self, v: int, how: str, previous) -> tuple[np.ndarray, np.ndarray]:
         """(q0, qd0) as ensemble._initial: projected, without rigid-mode content."""
-        mdl = self.models[v]
         if previous is not None:
             P = self.projector(v)
             q, qd = (np.asarray(a, dtype=float) for a in previous)

@@ -238,7 +238,8 @@ def assemble(gs: GearSet, geo: Geometry | None = None) -> Model:
         names.append("carrier")
         n = len(names)
         m_in, m_p = gs.inertia_sun_kgm2 / rb_in ** 2, gs.inertia_planet_kgm2 / rb_p ** 2
-        mass = np.array([m_in] * H + [m_p] * (N * H) + [(gs.inertia_carrier_kgm2 + N * gs.mass_planet_kg * a * a) / (a * a)])
+        mass = np.array([m_in] * H + [m_p] * (N * H)
+                        + [(gs.inertia_carrier_kgm2 + N * gs.mass_planet_kg * a * a) / (a * a)])
         idx_in = {s: k for k, s in enumerate(sides)}
         idx_p = {(i, s): H + i * H + k for i in range(N) for k, s in enumerate(sides)}
         ic = n - 1
@@ -260,8 +261,9 @@ def assemble(gs: GearSet, geo: Geometry | None = None) -> Model:
         m_e = {"sp": 1.0 / (1.0 / m_in + 1.0 / m_p), "rp": m_p}
         K_t, C_t = np.zeros((n, n)), np.zeros((n, n))
         if H == 2:
-            for body, (rb, I, kt) in {"sun": (rb_in, gs.inertia_sun_kgm2, gs.twist_stiffness_sun_nm_rad),
-                                      "planet": (rb_p, gs.inertia_planet_kgm2, gs.twist_stiffness_planet_nm_rad)}.items():
+            twist_bodies = {"sun": (rb_in, gs.inertia_sun_kgm2, gs.twist_stiffness_sun_nm_rad),
+                            "planet": (rb_p, gs.inertia_planet_kgm2, gs.twist_stiffness_planet_nm_rad)}
+            for body, (rb, I, kt) in twist_bodies.items():
                 ct = 2.0 * gs.damping_ratio_twist * math.sqrt(kt * I / 2.0)
                 pairs = [(0, 1)] if body == "sun" else [(idx_p[(i, "L")], idx_p[(i, "R")]) for i in range(N)]
                 for (p0, p1) in pairs:
@@ -283,7 +285,7 @@ def assemble(gs: GearSet, geo: Geometry | None = None) -> Model:
         kinds = ("",)
         k_spec = {"": gs.k_mean_gn_m}
         rows, kind_idx = [], []
-        for k, s in enumerate(sides):
+        for k, _s in enumerate(sides):
             row = np.zeros(n)
             row[k] = cb
             row[H + k] = -cb

@@ -105,7 +105,8 @@ def check_translational(gs: GearSet) -> None:
         (lp.r_bp < lp.r_c, ("base_radius_planet_mm", "carrier_radius_mm"),
          f"the planet base radius {mm(lp.r_bp)} must be below the carrier radius {mm(lp.r_c)} "
          f"(base_radius_planet_mm, carrier_radius_mm)"),
-        (lp.r_br > lp.r_bs and lp.r_br > lp.r_bp, ("base_radius_ring_mm", "base_radius_sun_mm", "base_radius_planet_mm"),
+        (lp.r_br > lp.r_bs and lp.r_br > lp.r_bp,
+         ("base_radius_ring_mm", "base_radius_sun_mm", "base_radius_planet_mm"),
          f"the ring base radius {mm(lp.r_br)} must exceed the sun's {mm(lp.r_bs)} and the planet's "
          f"{mm(lp.r_bp)} (base_radius_ring_mm, base_radius_sun_mm, base_radius_planet_mm)"),
         (lp.r_br - lp.r_bp < lp.r_c, ("base_radius_ring_mm", "base_radius_planet_mm", "carrier_radius_mm"),
@@ -137,8 +138,8 @@ def check_translational(gs: GearSet) -> None:
     # Each planet's two meshes hold the central members' relative lateral position through first
     # harmonics of psi_n only (rank <= 2 for any N), so two laterally floating central members leave two
     # zero-stiffness mechanisms (their relative translation, planets rolling). At most one may float.
-    floating = [k for k in ("bearing_stiffness_sun_n_m", "bearing_stiffness_carrier_n_m",
-                            "bearing_stiffness_ring_n_m") if not _is_rigid(getattr(gs, k)) and _k(getattr(gs, k)) == 0.0]
+    floating = [k for k in ("bearing_stiffness_sun_n_m", "bearing_stiffness_carrier_n_m", "bearing_stiffness_ring_n_m")
+                if not _is_rigid(getattr(gs, k)) and _k(getattr(gs, k)) == 0.0]
     if len(floating) > 1:
         raise InputError(f"only one central member may float laterally ({', '.join(floating)} are 0): two "
                          f"floating members leave their relative translation unheld (two mechanisms)",
@@ -514,7 +515,7 @@ def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> Translat
 
     K_t, C_t = np.zeros((n, n)), np.zeros((n, n))
     f_ext = np.zeros(n)
-    for name, row, k, c, off in supports + twists:
+    for _name, row, k, c, off in supports + twists:
         rt = row @ T
         K_t += k * np.outer(rt, rt)
         C_t += c * np.outer(rt, rt)
@@ -645,7 +646,7 @@ def assemble_pair_translational(gs: GearSet, geo: Geometry | None = None) -> Tra
 
     zb = gs.damping_ratio_bearing
     supports, twists = [], []
-    for b_, (rb, I, m, kb, kz, kt) in bodies.items():
+    for b_, (rb, I, m, _kb, _kz, kt) in bodies.items():
         for c in ("x", "y", "z"):
             nm = f"{b_}_{c}"
             if nm in col and _k(support_of[nm]) > 0.0:

@@ -341,7 +341,8 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
                 if step[b] * ss < o.min_step_rpm:
                     active[b] = False
                     res.ended[bids[b]] = ("corrector failed at the minimum step (a fold, for natural-parameter "
-                                          "continuation)" if o.method == "natural" else "corrector failed at the minimum step")
+                                          "continuation)" if o.method == "natural"
+                                          else "corrector failed at the minimum step")
                 continue
             pt = _point(stepper, bids[b], int(count[b]), sn[c], un[c], mn[c], stn[c], mdl[c], o.period)
             count[b] += 1
@@ -353,12 +354,12 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
             for kind in detect(last[b].multipliers, pt.multipliers):
                 tasks.append((b, kind, last[b], pt))
         if tasks and o.locate:
-            for (b, kind, A, Bp), sp in zip(tasks, _locate(stepper, tasks, u_scale, o)):
+            for (_b, kind, _A, Bp), sp in zip(tasks, _locate(stepper, tasks, u_scale, o)):
                 if sp is not None:
                     res.specials.append(sp)
                     Bp.bifurcation = kind if Bp.bifurcation == "none" else Bp.bifurcation
         elif tasks:
-            for b, kind, A, Bp in tasks:
+            for _b, kind, _A, Bp in tasks:
                 Bp.bifurcation = kind
         for b, pt in new_pts.items():
             res.points.append(pt)
@@ -382,7 +383,7 @@ def _locate(stepper: _Stepper, tasks, u_scale, o: ContinuationOptions) -> list:
     base = np.empty((T, nr + 1))
     length = np.empty(T)
     us = u_scale[branches]
-    for k, (b, kind, A, B) in enumerate(tasks):
+    for k, (_b, _kind, A, B) in enumerate(tasks):
         wa = np.concatenate([A.u / us[k], [A.speed_rpm / ss]])
         wb = np.concatenate([B.u / us[k], [B.speed_rpm / ss]])
         d = wb - wa

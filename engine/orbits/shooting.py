@@ -38,8 +38,9 @@ class ShootingBatch:
     """The packed, dimensionless problem of a batch of variants of one topology shape.
 
     ``settings``: one RunSettings for all, or one per variant; steps per period as resolved by the
-    ensemble (None: from the highest natural frequency), a variant's own by ``dataclasses.replace``. The parameter rows can be rebuilt for other speeds with :meth:`repack` (same basis, same
-    steps: the section state u means the same along a speed branch).
+    ensemble (None: from the highest natural frequency), a variant's own by ``dataclasses.replace``. The
+    parameter rows can be rebuilt for other speeds with :meth:`repack` (same basis, same steps: the section
+    state u means the same along a speed branch).
     """
 
     def __init__(self, items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None):
@@ -85,7 +86,8 @@ class ShootingBatch:
             z0.append(z)
         return np.ascontiguousarray(np.array(rows)), np.array(z0)
 
-    def repack(self, speeds_rpm: Sequence[float], members: Sequence[int] | None = None) -> tuple[list[Model], np.ndarray]:
+    def repack(self, speeds_rpm: Sequence[float],
+               members: Sequence[int] | None = None) -> tuple[list[Model], np.ndarray]:
         """(models, parameter rows) of variants ``members`` (default: all) at other speeds, with the
         same steps per period (the discrete map then varies smoothly with speed)."""
         members = range(len(self.models)) if members is None else members

@@ -24,7 +24,8 @@ class Results:
     manifest: dict
     study: dict
     summary: object                      # pandas DataFrame, one row per variant, sorted by variant
-    arrays: dict                         # poincare_defl_um (V, P, m), poincare_rate_mm_s, harmonics_um (V, m, L, Q), ...
+    # arrays: poincare_defl_um (V, P, m), poincare_rate_mm_s, harmonics_um (V, m, L, Q), ...
+    arrays: dict
     _series: dict = field(default_factory=dict)
 
     @property

@@ -95,8 +95,9 @@ def bifurcation_diagram(tables, path, *, y: str = "kv_max_rp", labels=None, brut
         for kind, (mk, col) in MARKERS.items():
             s = tb[tb["special"] & (tb["bifurcation"] == kind)]
             if len(s):
+                first = i == 0 or kind not in ax.get_legend_handles_labels()[1]
                 ax.plot(s["speed_rpm"], s[y], mk, color=col, ms=7, mfc="none", mew=1.5,
-                        label=kind.replace("_", " ") if i == 0 or kind not in ax.get_legend_handles_labels()[1] else None)
+                        label=kind.replace("_", " ") if first else None)
     for lab, (xs, ys) in (brute or {}).items():
         ax.plot(xs, ys, "." if "up" in lab else "x", ms=6, label=lab)
     ax.set_xlabel("speed_rpm (sun, r/min)")

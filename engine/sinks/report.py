@@ -317,7 +317,8 @@ def write_report(path: Path) -> Path:
         f"<h1>{html.escape(m.get('study', ''))}</h1>",
         f"<p>{m.get('n_variants')} variants ({counts.get('ok', 0)} ok, {counts.get('diverged', 0)} diverged, "
         f"{counts.get('failed', 0)} failed); design {html.escape(str(m.get('design')))}, seed {m.get('seed')}; "
-        f"{'complete' if m.get('complete') else 'incomplete'}; compute {m.get('timings', {}).get('compute_s', 0):.1f} s."
+        f"{'complete' if m.get('complete') else 'incomplete'}; "
+        f"compute {m.get('timings', {}).get('compute_s', 0):.1f} s."
         "</p>",
     ]
     for f in figs:

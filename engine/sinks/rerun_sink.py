@@ -286,7 +286,8 @@ def log_study(rec, res, mesh: int) -> dict:
                 rec.log("study/tw_vs_sw/ratio", rr.SeriesLines(names=[f"{kv_col} SW/TW"]), static=True)
                 order = np.argsort(pair[axis].to_numpy(), kind="stable")
                 rec.send_columns("study/tw_vs_sw/ratio",
-                                 indexes=[rr.TimeColumn("variant", sequence=pair["variant_tw"].to_numpy(np.int64)[order]),
+                                 indexes=[rr.TimeColumn("variant",
+                                                        sequence=pair["variant_tw"].to_numpy(np.int64)[order]),
                                           rr.TimeColumn(ax_tl, sequence=np.round(pair[axis].to_numpy(np.float64)[order]
                                                                                  * 10.0 ** digits).astype(np.int64))],
                                  columns=rr.Scalars.columns(scalars=(y / x)[order]))
@@ -331,8 +332,9 @@ def log_branches(rec, res) -> bool:
                 start = j
     for kind, segs in strips.items():
         if segs:
-            rec.log(f"study/branches/{kind}", rr.LineStrips2D(segs, colors=[BRANCH_COLORS[kind]] * len(segs),
-                                                               radii=rr.Radius.ui_points(2.0 if kind == "stable" else 1.0)),
+            rec.log(f"study/branches/{kind}",
+                    rr.LineStrips2D(segs, colors=[BRANCH_COLORS[kind]] * len(segs),
+                                    radii=rr.Radius.ui_points(2.0 if kind == "stable" else 1.0)),
                     static=True)
     if sp is not None and not sp.empty and y in sp.columns:
         kinds = sp["type"].astype(str).tolist() if "type" in sp else sp["bifurcation"].astype(str).tolist()
@@ -363,7 +365,7 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
     model = assemble(gs)
     T_m = float(model.T_m)
     idx = [duration_index("time", t), duration_index("mesh_cycle", t / T_m)]
-    for name, unit in (("delta_um", "um"), ("kv", ""), ("force_n", "N")):
+    for name, _unit in (("delta_um", "um"), ("kv", ""), ("force_n", "N")):
         if name not in ts:
             continue
         rec.log(f"{base}/{name}", rr.SeriesLines(names=names), static=True)
@@ -389,7 +391,8 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
         d = np.asarray(ts["delta_um"], dtype=np.float64)[:, mesh]
         rate_mm_s = np.gradient(d, t) * 1e-3
         rec.log(f"{base}/phase_portrait", rr.LineStrips2D([np.stack([d, rate_mm_s], axis=1)],
-                                                          colors=[[60, 120, 200]], radii=rr.Radius.ui_points(1.0)), static=True)
+                                                          colors=[[60, 120, 200]], radii=rr.Radius.ui_points(1.0)),
+                static=True)
     rec.log(f"{base}/info", rr.TextDocument(variant_text(res, row) + f"\nmesh period T_m = {T_m:.6e} s; "
                                             f"Poincare and phase portrait of mesh {names[mesh]}\n",
                                             media_type=rr.MediaType.MARKDOWN), static=True)

@@ -105,7 +105,8 @@ def check_variants(study: Study) -> None:
             raise exc.located(lines=study.lines) from None
 
 
-def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool, study_text: str) -> tuple[ResultsDir, dict, list[ChunkPlan]]:
+def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool,
+            study_text: str) -> tuple[ResultsDir, dict, list[ChunkPlan]]:
     store = ResultsDir(out_dir)
     plans = plan_chunks(study)
     n = count_variants(study)

@@ -34,8 +34,8 @@ from herringbone.parameters.yamlio import load_yaml_file
 from herringbone.sinks.common import parse_rerun_mode
 
 SCHEMA_VERSION = 1
-TOP_KEYS = ("schema", "name", "description", "gearset", "base_parameters", "set", "factors", "design", "solver", "sweep",
-            "outputs", "record", "confirm_large")
+TOP_KEYS = ("schema", "name", "description", "gearset", "base_parameters", "set", "factors", "design", "solver",
+            "sweep", "outputs", "record", "confirm_large")
 SOLVER_KEYS = setting_names(section="solver")
 OUTPUT_KEYS = ("poincare_points", *setting_names(section="outputs"), "time_series")
 TIME_SERIES_KEYS = ("rows", "decimate", "periods")

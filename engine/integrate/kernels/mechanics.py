@@ -1,10 +1,10 @@
 """Taichi functions shared by the ensemble and shooting kernels: stiffness, TE, mesh forces, docs/model.md (3.6).
 
-The right-hand side of docs/model.md (3.6) in physical coordinates, scaled as in (P12), for one variant: the trapezoid
-or sinusoidal stiffness of each half-mesh (docs/model.md (2.4), (2.6)), the TE and its rate (docs/model.md section 4), the mesh
-deflections and signed forces with the backlash dead zone (P5-P9) and the accelerations (diagonal M,
-twist pairs, sparse G); the contact-interval shares of metrics.py. They are built per kernel shape and
-precision, so the loops over meshes, coordinates and G's nonzeros unroll with ``ti.static``. The
+The right-hand side of docs/model.md (3.6) in physical coordinates, scaled as in (P12), for one variant: the
+trapezoid or sinusoidal stiffness of each half-mesh (docs/model.md (2.4), (2.6)), the TE and its rate (docs/model.md
+section 4), the mesh deflections and signed forces with the backlash dead zone (P5-P9) and the accelerations
+(diagonal M, twist pairs, sparse G); the contact-interval shares of metrics.py. They are built per kernel shape
+and precision, so the loops over meshes, coordinates and G's nonzeros unroll with ``ti.static``. The
 ensemble kernel uses the stiffness and interval helpers and writes its lane-wise right-hand side out
 (every local an array over lanes); the shooting kernel uses them all for its orbit.
 """
@@ -60,7 +60,8 @@ def mesh_functions(shape, real):
 
     @ti.func
     def wave_ratio(u, code, ea, eb, ratio, phase):
-        """k / k_m at mesh position u (mesh periods); herringbone.model.stiffness.Waveform, docs/model.md (2.4) and (2.6)."""
+        """k / k_m at mesh position u (mesh periods); herringbone.model.stiffness.Waveform, docs/model.md (2.4)
+        and (2.6)."""
         w = u - ti.floor(u)
         res = ti.cast(1.0, ti.f64)
         if code == 0:
@@ -150,5 +151,6 @@ def mesh_functions(shape, real):
         under = ti.select(flat, ti.select(d0 < b, 1.0, 0.0), ti.select(dd > 0.0, tu, 1.0 - tu))
         return ti.max(under - back, 0.0), back
 
-    return SimpleNamespace(mesh_force=mesh_force, non_finite=non_finite, non_finite64=non_finite64, wave_ratio=wave_ratio,
-                           excitation=excitation, forces=forces, accel=accel, load=load, interval=interval)
+    return SimpleNamespace(mesh_force=mesh_force, non_finite=non_finite, non_finite64=non_finite64,
+                           wave_ratio=wave_ratio, excitation=excitation, forces=forces, accel=accel, load=load,
+                           interval=interval)

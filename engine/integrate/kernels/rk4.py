@@ -414,8 +414,10 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             t1 = 2 * rl[l]
                             for q3 in ti.static(range(3)):
                                 for mi in ti.static(range(m)):
-                                    kb[3 * MW + q3 * MW + mi * W + l] = ti.cast(ktab[slot, t1 + 1][q3 * MW + mi * W + l], real)
-                                    kb[6 * MW + q3 * MW + mi * W + l] = ti.cast(ktab[slot, t1 + 2][q3 * MW + mi * W + l], real)
+                                    kb[3 * MW + q3 * MW + mi * W + l] = ti.cast(
+                                        ktab[slot, t1 + 1][q3 * MW + mi * W + l], real)
+                                    kb[6 * MW + q3 * MW + mi * W + l] = ti.cast(
+                                        ktab[slot, t1 + 2][q3 * MW + mi * W + l], real)
                     any_ly = 0
                     n_rec = 0
                     n_end = 0
@@ -563,7 +565,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                         for qi in ti.static(range(QH)):
                                             fr = Smax * (qi * (qi + 1) // 2) + rq[qi * W + l]
                                             for mi in ti.static(range(m)):
-                                                fold[slot, fr][mi * W + l] = fold[slot, fr][mi * W + l] + dev[mi * W + l]
+                                                fold[slot, fr][mi * W + l] = (fold[slot, fr][mi * W + l]
+                                                                              + dev[mi * W + l])
                             for l in range(W):
                                 if act[l] == 1:
                                     for qi in ti.static(range(QH)):
@@ -586,7 +589,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                         if rk_ % dec == 0 and rk_ // dec < n_series:
                                             for mi in ti.static(range(m)):
                                                 series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
-                                                series[sl, rk_ // dec, mi, 1] = ti.cast(Fcur[mi * W + l], ti.f64) / f0[l]
+                                                series[sl, rk_ // dec, mi, 1] = (ti.cast(Fcur[mi * W + l], ti.f64)
+                                                                                 / f0[l])
                         stage += 1
                     for l in range(W):
                         h6 = h[l] / ti.cast(6.0, real)
@@ -612,7 +616,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             if rl[l] == 0 and kk <= ENDl[l]:
                                 # The end of one of the lane's mesh periods.
                                 if ti.static(is_f32):
-                                    # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (docs/model.md section 3).
+                                    # Rounding of F_ext . phi would drift the rigid coordinate as t^2
+                                    # (docs/model.md section 3).
                                     s1 = ti.cast(0.0, real)
                                     s2 = ti.cast(0.0, real)
                                     for i in ti.static(range(n)):
@@ -648,7 +653,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                         for i in ti.static(range(n)):
                                             vx[i * W + l] -= phi[i * W + l] * s1
                                             vxd[i * W + l] -= phi[i * W + l] * s2
-                                            nrm2 += ti.cast(vx[i * W + l] * vx[i * W + l] + vxd[i * W + l] * vxd[i * W + l], ti.f64)
+                                            nrm2 += ti.cast(vx[i * W + l] * vx[i * W + l]
+                                                            + vxd[i * W + l] * vxd[i * W + l], ti.f64)
                                         nrm = ti.sqrt(nrm2)
                                         if kk > TSl[l]:
                                             lsum[l] += ti.log(nrm)
