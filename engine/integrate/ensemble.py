@@ -36,15 +36,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
+from herringbone.integrate.packing import pack_variant
 from herringbone.integrate.preparation import Preparation, assemble_all, shape_key, twist_pairs
-from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.model.assembly import Model, assemble
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
 from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import DEFAULT_MEMORY_BUDGET_MB, ResolvedRun, RunSettings, resolve_run
 
 UM = 1e-6
-DIVERGENCE_FACTOR = 1e4            # as herringbone.integrate.reference: |delta| beyond 1e4 (max static deflection + b)
 MIN_PAIR_TERMS = 4                 # one compiled trapezoid sum serves every contact ratio up to 3
 # Largest Lyapunov exponent per mesh period above which a non-periodic response is called chaotic; a
 # finite-time estimate over 48 periods of a quasi-periodic orbit scatters by about +-0.005.
@@ -235,83 +235,6 @@ def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics:
                        kind_of=tuple(int(k) for k in model.kind_index), n_kinds=len(model.kinds),
                        n_terms=n_terms, harmonics=harmonics, subharmonics=subharmonics,
                        precision=precision, lyapunov=bool(lyapunov))
-
-
-def _pair_values(model: Model, mat: np.ndarray, pairs) -> np.ndarray:
-    vals = np.array([-mat[i, j] for i, j in pairs])
-    rebuilt = np.zeros_like(mat)
-    for (i, j), k in zip(pairs, vals):
-        rebuilt[i, i] += k
-        rebuilt[j, j] += k
-        rebuilt[i, j] -= k
-        rebuilt[j, i] -= k
-    # np.allclose(rebuilt, mat, rtol=1e-12, atol=0) for finite matrices, without its per-call overhead
-    if not bool(np.all(np.abs(rebuilt - mat) <= 1e-12 * np.abs(mat))):
-        raise ValueError("twist matrix is not a sum of two-coordinate springs; the kernel cannot represent it")
-    return vals
-
-
-def _initial(model: Model, how: str, previous) -> tuple[np.ndarray, np.ndarray]:
-    if previous is not None:
-        q, qd = (np.asarray(a, dtype=float) for a in previous)
-    elif how == "static":
-        q, qd = static_solution(model), np.zeros(model.n_coords)
-    elif how == "zero":
-        q, qd = np.zeros(model.n_coords), np.zeros(model.n_coords)
-    else:
-        raise ValueError("initial_state 'previous' needs initial_states= from a neighbouring run")
-    P = model.projector   # no momentum (and no offset) along the rigid mode (docs/model.md (3.13))
-    return P @ q, P @ qd
-
-
-def pack_variant(model: Model, run: ResolvedRun, shape, previous=None) -> tuple[np.ndarray, np.ndarray]:
-    """(real parameter row, initial scaled state) of one variant, in the kernel's layout."""
-    from herringbone.integrate.kernels.rk4 import param_layout
-
-    lay = param_layout(shape)
-    pr = np.zeros(lay["_size"][0])
-    L, w = model.length_scale_m, model.omega_ref
-
-    def put(name, val):
-        o, n = lay[name]
-        val = np.atleast_1d(np.asarray(val, dtype=float))
-        if val.size != n:
-            raise ValueError(f"{name}: expected {n} values, got {val.size}")
-        pr[o:o + n] = val
-
-    put("minv", 1.0 / model.mass)
-    put("fext", model.f_ext / (L * w * w))
-    put("gval", np.concatenate([model.G[mi, list(cols)] for mi, cols in enumerate(shape.g_cols)]))
-    if shape.pairs:
-        put("kt", _pair_values(model, model.K_t, shape.pairs) / (w * w))
-        put("ct", _pair_values(model, model.C_t, shape.pairs) / w)
-    put("km", model.k_mean / (w * w))
-    put("cm", model.c_mesh / w)
-    put("delay", model.delays)
-    put("wave_code", [wf.code for wf in model.waveforms])
-    put("wave_ea", [wf.ea for wf in model.waveforms])
-    put("wave_eb", [wf.eb for wf in model.waveforms])
-    put("wave_ratio", [wf.ratio for wf in model.waveforms])
-    put("wave_phase", [wf.phase for wf in model.waveforms])
-    b = model.backlash_m
-    put("b", b / L)
-    put("te_a", model.te_amplitude_m / L)
-    put("te_r", model.te_amplitude_m * model.omega_m / (L * w))
-    put("te_phi", model.te_phase_rad)
-    put("damp_always", 1.0 if model.damping_always else 0.0)
-    put("h", run.step_s(model.T_m) * w)
-    put("f0", model.F0 / (L * w * w))
-    d_static = model.G @ static_solution(model)
-    bound = DIVERGENCE_FACTOR * (np.abs(d_static).max() + b) / L
-    put("bound_x", 10.0 * bound)
-    put("bound_d", bound)
-    put("dstat", d_static / L)
-    phi = model.rigid_mode
-    put("proj_w", phi * model.mass / float(phi @ (model.mass * phi)))
-    put("phi", phi)
-    put("t_per_tau", 1.0 / w)
-    q0, qd0 = _initial(model, run.initial_state, previous)
-    return pr, np.concatenate([q0 / L, qd0 / (L * w)])
 
 
 def n_terms_for(models: Sequence[Model]) -> int:

@@ -31,6 +31,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from herringbone.integrate.packing import DIVERGENCE_FACTOR, structural_row
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.parameters.gearset import GearSet
 
@@ -221,7 +222,6 @@ class Preparation:
     # ------------------------------------------------------------------ kernel parameter rows
     def _template(self, v: int, shape, lay) -> np.ndarray:
         """The parameters of variant v that depend on its structure alone (the rest left zero)."""
-        from herringbone.integrate.ensemble import _pair_values
 
         mdl = self.models[v]
         w = mdl.omega_ref
@@ -230,40 +230,13 @@ class Preparation:
         row = self._templates.get(key)
         if row is not None:
             return row
-        row = np.zeros(lay["_size"][0])
-
-        def put(name, val):
-            o, n = lay[name]
-            val = np.atleast_1d(np.asarray(val, dtype=float))
-            if val.size != n:
-                raise ValueError(f"{name}: expected {n} values, got {val.size}")
-            row[o:o + n] = val
-
-        put("minv", 1.0 / mdl.mass)
-        put("gval", np.concatenate([mdl.G[mi, list(cols)] for mi, cols in enumerate(shape.g_cols)]))
-        if shape.pairs:
-            put("kt", _pair_values(mdl, mdl.K_t, shape.pairs) / (w * w))
-            put("ct", _pair_values(mdl, mdl.C_t, shape.pairs) / w)
-        put("km", mdl.k_mean / (w * w))
-        put("cm", mdl.c_mesh / w)
-        put("delay", mdl.delays)
-        put("wave_code", [wf.code for wf in mdl.waveforms])
-        put("wave_ea", [wf.ea for wf in mdl.waveforms])
-        put("wave_eb", [wf.eb for wf in mdl.waveforms])
-        put("wave_ratio", [wf.ratio for wf in mdl.waveforms])
-        put("wave_phase", [wf.phase for wf in mdl.waveforms])
-        put("damp_always", 1.0 if mdl.damping_always else 0.0)
-        phi = mdl.rigid_mode
-        put("proj_w", phi * mdl.mass / float(phi @ (mdl.mass * phi)))
-        put("phi", phi)
-        put("t_per_tau", 1.0 / w)
+        row = structural_row(mdl, shape, lay)
         self._templates[key] = row
         return row
 
     def pack(self, idx: Sequence[int], runs, shape, prev) -> tuple[np.ndarray, np.ndarray]:
         """(parameter rows, initial scaled states) of variants ``idx``: equal, bit for bit, to
         ``pack_variant`` row by row, with the per-variant columns computed over the whole chunk."""
-        from herringbone.integrate.ensemble import DIVERGENCE_FACTOR
         from herringbone.integrate.kernels.rk4 import param_layout
 
         lay = param_layout(shape)

@@ -75,7 +75,7 @@ class ShootingBatch:
         self.S = np.array([r.steps_per_period for r in self.runs], dtype=np.int32)
 
     def _pack(self, models, runs=None):
-        from herringbone.integrate.ensemble import pack_variant
+        from herringbone.integrate.packing import pack_variant
 
         rows, z0 = [], []
         for mdl, run in zip(models, runs or self.runs):
