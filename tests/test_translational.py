@@ -498,3 +498,36 @@ def test_translational_set_from_a_yaml_file(tmp_path):
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert d["n_coords"] == 16 and d["dof"] == 15
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("block", ["set: {model: translational}\nfactors:\n  speed_rpm: [3000, 6000]\n",
+                                   "factors:\n  model: [rotational, translational]\n  speed_rpm: [3000, 6000]\n"])
+def test_a_study_that_would_integrate_the_translational_model_is_refused_before_anything_is_written(tmp_path, block):
+    """Until the integrators carry the translational terms (pin-error offsets, coast flank, further rigid
+    modes), a study asking for them is bad input: one line with file:line and the key, exit 2, no output."""
+    study = tmp_path / "tr.yaml"
+    study.write_text("schema: 1\nname: tr\ngearset: paper2016\n" + block)
+    out = tmp_path / "out"
+    p = cli("run", str(study), "--out", str(out))
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1, p.stderr
+    assert f"{study}:" in lines[0] and "model" in lines[0] and "translational" in lines[0]
+    assert not out.exists()
+
+
+def test_simulate_and_the_reference_refuse_the_translational_model_per_variant():
+    """simulate marks a translational row failed (naming the model) and still runs the rotational rows
+    beside it; the one-variant reference refuses it with an InputError naming the key."""
+    import herringbone
+    from herringbone.errors import InputError
+    from herringbone.integrate.reference import simulate_reference
+
+    lp = load_gearset("lin_parker_1999")
+    with pytest.raises(InputError) as ei:
+        simulate_reference(lp)
+    assert ei.value.key == "model"
+    df = herringbone.simulate([lp, load_gearset("pair_helical")], solver={
+        "method": "reference", "transient_periods": 4, "record_periods": 12, "steps_per_period": 32})
+    assert list(df["status"]) == ["failed", "ok"]
+    assert "translational" in df["status_detail"][0]

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from herringbone.errors import InputError
 from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.model.mesh_force import mesh_force
@@ -108,6 +109,9 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     adaptive, sampled at the same instants through its dense output).
     """
     model = gs if isinstance(gs, Model) else assemble(gs)
+    if getattr(model, "model_kind", "rotational") == "translational":
+        raise InputError("time integration is not available for model 'translational' yet (inspect and "
+                         "modes are)", key="model")
     settings = settings or RunSettings()
     run = resolve_for(model, settings)
     sys_ = _Scaled(model)

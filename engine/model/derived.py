@@ -18,7 +18,7 @@ def _sfx(kind: str) -> str:
 
 def derived_quantities(gs: GearSet | Model) -> dict:
     """Geometry, cases, critical angles, phases, stiffness levels and sizes of one gear set."""
-    model = gs if isinstance(gs, Model) else assemble(gs)
+    model = assemble(gs) if isinstance(gs, GearSet) else gs
     gs = model.gearset
     geo = model.geometry
     tr = geo.transverse
