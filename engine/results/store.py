@@ -12,6 +12,8 @@ without loss or duplication; one run at a time holds the directory's lock (DIR/.
     DIR/summary.parquet         one row per variant (written when every chunk is done)
     DIR/arrays.npz              variant-aligned arrays, numpy's npz (see docs/results.md)
     DIR/time_series.npz         decimated time series of the chosen variants
+    DIR/trials.parquet          optimisation studies: one row per trial (chunks/trials_NNNNNN.parquet per round)
+    DIR/optuna.db               optimisation studies: the optimiser's own storage (SQLite), committed per round
 
 npz is chosen because numpy alone reads it (no HDF5 or Zarr library), each file is written whole and
 renamed into place (the atomic unit a resume needs), and arrays keep their dtype bit for bit.
@@ -42,7 +44,8 @@ from herringbone.errors import InputError
 
 MANIFEST_VERSION = 1
 CHUNK_SUMMARY = re.compile(r"^(\d{6})\.parquet$")     # NNNNNN.parquet only, never NAME_NNNNNN.parquet
-CHUNK_TABLES = ("branches", "special_points")
+ORBIT_TABLES = ("branches", "special_points")     # per-chunk tables of continuation studies
+CHUNK_TABLES = (*ORBIT_TABLES, "trials")          # and the trial table of an optimisation round
 LOCK_NAME = ".lock"
 
 
@@ -219,7 +222,7 @@ class ResultsDir:
         """Remove an old run's files (``--restart``); keeps unrelated files in the directory."""
         for name in ("manifest.json", "study.yaml", "study.source.yaml", "variants.parquet", "summary.parquet",
                      "arrays.npz", "branches.parquet", "special_points.parquet",
-                     "time_series.npz", "recording.rrd"):
+                     "time_series.npz", "recording.rrd", "trials.parquet", "optuna.db", "optuna.db-journal"):
             p = self.path / name
             if p.exists():
                 p.unlink()

@@ -15,7 +15,7 @@ import yaml
 
 from herringbone.errors import InputError
 from herringbone.integrate.ensemble import convergence_check
-from herringbone.results.store import CHUNK_TABLES, LOCK_NAME, ResultsDir, new_manifest
+from herringbone.results.store import LOCK_NAME, ORBIT_TABLES, ResultsDir, new_manifest
 from herringbone.study.designs import count_variants, design_table
 from herringbone.study.execute import run_chunk, run_settings_for, variant
 from herringbone.study.plan import ChunkPlan, initial_states, plan_chunks, record_chunk
@@ -157,6 +157,13 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
     The run holds the directory's lock from before its first write to its end: a second run on the same
     directory (or a ``--resume`` while this one runs) is refused with an InputError naming this pid."""
     out_dir = Path(out_dir)
+    if study.optimize is not None:
+        from herringbone.study.optimize import run_optimize  # imports optuna: only for optimisations
+
+        if scheduler or workers:
+            raise InputError("an optimize study runs in this process (each round is one ensemble call on "
+                             "all its cores); drop --workers / --scheduler", source="--workers/--scheduler")
+        return run_optimize(study, out_dir, resume=resume, restart=restart, stream=stream, study_text=study_text)
     if scheduler:
         from herringbone.study.distributed import check_scheduler  # imports dask: only when asked for
 
@@ -225,7 +232,7 @@ def finalize(study: Study, store: ResultsDir, manifest: dict, plans: list[ChunkP
     """Merge chunks into summary.parquet, arrays.npz and time_series.npz, in variant order."""
     indices = [p.index for p in plans]
     merged = store.merge_chunks(indices)
-    tables = ({name: store.merge_table(name, indices) for name in CHUNK_TABLES}
+    tables = ({name: store.merge_table(name, indices) for name in ORBIT_TABLES}
               if study.solver.method == "continuation" else {})
     store.write_final(merged, tables)
     summary = merged.summary

@@ -35,7 +35,7 @@ from herringbone.sinks.common import parse_rerun_mode
 
 SCHEMA_VERSION = 1
 TOP_KEYS = ("schema", "name", "description", "gearset", "base_parameters", "set", "factors", "design", "solver",
-            "sweep", "outputs", "record", "confirm_large")
+            "sweep", "outputs", "record", "confirm_large", "optimize")
 SOLVER_KEYS = setting_names(section="solver")
 OUTPUT_KEYS = ("poincare_points", *setting_names(section="outputs"), "time_series")
 TIME_SERIES_KEYS = ("rows", "decimate", "periods")
@@ -125,6 +125,7 @@ class Study:
     outputs: Outputs
     record: dict
     confirm_large: bool
+    optimize: Any = None                        # herringbone.study.optimize_spec.OptimizeSpec of an optimize study
     lines: dict = field(default_factory=dict, compare=False, hash=False, repr=False)   # key path -> line
 
     def resolved(self) -> dict:
@@ -147,6 +148,8 @@ class Study:
             "record": dict(self.record),
             "confirm_large": self.confirm_large,
         }
+        if self.optimize is not None:
+            out["optimize"] = self.optimize.to_json()
         return out
 
     def fingerprint(self) -> str:
@@ -228,8 +231,8 @@ def _tname(v: Any) -> str:
             bool: "a boolean", type(None): "nothing"}.get(type(v), type(v).__name__)
 
 
-def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
-    key = f"factors.{name}"
+def _factor(ctx: _Ctx, name: str, spec: Any, prefix: str = "factors") -> Factor:
+    key = f"{prefix}.{name}"
     if name not in PARAMETER_NAMES and name not in FACTOR_EXTRA:
         hint = nearest(name, tuple(PARAMETER_NAMES) + FACTOR_EXTRA)
         raise ctx.error(key, "unknown factor: not a gear-set parameter"
@@ -260,7 +263,9 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
                             + f"; use one of {', '.join(ops)}")
         k2 = f"{key}.{kind}"
         if kind == "values":
-            return _factor(ctx, name, arg) if isinstance(arg, list) else _raise(ctx.error(k2, "expected a list"))
+            if not isinstance(arg, list):
+                raise ctx.error(k2, "expected a list")
+            return _factor(ctx, name, arg, prefix)
         if not isinstance(arg, list):
             raise ctx.error(k2, f"expected a list, got {_tname(arg)}")
         if kind in ("linspace", "logspace"):
@@ -307,7 +312,7 @@ def _factor(ctx: _Ctx, name: str, spec: Any) -> Factor:
     raise ctx.error(key, f"expected a list of levels or a generator mapping, got {_tname(spec)}")
 
 
-def _check_levels(ctx: _Ctx, f: Factor, spec: Any) -> None:
+def _check_levels(ctx: _Ctx, f: Factor, spec: Any, prefix: str = "factors") -> None:
     """Type and range of every level on its own (the physics of whole variants is checked before a run)."""
     if f.name in FACTOR_SETTINGS:
         vals = list(f.levels) if f.levels is not None else [f.low, f.high]
@@ -317,17 +322,17 @@ def _check_levels(ctx: _Ctx, f: Factor, spec: Any) -> None:
                 if v is None or v == "auto":
                     raise InputError("a factor needs explicit values, not auto", key=f.name)
             except InputError as exc:
-                raise ctx.error(f"factors.{f.name}" + (f"[{i}]" if isinstance(spec, list) else ""),
+                raise ctx.error(f"{prefix}.{f.name}" + (f"[{i}]" if isinstance(spec, list) else ""),
                                 exc.problem) from None
         return
     if f.levels is None or not isinstance(spec, list):
         # generated levels lie between the endpoints: those decide the range; integers need every level
         vals = list(f.levels) if (f.levels is not None and f.name in INTEGER_PARAMETERS) else \
             [v for v in (f.low, f.high) if v is not None] or list(f.levels or ())
-        keys = [f"factors.{f.name}"] * len(vals)
+        keys = [f"{prefix}.{f.name}"] * len(vals)
     else:
         vals = list(f.levels)
-        keys = [f"factors.{f.name}[{i}]" for i in range(len(vals))]
+        keys = [f"{prefix}.{f.name}[{i}]" for i in range(len(vals))]
     for key, v in zip(keys, vals):
         if f.name == "helix_angle_deg" and isinstance(v, str):
             continue                       # a named angle, resolved per variant
@@ -335,10 +340,6 @@ def _check_levels(ctx: _Ctx, f: Factor, spec: Any) -> None:
             check_value(f.name, v)
         except InputError as exc:
             raise ctx.error(key, exc.problem) from None
-
-
-def _raise(exc: Exception):
-    raise exc
 
 
 def _design(ctx: _Ctx, spec: Any, factors: tuple[Factor, ...]) -> Design:
@@ -478,6 +479,13 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         raise exc.located(source=source, key_prefix="set", lines=ctx.lines) from None
     base = base_gs.to_dict()
 
+    if "optimize" in top:
+        # The design variables of an optimisation are optimize.variables, its inner batch optimize.evaluate.
+        for k in ("factors", "design", "sweep"):
+            if top.get(k) is not None:
+                raise ctx.error(k, "an optimize study has no factors, design or sweep: its design variables "
+                                "are optimize.variables and the batch of every trial optimize.evaluate")
+
     # --- factors
     fspec = top.get("factors") or {}
     ctx.mapping(fspec, "factors", None)
@@ -569,9 +577,18 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
     confirm = top.get("confirm_large", False)
     if not isinstance(confirm, bool):
         raise ctx.error("confirm_large", f"expected true or false, got {brief(confirm)}")
+    opt = None
+    if "optimize" in top:
+        from herringbone.study.optimize_spec import parse_optimize
+
+        if solver.method != "integrate":
+            raise ctx.error("solver.method", "an optimize study integrates (method: integrate)")
+        if outputs.time_series.rows:
+            raise ctx.error("outputs.time_series.rows", "an optimize study keeps no time series")
+        opt = parse_optimize(ctx, top["optimize"], base_gs, overrides)
     study = Study(path=source, name=name.strip(), description=description, gearset_spec=spec_used, base=base,
                   overrides=dict(overrides), factors=factors, design=design, solver=solver, sweep=sweep,
-                  outputs=outputs, record=record, confirm_large=confirm, lines=dict(ctx.lines))
+                  outputs=outputs, record=record, confirm_large=confirm, optimize=opt, lines=dict(ctx.lines))
     n = count_variants(study)
     if n == 0:
         raise ctx.error("factors", "the design has no variants")
