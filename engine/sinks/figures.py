@@ -112,3 +112,91 @@ def bifurcation_diagram(tables, path, *, y: str = "kv_max_rp", labels=None, brut
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _agg_plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def optimization_history(trials, objectives: list[tuple[str, str]], path) -> None:
+    """Objective value of every trial against its number (feasible filled, infeasible open, failed
+    trials as ticks at the bottom) and the best feasible value so far; ``objectives`` [(name, direction)]."""
+    plt = _agg_plt()
+    fig, axes = plt.subplots(len(objectives), 1, figsize=(8.5, 3.4 * len(objectives)), squeeze=False)
+    done = trials["state"] == "COMPLETE"
+    feas = done & trials["feasible"].astype(bool)
+    for a, (name, direction) in zip(axes[:, 0], objectives):
+        y = trials[name].to_numpy(dtype=float)
+        a.plot(trials.loc[feas, "trial"], y[feas.to_numpy()], "o", ms=4, color="C0", label="feasible")
+        a.plot(trials.loc[done & ~feas, "trial"], y[(done & ~feas).to_numpy()], "o", ms=4, mfc="none",
+               color="C3", label="infeasible")
+        if (~done).any():
+            lo = np.nanmin(y) if np.isfinite(y).any() else 0.0
+            a.plot(trials.loc[~done, "trial"], np.full(int((~done).sum()), lo), "|", ms=10, color="0.4",
+                   label="failed")
+        best = np.where(feas.to_numpy(), y if direction == "minimize" else -y, np.inf)
+        run = np.minimum.accumulate(best)
+        run = run if direction == "minimize" else -run
+        a.step(trials["trial"], np.where(np.isfinite(run), run, np.nan), where="post", color="k", lw=1.2,
+               label="best feasible so far")
+        if "round" in trials:
+            for r0 in trials.groupby("round")["trial"].min().to_numpy()[1:]:
+                a.axvline(r0 - 0.5, color="0.85", lw=0.7, zorder=0)
+        a.set_xlabel("trial (grey lines: rounds)")
+        a.set_ylabel(f"{name} ({direction})")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle("Optimisation history")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def pareto_front(trials, names: tuple[str, str], front_trials: list[int], path) -> None:
+    """Two objectives of every complete trial, the Pareto front of the feasible ones joined."""
+    plt = _agg_plt()
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    done = trials[trials["state"] == "COMPLETE"]
+    feas = done[done["feasible"].astype(bool)]
+    ax.plot(feas[names[0]], feas[names[1]], "o", ms=4, color="C0", alpha=0.6, label="feasible")
+    bad = done[~done["feasible"].astype(bool)]
+    if len(bad):
+        ax.plot(bad[names[0]], bad[names[1]], "o", ms=4, mfc="none", color="C3", label="infeasible")
+    front = done[done["trial"].isin(front_trials)].sort_values(names[0])
+    ax.plot(front[names[0]], front[names[1]], "-s", ms=6, color="k", mfc="gold", label="Pareto front")
+    for _, r in front.iterrows():
+        ax.annotate(str(int(r["trial"])), (r[names[0]], r[names[1]]), fontsize=7, xytext=(3, 3),
+                    textcoords="offset points")
+    ax.set_xlabel(names[0])
+    ax.set_ylabel(names[1])
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Pareto front (labels: trial numbers)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def param_importances(importances: dict, path) -> None:
+    """PED-ANOVA importance of each design variable, one group of bars per objective."""
+    plt = _agg_plt()
+    objs = [o for o, v in importances.items() if "_note" not in v]
+    params = sorted({p for o in objs for p in importances[o]})
+    fig, ax = plt.subplots(figsize=(max(5.5, 1.6 * len(params) + 2), 3.8))
+    width = 0.8 / max(len(objs), 1)
+    x = np.arange(len(params))
+    for k, o in enumerate(objs):
+        ax.bar(x + (k - (len(objs) - 1) / 2) * width, [importances[o].get(p, 0.0) for p in params], width, label=o)
+    ax.set_xticks(x, params, fontsize=8)
+    ax.set_ylabel("importance (normalised)")
+    ax.set_title("Parameter importances (PED-ANOVA, Optuna)", fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -3,7 +3,9 @@
 Figures: peak Kv against speed per factor level; TW against SW; the bifurcation diagram (Poincare
 deflections against speed); a map of peak Kv over (helix angle, speed) with the three helix cases
 marked; the Campbell diagram (predicted resonances over the measured response); Sobol indices for a
-sensitivity design. A figure whose factors are absent from the study is skipped with a note.
+sensitivity design. A figure whose factors are absent from the study is skipped with a note. An
+optimisation study (``optimize:``) has its own figures instead: the history of its trials, the Pareto
+front of two objectives and the parameter importances, and the best designs with their viewer command.
 """
 
 from __future__ import annotations
@@ -294,14 +296,54 @@ def fig_branches(res, out: Path, notes: list[str]) -> Path | None:
     return path
 
 
+def optimization_section(res, out: Path) -> tuple[list[Path], list[str]]:
+    """An optimisation's figures (history, Pareto front, importances) and its HTML: the optimum with the
+    command that opens each best design in the viewer, and the trial table."""
+    import pandas as pd
+
+    from herringbone.sinks.figures import optimization_history, param_importances, pareto_front
+    from herringbone.study.optimize import best_lines
+    from herringbone.study.schema import load_study
+
+    trials = pd.read_parquet(Path(res.path) / "trials.parquet")
+    study = load_study(Path(res.path) / "study.yaml")
+    spec = study.optimize
+    m = res.manifest
+    objs = [(o.name, o.direction) for o in spec.objectives]
+    figs = [out / "optimization_history.png"]
+    optimization_history(trials, objs, figs[-1])
+    best = m.get("optimum", {})
+    if len(objs) >= 2:
+        figs.append(out / "pareto_front.png")
+        pareto_front(trials, (objs[0][0], objs[1][0]), [t["trial"] for t in best.get("trials", [])], figs[-1])
+    if any("_note" not in v for v in (m.get("importances") or {}).values()):
+        figs.append(out / "param_importances.png")
+        param_importances(m["importances"], figs[-1])
+    html_parts = [f"<h2>Optimum ({html.escape(best.get('kind', 'none'))})</h2><ul>"
+                  + "".join(f"<li><code>{html.escape(line)}</code></li>" for line in best_lines(study, best))
+                  + "</ul>"]
+    ratio = m.get("cpu_wall_ratio")
+    rounds = m.get("rounds") or []
+    html_parts.append(f"<p>{m.get('n_trials')} trials in {len(rounds)} evaluated rounds of up to "
+                      f"{spec.trials_per_round}, sampler {html.escape(spec.sampler.kind)}, seed {spec.sampler.seed}"
+                      + (f"; process CPU time / wall time of the rounds' integration {ratio:.2f}" if ratio else "")
+                      + ".</p>")
+    html_parts.append("<h2>Trials</h2>" + trials.to_html(index=False, float_format=lambda v: f"{v:.5g}"))
+    return figs, html_parts
+
+
 def write_report(path: Path) -> Path:
     """Write DIR/report/index.html and its PNGs; return the page's path."""
     res = results_mod.open(path)
     out = Path(path) / "report"
     out.mkdir(exist_ok=True)
     notes: list[str] = []
-    figs = [f(res, out, notes) for f in (fig_kv_speed, fig_tw_sw, fig_bifurcation, fig_branches, fig_helix_map,
-                                          fig_campbell, fig_sensitivity)]
+    extra_html: list[str] = []
+    if res.manifest.get("kind") == "optimize":
+        figs, extra_html = optimization_section(res, out)
+    else:
+        figs = [f(res, out, notes) for f in (fig_kv_speed, fig_tw_sw, fig_bifurcation, fig_branches,
+                                              fig_helix_map, fig_campbell, fig_sensitivity)]
     figs = [f for f in figs if f is not None]
     s = res.summary
     m = res.manifest
@@ -330,6 +372,7 @@ def write_report(path: Path) -> Path:
         parts.append("<h2>Run notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in m["notes"]) + "</ul>")
     if m.get("convergence"):
         parts.append("<h2>Convergence check</h2><pre>" + html.escape(json.dumps(m["convergence"], indent=1)) + "</pre>")
+    parts.extend(extra_html)
     parts.append("<h2>Summary (first rows, per-kind columns)</h2>")
     parts.append(preview.to_html(index=False, float_format=lambda v: f"{v:.5g}"))
     parts.append("</body></html>")

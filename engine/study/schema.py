@@ -149,6 +149,8 @@ class Study:
             "confirm_large": self.confirm_large,
         }
         if self.optimize is not None:
+            for k in ("factors", "design", "sweep"):
+                del out[k]
             out["optimize"] = self.optimize.to_json()
         return out
 
