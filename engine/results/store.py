@@ -183,9 +183,10 @@ class ResultsDir:
             order = np.argsort(np.concatenate(parts["variant"]), kind="stable")
             for k, v in parts.items():
                 if v[0].ndim > 1:
-                    width = max(a.shape[1] for a in v)
-                    v = [a if a.shape[1] == width else
-                         np.pad(a.astype(float), [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2),
+                    # meshes sit on axis 1 (harmonics) or 2 (Poincare points): pad every axis to the widest
+                    shape = [max(a.shape[d] for a in v) for d in range(1, v[0].ndim)]
+                    v = [a if list(a.shape[1:]) == shape else
+                         np.pad(a.astype(float), [(0, 0)] + [(0, w - a.shape[d + 1]) for d, w in enumerate(shape)],
                                 constant_values=np.nan) for a in v]
                 arrays[k] = np.concatenate(v)[order]
         return Merged(summary=summary, arrays=arrays, series=series)
