@@ -258,7 +258,7 @@ def test_reference_run_records_trials_optimum_and_round_timing(reference):
         v = np.array(list(t["values"].values()))
         assert not np.any(np.all(vals <= v, axis=1) & np.any(vals < v, axis=1))
     assert [r["variants"] for r in m["rounds"]] == [56] * 5
-    assert all(r["cpu_s"] > 0 and r["wall_s"] > 0 for r in m["rounds"])
+    assert all(r["cpu_s"] > 0 and r["wall_s"] > 0 and isinstance(r["thread_cpu_s"], list) for r in m["rounds"])
     assert set(m["importances"]["max_kv_max_sp"]) == {"stagger", "helix_angle_deg", "waveform"}
 
 

@@ -99,6 +99,26 @@ def _noise_rows(study: Study, trial_number: int) -> list[dict]:
     return [{k: v[i] for k, v in cols.items()} | {"noise_sample": i} for i in range(spec.noise_samples)]
 
 
+def thread_cpu_s() -> dict[int, float]:
+    """CPU seconds (user + system) of each thread of this process, from /proc (empty where there is none)."""
+    import os
+
+    out: dict[int, float] = {}
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tasks:
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            out[int(tid)] = (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
 def _reduce(values: np.ndarray, red) -> float:
     if red.kind == "max":
         return float(np.max(values))
@@ -139,10 +159,16 @@ def evaluate_round(study: Study, r: int, trials: list[tuple[int, dict]]) -> tupl
         for gs, cols in built:
             gearsets.append(gs)
             meta.append(cols)
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0, th0 = time.perf_counter(), time.process_time(), thread_cpu_s()
     res = run_batch(gearsets, study.solver) if gearsets else None
     timing = {"round": r, "trials": len(trials), "variants": len(gearsets), "wall_s": time.perf_counter() - t0,
               "cpu_s": time.process_time() - c0}
+    th1 = thread_cpu_s()
+    busy = sorted((th1[k] - th0.get(k, 0.0) for k in th1), reverse=True)
+    # CPU seconds of the threads that worked in the round: on a machine shared with other jobs the
+    # process's CPU / wall ratio says how much of the machine it got, these say that every core's
+    # thread had its share of the batch
+    timing["thread_cpu_s"] = [round(x, 4) for x in busy if x > 0.05 * max(timing["cpu_s"], 1e-9)]
     records = []
     if res is not None:
         rows = res.rows()
