@@ -345,10 +345,15 @@ def test_report_adds_history_pareto_front_and_importances(reference):
     assert "herringbone view paper2016" in text
 
 
-def test_optimize_refuses_workers_before_writing(tmp_path):
-    from herringbone.study.runner import run_study
-
-    s = load_study(write_text(tmp_path / "s.yaml", GOOD))
-    with pytest.raises(InputError, match="an optimize study runs in this process"):
-        run_study(s, tmp_path / "o", workers=2)
-    assert not (tmp_path / "o").exists()
+@pytest.mark.slow
+@pytest.mark.dask
+def test_rounds_spread_over_two_dask_workers_give_the_same_trials(reference, tmp_path):
+    """--workers 2: each round's inner variants split over two worker processes (one ensemble call
+    each) give the same trials, values and optimum as the local run, bit for bit."""
+    pytest.importorskip("distributed")
+    path, ref = reference
+    out = tmp_path / "dask"
+    assert run_inprocess(path, out, workers=2) == 0
+    _same_results(ref, out)
+    rounds = json.loads((out / "manifest.json").read_text())["rounds"]
+    assert all(r["workers"] == 2 and r["cpu_s"] > 0 for r in rounds)

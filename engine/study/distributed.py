@@ -5,6 +5,7 @@ alone writes the results directory, so a distributed run's files equal a local r
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import threading
@@ -75,11 +76,12 @@ def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
         raise InputError(f"cannot reach the Dask scheduler at {address}: {exc}", source="--scheduler") from None
 
 
-def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows, n_coords_of, *,
-                    workers: int | None, scheduler: str | None, manifest: dict) -> bool:
-    """Run the remaining chunks on Dask; return True if stopped by Ctrl-C before the end."""
+@contextlib.contextmanager
+def dask_client(workers: int | None, scheduler: str | None):
+    """(client, number of workers) of a scheduler given by address, or of a local cluster of ``workers``
+    processes sharing this machine's cores; every worker initialises Taichi once. Closed on exit."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise InputError("distributed execution needs dask[distributed]: pip install 'herringbone[dask]'",
                          source="--workers/--scheduler") from None
@@ -97,13 +99,36 @@ def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, env={"HERRINGBONE_THREADS": str(threads)})
         client = Client(cluster)
-    stopped = False
     try:
         cores = os.cpu_count() or 1
         try:
             client.register_plugin(_TaichiSetup(max(1, cores // n_workers)))
         except AttributeError:
             client.register_worker_plugin(_TaichiSetup(max(1, cores // n_workers)))
+        yield client, n_workers
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _batch_here(fn, args):
+    ensure_taichi(int(os.environ.get("HERRINGBONE_THREADS", "0")) or None)
+    return fn(*args)
+
+
+def batch_task(fn, *args):
+    """``fn(*args)`` on a worker's Taichi thread (an optimisation round's share of inner variants)."""
+    return _on_taichi_thread(_batch_here, fn, args)
+
+
+def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows, n_coords_of, *,
+                    workers: int | None, scheduler: str | None, manifest: dict) -> bool:
+    """Run the remaining chunks on Dask; return True if stopped by Ctrl-C before the end."""
+    from dask.distributed import as_completed
+
+    stopped = False
+    with dask_client(workers, scheduler) as (client, n_workers):
         pending = list(todo)
         finished = set(done_chunks)
         in_flight = {}
@@ -143,8 +168,4 @@ def run_distributed(study, store, todo, done_chunks, progress, stop, series_rows
             submit_ready()
         if pending:
             stopped = True
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return stopped

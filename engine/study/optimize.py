@@ -21,6 +21,7 @@ So a resumed run asks, evaluates and stores the same trials, bit for bit, as an 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import warnings
@@ -129,14 +130,51 @@ def _reduce(values: np.ndarray, red) -> float:
     return float(np.quantile(values, red.q))
 
 
-def evaluate_round(study: Study, r: int, trials: list[tuple[int, dict]]) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
-    """Integrate the inner batches of the trials [(number, params)] of round r in one ensemble call.
-
-    Returns the inner rows (one per inner variant), the trial rows (objectives, constraints, feasibility,
-    the inner batch's summary) and the round's timing (wall and process CPU seconds of the integration).
-    """
+def integrate_inner(gearsets: list, settings) -> dict:
+    """One ensemble call in this process: the result columns of every variant (docs/results.md), and the
+    process and per-thread CPU seconds it took."""
     from herringbone.integrate.ensemble import run_batch
     from herringbone.model.derived import summary_columns
+
+    c0, th0 = time.process_time(), thread_cpu_s()
+    res = run_batch(gearsets, settings)
+    rows = res.rows()
+    records = [{**summary_columns(res.models[k]), **rows[k], "diverged_at_s": float(res.diverged_at_s[k])}
+               for k in range(len(gearsets))]
+    cpu = time.process_time() - c0
+    th1 = thread_cpu_s()
+    busy = sorted((th1[k] - th0.get(k, 0.0) for k in th1), reverse=True)
+    # CPU seconds of the threads that worked: on a machine shared with other jobs the process's CPU /
+    # wall ratio says how much of the machine it got, these that every core's thread had its share
+    return {"records": records, "cpu_s": cpu,
+            "thread_cpu_s": [round(x, 4) for x in busy if x > 0.05 * max(cpu, 1e-9)]}
+
+
+def _integrate_on_dask(pool, gearsets: list, settings, r: int) -> list[dict]:
+    """A round's inner variants split into one contiguous part per worker (the ensemble gives the same
+    bits whatever the split), integrated there, returned in order."""
+    from herringbone.study.distributed import batch_task
+
+    client, n_workers = pool
+    bounds = np.linspace(0, len(gearsets), min(n_workers, len(gearsets)) + 1).round().astype(int)
+    futures = [client.submit(batch_task, integrate_inner, gearsets[a:b], settings, pure=False)
+               for a, b in zip(bounds[:-1], bounds[1:])]
+    try:
+        return [f.result() for f in futures]
+    except Exception as exc:             # a worker lost, or the part raised there: not the input
+        raise RunFailure(f"round {r} failed on a Dask worker ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else 'no message'}); the rounds finished "
+                         f"are kept: run again with --resume") from None
+
+
+def evaluate_round(study: Study, r: int, trials: list[tuple[int, dict]],
+                   pool=None) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+    """Integrate the inner batches of the trials [(number, params)] of round r in one ensemble call (or,
+    with a Dask ``pool`` (client, workers), one call per worker).
+
+    Returns the inner rows (one per inner variant), the trial rows (objectives, constraints, feasibility,
+    the inner batch's summary) and the round's timing (wall and CPU seconds of the integration).
+    """
     from herringbone.study.designs import resolve_row
 
     spec = study.optimize
@@ -159,25 +197,18 @@ def evaluate_round(study: Study, r: int, trials: list[tuple[int, dict]]) -> tupl
         for gs, cols in built:
             gearsets.append(gs)
             meta.append(cols)
-    t0, c0, th0 = time.perf_counter(), time.process_time(), thread_cpu_s()
-    res = run_batch(gearsets, study.solver) if gearsets else None
+    t0 = time.perf_counter()
+    parts = []
+    if gearsets and pool is None:
+        parts = [integrate_inner(gearsets, study.solver)]
+    elif gearsets:
+        parts = _integrate_on_dask(pool, gearsets, study.solver, r)
     timing = {"round": r, "trials": len(trials), "variants": len(gearsets), "wall_s": time.perf_counter() - t0,
-              "cpu_s": time.process_time() - c0}
-    th1 = thread_cpu_s()
-    busy = sorted((th1[k] - th0.get(k, 0.0) for k in th1), reverse=True)
-    # CPU seconds of the threads that worked in the round: on a machine shared with other jobs the
-    # process's CPU / wall ratio says how much of the machine it got, these say that every core's
-    # thread had its share of the batch
-    timing["thread_cpu_s"] = [round(x, 4) for x in busy if x > 0.05 * max(timing["cpu_s"], 1e-9)]
-    records = []
-    if res is not None:
-        rows = res.rows()
-        for k, cols in enumerate(meta):
-            rec = dict(cols)
-            rec.update(summary_columns(res.models[k]))
-            rec.update(rows[k])
-            rec["diverged_at_s"] = float(res.diverged_at_s[k])
-            records.append(rec)
+              "cpu_s": sum(p["cpu_s"] for p in parts),
+              "thread_cpu_s": [x for p in parts for x in p["thread_cpu_s"]]}
+    if pool is not None:
+        timing["workers"] = len(parts)
+    records = [{**cols, **rec} for cols, rec in zip(meta, (x for p in parts for x in p["records"]))]
     inner = pd.DataFrame.from_records(records)
     trial_rows = [_trial_row(study, r, slot, number, params, inner, invalid.get(number))
                   for slot, (number, params) in enumerate(trials)]
@@ -256,7 +287,7 @@ def _prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool, study_
 
 
 def run_optimize(study: Study, out_dir: str | Path, *, resume: bool = False, restart: bool = False,
-                 stream=None, study_text: str = "") -> int:
+                 stream=None, study_text: str = "", workers: int | None = None, scheduler: str | None = None) -> int:
     """Run (or resume) an optimisation study into ``out_dir``; 0 when done, 130 if stopped by Ctrl-C."""
     from herringbone.study.runner import Progress, _StopFlag
 
@@ -278,12 +309,19 @@ def run_optimize(study: Study, out_dir: str | Path, *, resume: bool = False, res
             progress.message(f"resuming: {len(committed)} of {spec.trials} trials committed")
         t_wall0 = time.monotonic()
         stopped = False
-        with _StopFlag() as stop:
-            for r in range(len(committed) // spec.trials_per_round, spec.n_rounds):
+        todo = range(len(committed) // spec.trials_per_round, spec.n_rounds)
+        if workers or scheduler:
+            from herringbone.study.distributed import dask_client  # imports dask
+
+            pool_cm = dask_client(workers, scheduler) if len(todo) else contextlib.nullcontext(None)
+        else:
+            pool_cm = contextlib.nullcontext(None)
+        with _StopFlag() as stop, pool_cm as pool:
+            for r in todo:
                 if stop.requested:
                     stopped = True
                     break
-                committed = _run_round(study, store, db, manifest, r, committed, progress)
+                committed = _run_round(study, store, db, manifest, r, committed, progress, pool)
         manifest["timings"]["wall_s"] = manifest["timings"].get("wall_s", 0.0) + (time.monotonic() - t_wall0)
         if stopped or len(committed) < spec.trials:
             store.write_manifest(manifest)
@@ -310,7 +348,8 @@ def _committed(db, spec: OptimizeSpec) -> list:
     return trials
 
 
-def _run_round(study: Study, store: ResultsDir, db, manifest: dict, r: int, committed: list, progress) -> list:
+def _run_round(study: Study, store: ResultsDir, db, manifest: dict, r: int, committed: list, progress,
+               pool=None) -> list:
     optuna = _optuna()
     from optuna.trial import TrialState
 
@@ -334,7 +373,7 @@ def _run_round(study: Study, store: ResultsDir, db, manifest: dict, r: int, comm
         _check_same(r, params, trial_table)
         timing = None
     else:
-        inner, trial_table, timing = evaluate_round(study, r, params)
+        inner, trial_table, timing = evaluate_round(study, r, params, pool)
         arrays = {"variant": inner["variant"].to_numpy(dtype=np.int64) if len(inner) else np.zeros(0, np.int64)}
         store.write_chunk(r, _parquet_safe(inner), arrays, tables={TRIALS_TABLE: _parquet_safe(trial_table)})
     by_number = {int(row["trial"]): row for row in trial_table.to_dict(orient="records")}

@@ -157,17 +157,15 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
     The run holds the directory's lock from before its first write to its end: a second run on the same
     directory (or a ``--resume`` while this one runs) is refused with an InputError naming this pid."""
     out_dir = Path(out_dir)
-    if study.optimize is not None:
-        from herringbone.study.optimize import run_optimize  # imports optuna: only for optimisations
-
-        if scheduler or workers:
-            raise InputError("an optimize study runs in this process (each round is one ensemble call on "
-                             "all its cores); drop --workers / --scheduler", source="--workers/--scheduler")
-        return run_optimize(study, out_dir, resume=resume, restart=restart, stream=stream, study_text=study_text)
     if scheduler:
         from herringbone.study.distributed import check_scheduler  # imports dask: only when asked for
 
         check_scheduler(scheduler)
+    if study.optimize is not None:
+        from herringbone.study.optimize import run_optimize  # imports optuna: only for optimisations
+
+        return run_optimize(study, out_dir, resume=resume, restart=restart, stream=stream, study_text=study_text,
+                            workers=workers, scheduler=scheduler)
     check_variants(study)               # every variant a valid gear set, before anything is written
     if out_dir.exists() and not (out_dir / "manifest.json").exists() and any(
             p.name not in _OWN_FILES and not p.name.startswith(".") for p in out_dir.iterdir()):
