@@ -88,6 +88,8 @@ BAD = [
     ("grid_without_levels", _sub("  objectives:", "  evaluate:\n    grid:\n      torque_nm: {uniform: [1, 2]}\n"
                                  "  objectives:"),
      "optimize.evaluate.grid.torque_nm: a grid needs levels", "torque_nm:"),
+    ("rerun_recording", GOOD + "record:\n  rerun: save\n", "record.rerun: an optimize study writes no rerun",
+     "rerun: save"),
     ("variable_also_set", _sub("  speed_rpm: 12000", "  speed_rpm: 12000\n  stagger: 0.5"),
      "optimize.variables.stagger: also fixed under 'set'", "    stagger:"),
 ]
@@ -316,13 +318,16 @@ def test_kill_while_committing_a_round_is_repaired_from_its_chunk(reference, tmp
     assert [r["round"] for r in rounds] == [0, 2, 3, 4]
 
 
-def test_nsga2_and_random_run_and_repeat_from_their_seed(tmp_path):
-    """NSGA-II and random sampling: two runs with the same seed give the same trials; a different seed
-    gives other trials."""
-    for kind in ("nsga2", "random"):
+def test_nsga2_cmaes_and_random_run_and_repeat_from_their_seed(tmp_path):
+    """NSGA-II, CMA-ES (one objective, its categorical variable sampled independently) and random
+    sampling: two runs with the same seed give the same trials; a different seed gives other trials."""
+    for kind in ("nsga2", "cmaes", "random"):
         d = yaml.safe_load(yaml.safe_dump(ROBUST))
         d["optimize"].update(trials=8, sampler={"kind": kind, "seed": 3})
         d["optimize"]["evaluate"] = {"grid": {"speed_rpm": [10000, 12000]}}
+        if kind == "cmaes":
+            d["optimize"]["objectives"] = d["optimize"]["objectives"][:1]
+            d["optimize"]["constraints"] = []
         tables = []
         for seed, name in ((3, "a"), (3, "b"), (4, "c")):
             d["optimize"]["sampler"]["seed"] = seed

@@ -20,6 +20,8 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("results") / study.name
     text = Path(args.study).read_text(encoding="utf-8")
     if args.rerun:
+        if study.optimize is not None:
+            raise InputError("an optimize study writes no rerun recording", source="--rerun")
         study = _with_record(study, args.rerun)
     code = run_study(study, out, resume=args.resume, restart=args.restart, workers=args.workers,
                      scheduler=args.scheduler, study_text=text)

@@ -587,6 +587,9 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
             raise ctx.error("solver.method", "an optimize study integrates (method: integrate)")
         if outputs.time_series.rows:
             raise ctx.error("outputs.time_series.rows", "an optimize study keeps no time series")
+        if record.get("rerun", "off") != "off":
+            raise ctx.error("record.rerun", "an optimize study writes no rerun recording (open a best design "
+                            "with the herringbone view command its run prints)")
         opt = parse_optimize(ctx, top["optimize"], base_gs, overrides)
     study = Study(path=source, name=name.strip(), description=description, gearset_spec=spec_used, base=base,
                   overrides=dict(overrides), factors=factors, design=design, solver=solver, sweep=sweep,
