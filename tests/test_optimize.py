@@ -362,3 +362,29 @@ def test_rounds_spread_over_two_dask_workers_give_the_same_trials(reference, tmp
     _same_results(ref, out)
     rounds = json.loads((out / "manifest.json").read_text())["rounds"]
     assert all(r["workers"] == 2 and r["cpu_s"] > 0 for r in rounds)
+
+
+def test_a_design_that_is_no_gear_set_is_a_failed_trial_with_its_reason(tmp_path):
+    """Five planets cannot be equally spaced on 23 + 109 teeth: such trials fail (state FAIL in the table
+    and in Optuna's storage, the reason in detail), the others run; a round of only such designs has no
+    inner rows and the run still finishes, with no optimum."""
+    from herringbone.sinks.report import write_report
+
+    for levels, name in (([3, 5], "mixed"), ([5], "none")):
+        d = yaml.safe_load(yaml.safe_dump(ROBUST))
+        d["optimize"].update(trials=6, trials_per_round=3, sampler={"kind": "random", "seed": 3},
+                             variables={"stagger": {"uniform": [0, 1]}, "n_planets": levels},
+                             evaluate={"grid": {"speed_rpm": [10000, 12000]}})
+        out = tmp_path / name
+        assert run_inprocess(write_study(tmp_path / f"{name}.yaml", d), out) == 0
+        trials = pd.read_parquet(out / "trials.parquet")
+        five = trials["n_planets"] == 5
+        assert five.any()
+        assert (trials.loc[five, "state"] == "FAIL").all()
+        assert trials.loc[five, "detail"].str.contains("5 planets cannot be equally spaced").all()
+        assert (trials.loc[~five, "state"] == "COMPLETE").all()
+        states = {n: s for n, s, *_ in _db_trials(out)}
+        assert all((states[int(n)] == "FAIL") == f for n, f in zip(trials["trial"], five))
+        optimum = json.loads((out / "manifest.json").read_text())["optimum"]
+        assert (optimum["kind"] == "none") == (name == "none")
+        assert write_report(out).exists()

@@ -209,7 +209,10 @@ def evaluate_round(study: Study, r: int, trials: list[tuple[int, dict]],
     if pool is not None:
         timing["workers"] = len(parts)
     records = [{**cols, **rec} for cols, rec in zip(meta, (x for p in parts for x in p["records"]))]
-    inner = pd.DataFrame.from_records(records)
+    # a round whose designs are all invalid has no inner rows, but keeps the columns the merge sorts by
+    inner = pd.DataFrame.from_records(records) if records else pd.DataFrame(
+        {"variant": pd.Series(dtype="int64"), "trial": pd.Series(dtype="int64"),
+         "round": pd.Series(dtype="int64"), "status": pd.Series(dtype=object)})
     trial_rows = [_trial_row(study, r, slot, number, params, inner, invalid.get(number))
                   for slot, (number, params) in enumerate(trials)]
     return inner, pd.DataFrame.from_records(trial_rows), timing
