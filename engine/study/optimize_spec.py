@@ -22,7 +22,6 @@ The runner is :mod:`herringbone.study.optimize`.
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -357,6 +356,4 @@ def parse_optimize(ctx, spec: Any, base_gs, overrides: dict) -> OptimizeSpec:
                        trials_per_round=per_round, sampler=SamplerSpec(kind, seed, startup))
     if out.inner_size() > MAX_INNER:
         raise ctx.error("optimize.evaluate", f"{out.inner_size():,} inner variants per trial; at most {MAX_INNER:,}")
-    if not math.isfinite(out.trials * out.inner_size()):
-        raise ctx.error("optimize", "too many variants")
     return out
