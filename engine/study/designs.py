@@ -26,7 +26,10 @@ __all__ = ["SPECIAL_COLUMNS", "count_variants", "design_table", "resolve_row"]
 SPECIAL_COLUMNS = ("sample_block", "sample_index", "sweep_direction")
 
 
-def _from_unit(f: Factor, u: np.ndarray) -> list:
+def from_unit(f: Factor, u: np.ndarray) -> list:
+    """Values of factor f at unit-cube coordinates u in [0, 1): levels by equal shares, ranges linearly
+    (log ranges in log), integer parameters rounded; shared by the sampled designs and an optimisation's
+    noise factors."""
     if f.levels is not None and (f.low is None or not all(isinstance(v, (int, float)) for v in f.levels)):
         idx = np.minimum((u * len(f.levels)).astype(int), len(f.levels) - 1)
         return [f.levels[i] for i in idx]
@@ -63,7 +66,7 @@ def design_table(study: Study) -> list[dict[str, Any]]:
         return [dict(zip(names, combo)) for combo in zip(*(x.levels for x in f))]
     if d.kind in ("lhs", "sobol"):
         u = _unit_sample(d.kind, d.n, len(f), d.seed)
-        cols = [_from_unit(x, u[:, j]) for j, x in enumerate(f)]
+        cols = [from_unit(x, u[:, j]) for j, x in enumerate(f)]
         return [dict(zip(names, row)) for row in zip(*cols)]
     # Saltelli: one Sobol sample in 2d dimensions gives A (first d) and B (last d)
     dim = len(f)
@@ -76,7 +79,7 @@ def design_table(study: Study) -> list[dict[str, Any]]:
         blocks.append((f"AB{i + 1}", ABi))
     rows = []
     for label, mat in blocks:
-        cols = [_from_unit(x, mat[:, j]) for j, x in enumerate(f)]
+        cols = [from_unit(x, mat[:, j]) for j, x in enumerate(f)]
         for k, row in enumerate(zip(*cols)):
             r = dict(zip(names, row))
             r["sample_block"] = label

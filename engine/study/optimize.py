@@ -32,8 +32,12 @@ import pandas as pd
 import yaml
 
 from herringbone.errors import InputError, RunFailure
+from herringbone.integrate.ensemble import run_batch
+from herringbone.model.derived import summary_columns
 from herringbone.results.store import ResultsDir, new_manifest
+from herringbone.study.designs import from_unit, resolve_row
 from herringbone.study.optimize_spec import OptimizeSpec
+from herringbone.study.progress import Progress, StopFlag
 from herringbone.study.schema import Study
 
 STORAGE_NAME = "optuna.db"
@@ -90,13 +94,12 @@ def open_storage(out_dir: Path, study: Study):
 
 # ------------------------------------------------------------------------------------------ one round
 def _noise_rows(study: Study, trial_number: int) -> list[dict]:
-    from herringbone.study.designs import _from_unit
 
     spec = study.optimize
     if not spec.noise:
         return [{}]
     rng = np.random.default_rng([spec.sampler.seed, int(trial_number)])
-    cols = {f.name: _from_unit(f, rng.random(spec.noise_samples)) for f in spec.noise}
+    cols = {f.name: from_unit(f, rng.random(spec.noise_samples)) for f in spec.noise}
     return [{k: v[i] for k, v in cols.items()} | {"noise_sample": i} for i in range(spec.noise_samples)]
 
 
@@ -133,8 +136,6 @@ def _reduce(values: np.ndarray, red) -> float:
 def integrate_inner(gearsets: list, settings) -> dict:
     """One ensemble call in this process: the result columns of every variant (docs/results.md), and the
     process and per-thread CPU seconds it took."""
-    from herringbone.integrate.ensemble import run_batch
-    from herringbone.model.derived import summary_columns
 
     c0, th0 = time.process_time(), thread_cpu_s()
     res = run_batch(gearsets, settings)
@@ -175,7 +176,6 @@ def evaluate_round(study: Study, r: int, trials: list[tuple[int, dict]],
     Returns the inner rows (one per inner variant), the trial rows (objectives, constraints, feasibility,
     the inner batch's summary) and the round's timing (wall and CPU seconds of the integration).
     """
-    from herringbone.study.designs import resolve_row
 
     spec = study.optimize
     grid = spec.grid_rows()
@@ -292,7 +292,6 @@ def _prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool, study_
 def run_optimize(study: Study, out_dir: str | Path, *, resume: bool = False, restart: bool = False,
                  stream=None, study_text: str = "", workers: int | None = None, scheduler: str | None = None) -> int:
     """Run (or resume) an optimisation study into ``out_dir``; 0 when done, 130 if stopped by Ctrl-C."""
-    from herringbone.study.runner import Progress, _StopFlag
 
     out_dir = Path(out_dir)
     if out_dir.exists() and not (out_dir / "manifest.json").exists() and any(
@@ -319,7 +318,7 @@ def run_optimize(study: Study, out_dir: str | Path, *, resume: bool = False, res
             pool_cm = dask_client(workers, scheduler) if len(todo) else contextlib.nullcontext(None)
         else:
             pool_cm = contextlib.nullcontext(None)
-        with _StopFlag() as stop, pool_cm as pool:
+        with StopFlag() as stop, pool_cm as pool:
             for r in todo:
                 if stop.requested:
                     stopped = True

@@ -3,9 +3,6 @@ Ctrl-C, resume, finalisation."""
 
 from __future__ import annotations
 
-import math
-import signal
-import sys
 import time
 from pathlib import Path
 
@@ -18,81 +15,14 @@ from herringbone.integrate.ensemble import convergence_check
 from herringbone.results.store import LOCK_NAME, ORBIT_TABLES, ResultsDir, new_manifest
 from herringbone.study.designs import count_variants, design_table
 from herringbone.study.execute import run_chunk, run_settings_for, variant
+from herringbone.study.optimize import run_optimize
 from herringbone.study.plan import ChunkPlan, initial_states, plan_chunks, record_chunk
+from herringbone.study.progress import Progress, StopFlag
 from herringbone.study.schema import Study
 from herringbone.study.sensitivity import sobol_indices
 
 _OWN_FILES = {"study.yaml", "study.source.yaml", "variants.parquet", "manifest.json", "chunks", LOCK_NAME}
 EXIT_INTERRUPTED = 130
-
-
-class Progress:
-    """Variants done, rate and ETA: a bar on a terminal, plain log lines otherwise."""
-
-    def __init__(self, total: int, done: int, stream=None, label: str = ""):
-        self.total = total
-        self.start_done = done
-        self.done = done
-        self.t0 = time.monotonic()
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.label = label
-
-    def _eta(self) -> tuple[float, str]:
-        dt = max(time.monotonic() - self.t0, 1e-9)
-        rate = (self.done - self.start_done) / dt
-        left = self.total - self.done
-        eta = left / rate if rate > 0 else float("inf")
-        eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
-        return rate, eta_s
-
-    def update(self, n_new: int, note: str = "") -> None:
-        self.done += n_new
-        rate, eta = self._eta()
-        if self.tty:
-            width = 30
-            filled = int(width * self.done / max(self.total, 1))
-            bar = "#" * filled + "." * (width - filled)
-            self.stream.write(f"\r{self.label}[{bar}] {self.done}/{self.total} variants  {rate:,.0f}/s  ETA {eta} ")
-            if self.done >= self.total:
-                self.stream.write("\n")
-        else:
-            self.stream.write(f"{self.label}{self.done}/{self.total} variants done, {rate:,.1f} variants/s, "
-                              f"ETA {eta}{(' ' + note) if note else ''}\n")
-        self.stream.flush()
-
-    def message(self, text: str) -> None:
-        if self.tty:
-            self.stream.write("\n")
-        self.stream.write(text + "\n")
-        self.stream.flush()
-
-
-class _StopFlag:
-    """First Ctrl-C: finish the chunk in flight, write it, stop. Second Ctrl-C: stop at once."""
-
-    def __init__(self):
-        self.requested = False
-        self._old = None
-
-    def __enter__(self):
-        def handler(signum, frame):
-            if self.requested:
-                raise KeyboardInterrupt
-            self.requested = True
-            sys.stderr.write("\ninterrupt: stopping after the chunk in flight (Ctrl-C again to abort)\n")
-            sys.stderr.flush()
-
-        try:
-            self._old = signal.signal(signal.SIGINT, handler)
-        except ValueError:          # not the main thread
-            self._old = None
-        return self
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        return False
 
 
 def check_variants(study: Study) -> None:
@@ -162,7 +92,6 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
 
         check_scheduler(scheduler)
     if study.optimize is not None:
-        from herringbone.study.optimize import run_optimize  # imports optuna: only for optimisations
 
         return run_optimize(study, out_dir, resume=resume, restart=restart, stream=stream, study_text=study_text,
                             workers=workers, scheduler=scheduler)
@@ -198,7 +127,7 @@ def _run_locked(study: Study, out_dir: Path, *, resume: bool, restart: bool, wor
         return 2 * gs.halves
 
     stopped = False
-    with _StopFlag() as stop:
+    with StopFlag() as stop:
         if scheduler or workers:
             from herringbone.study.distributed import run_distributed  # imports dask
 
