@@ -36,6 +36,17 @@ def interval_fractions(d0: np.ndarray, d1: np.ndarray, b: float) -> tuple[np.nda
     return np.maximum(sep, 0.0), back
 
 
+
+def two_flank_interval_fractions(d0: np.ndarray, d1: np.ndarray, c0: np.ndarray, c1: np.ndarray,
+                                 b: float) -> tuple[np.ndarray, np.ndarray]:
+    """The shares of :func:`interval_fractions` for the translational model's two flanks (docs/model.md
+    (8.10)): back-side contact where the coast deflection (c0 -> c1) is below -b, separation where the
+    drive deflection (d0 -> d1) is at most b and the coast flank is not in contact. With equal
+    deflections on both flanks this is :func:`interval_fractions` up to round-off."""
+    sep_d, back_d = interval_fractions(d0, d1, b)
+    _, back_c = interval_fractions(c0, c1, b)
+    return np.maximum(sep_d + back_d - back_c, 0.0), back_c
+
 def detect_period(defl: np.ndarray, rate: np.ndarray, tol: float, q_max: int,
                   omega_m: float | None = None) -> int:
     """Smallest q <= q_max with |P_{n-m} - P_{n-m-q}| <= tol max|P_n| for m = 0..3, else 0 (docs/model.md (5.10)).

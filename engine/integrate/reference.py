@@ -5,6 +5,11 @@ integrates docs/model.md (3.6) in physical coordinates in the dimensionless form
 (the backlash b, or 1 um without backlash) and time over 1/omega_0 (omega_0 = sqrt(k_m / m_e) of the
 first mesh kind), starting with no momentum along the rigid mode, and reduces the record window
 exactly as :mod:`herringbone.integrate.metrics` defines.
+
+The translational model (docs/model.md section 8) runs through the same steps: its equations (8.11)
+(both flanks, pin-error offsets delta0, supports, a full M if rigid pins make it one), a start without
+content along any of its rigid-body modes (the projector P), and besides the section 5 reductions the
+outputs of (8.14), (8.18)-(8.21) (:func:`herringbone.model.translational.translational_columns`).
 """
 
 from __future__ import annotations
@@ -15,8 +20,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from herringbone.errors import InputError
-from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
+from herringbone.integrate.metrics import (
+    detect_period,
+    interval_fractions,
+    kind_columns,
+    mesh_columns,
+    regime_of,
+    two_flank_interval_fractions,
+)
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.model.mesh_force import mesh_force
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
@@ -108,10 +119,8 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     ``method``: ``rk4`` (fixed steps, the same steps as the Taichi kernels) or ``dop853`` (scipy,
     adaptive, sampled at the same instants through its dense output).
     """
-    model = gs if isinstance(gs, Model) else assemble(gs)
-    if getattr(model, "model_kind", "rotational") == "translational":
-        raise InputError("time integration is not available for model 'translational' yet (inspect and "
-                         "modes are)", key="model")
+    model = gs if isinstance(gs, Model) or _is_translational(gs) else assemble(gs)
+    tr = _is_translational(model)
     settings = settings or RunSettings()
     run = resolve_for(model, settings)
     sys_ = _Scaled(model)
@@ -125,6 +134,8 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     status, detail = "ok", ""
     q_static = static_solution(model)
     d_static = model.G @ q_static
+    if tr:
+        d_static = d_static + model.delta0        # the drive deflection of docs/model.md (8.6)
     bound = DIVERGENCE_FACTOR * (np.abs(d_static).max() + model.backlash_m) / sys_.L
 
     if method == "rk4":
@@ -168,17 +179,26 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     t = k_glob * h_t
     base = grid_phase(2 * (k_glob % S), S)          # the samples' exact positions in their mesh periods
     e, ed = model.transmission_error_at_phase(base)
-    delta = q @ model.G.T - e
     rate = qd @ model.G.T - ed
     b = model.backlash_m
     k_t = model.stiffness_at_phase(base)
-    force = mesh_force(delta, rate, k_t, b, model.c_mesh, model.damping_always)
+    if tr:
+        # Both flanks, each along its own line (docs/model.md (8.10)); Kv of the signed sum.
+        delta, coast, f_drive, f_coast = model.flank_forces_at_phase(q, qd, base)
+        force = f_drive + f_coast
+    else:
+        delta = q @ model.G.T - e
+        coast = delta
+        force = mesh_force(delta, rate, k_t, b, model.c_mesh, model.damping_always)
     if np.abs(delta).max() > bound * sys_.L:
         return _failed(model, run, "diverged", "deflection grew beyond the divergence bound")
     kv = force[:-1] / model.F0
     d = delta[:-1]
-    sep_i, back_i = interval_fractions(delta[:-1], delta[1:], b)
-    back_force = np.where(d < -b, force[:-1], np.inf)
+    if tr:
+        sep_i, back_i = two_flank_interval_fractions(delta[:-1], delta[1:], coast[:-1], coast[1:], b)
+    else:
+        sep_i, back_i = interval_fractions(delta[:-1], delta[1:], b)
+    back_force = np.where(coast[:-1] < -b, force[:-1], np.inf)
     per_mesh = {
         "kv_max": kv.max(axis=0), "kv_min": kv.min(axis=0), "kv_mean": kv.mean(axis=0),
         "kv_rms": np.sqrt((kv ** 2).mean(axis=0)),
@@ -201,12 +221,20 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     prate = rate[idx] / 1e-3
     period = detect_period(pdefl, prate, run.period_tol, run.period_max, omega_m=model.omega_m)
     row = _row(model, run, per_mesh, period, "ok", "")
+    if tr:
+        from herringbone.model.translational import record_reductions, translational_columns
+
+        row.update(translational_columns(model, **record_reductions(model, q[:-1], qd[:-1], kv)))
     series = {}
     if keep_series:
         series = {"t_s": t, "delta_um": delta / 1e-6, "force_n": force, "kv": force / model.F0,
                   "stiffness_n_m": k_t}
     return ReferenceResult(row=row, per_mesh=per_mesh, poincare_defl_um=pdefl, poincare_rate_mm_s=prate,
                            harmonics_um=harm, final_state=(q[-1], qd[-1]), run=run, series=series)
+
+
+def _is_translational(model) -> bool:
+    return getattr(model, "model_kind", "rotational") == "translational"
 
 
 def _row(model: Model, run: ResolvedRun, per_mesh: dict, period: int, status: str, detail: str) -> dict:
@@ -233,6 +261,10 @@ def _failed(model: Model, run: ResolvedRun, status: str, detail: str) -> Referen
     per_mesh = {k: nan.copy() for k in ("kv_max", "kv_min", "kv_mean", "kv_rms", "kv_back_max", "dpp_um",
                                          "sep_frac", "back_frac")}
     row = _row(model, run, per_mesh, 0, status, detail)
+    if _is_translational(model):
+        from herringbone.model.translational import translational_column_names
+
+        row.update(dict.fromkeys(translational_column_names(model), math.nan))
     P = run.record_periods
     return ReferenceResult(row=row, per_mesh=per_mesh, poincare_defl_um=np.full((P, model.n_meshes), np.nan),
                            poincare_rate_mm_s=np.full((P, model.n_meshes), np.nan),

@@ -300,7 +300,11 @@ class TranslationalModel:
         return t[..., None] / self.T_m - self.delays
 
     def stiffness(self, t):
-        u = self.mesh_phase(t)
+        return self.stiffness_at_phase(np.asarray(t, dtype=float) / self.T_m)
+
+    def stiffness_at_phase(self, base):
+        """k_m at ``base`` mesh periods after a period start (as the rotational model's), N/m."""
+        u = np.asarray(base, dtype=float)[..., None] - self.delays
         out = np.empty(u.shape)
         for k, wf in enumerate(self.waveforms):
             sel = self.kind_index == k
@@ -308,7 +312,10 @@ class TranslationalModel:
         return out
 
     def transmission_error(self, t):
-        u = self.mesh_phase(t)
+        return self.transmission_error_at_phase(np.asarray(t, dtype=float) / self.T_m)
+
+    def transmission_error_at_phase(self, base):
+        u = np.asarray(base, dtype=float)[..., None] - self.delays
         arg = 2.0 * np.pi * u + self.te_phase_rad
         return self.te_amplitude_m * np.sin(arg), self.te_amplitude_m * self.omega_m * np.cos(arg)
 
@@ -319,17 +326,27 @@ class TranslationalModel:
         acts along the drive line at every deflection (``mesh_damping: always``), or along the flank in
         contact (``contact``); with fixed centres G_coast = G and this is (P5) exactly.
         """
-        e, ed = self.transmission_error(t)
-        d = self.G @ q + self.delta0 - e
-        dc = self.G_coast @ q + self.delta0 - e
-        rate, rate_c = self.G @ qd - ed, self.G_coast @ qd - ed
-        Fd, Fc = two_flank_mesh_force(d, dc, rate, rate_c, self.stiffness(t), self.backlash_m, self.c_mesh,
-                                      self.damping_always)
+        return self.flank_forces_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
+
+    def flank_forces_at_phase(self, q, qd, base):
+        """:meth:`flank_forces` at ``base`` mesh periods after a period start (the integrators' clock).
+        ``q``, ``qd`` may be (n,) or (samples, n) with ``base`` (samples,)."""
+        e, ed = self.transmission_error_at_phase(base)
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        d = q @ self.G.T + self.delta0 - e
+        dc = q @ self.G_coast.T + self.delta0 - e
+        rate, rate_c = qd @ self.G.T - ed, qd @ self.G_coast.T - ed
+        Fd, Fc = two_flank_mesh_force(d, dc, rate, rate_c, self.stiffness_at_phase(base), self.backlash_m,
+                                      self.c_mesh, self.damping_always)
         return d, dc, Fd, Fc
 
     def acceleration(self, q, qd, t):
         """q'' of (8.11)."""
-        _, _, Fd, Fc = self.flank_forces(q, qd, t)
+        return self.acceleration_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
+
+    def acceleration_at_phase(self, q, qd, base):
+        """q'' of (8.11) at ``base`` mesh periods after a period start."""
+        _, _, Fd, Fc = self.flank_forces_at_phase(q, qd, base)
         rhs = self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ Fd - self.G_coast.T @ Fc
         return np.linalg.solve(self.M, rhs) if not self.mass_is_diagonal else rhs / self.mass
 
@@ -338,6 +355,62 @@ class TranslationalModel:
         """Spring force of every elastic support at state q, N (N m / r_b for the ring's torsion)."""
         qf = self.T @ q + self.q0
         return {name: float(k * (row @ qf + off)) for name, row, k, c, off in self.supports}
+
+
+    # ------------------------------------------------------------------ what the integrators reduce
+    @cached_property
+    def support_table(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(names, rows A (s, n) over q, k (s,), c (s,), constant stretch s0 (s,)) of the elastic supports:
+        the force a support carries is F_s = k_s (A_s q + s0_s) + c_s A_s q' (8.7), (8.18), N."""
+        names = tuple(nm for nm, *_ in self.supports)
+        n = self.n_coords
+        A = np.array([row @ self.T for _, row, *_ in self.supports]).reshape(len(names), n)
+        k = np.array([sp[2] for sp in self.supports], dtype=float)
+        c = np.array([sp[3] for sp in self.supports], dtype=float)
+        s0 = np.array([row @ self.q0 + off for _, row, _, _, off in self.supports], dtype=float)
+        return names, A, k, c, s0
+
+    @cached_property
+    def bearing_pairs(self) -> tuple[tuple[str, int, int], ...]:
+        """(body, i, j): the two lateral supports of a body (x and y, or a pin's radial and tangential)
+        whose resultant is the body's radial bearing load (8.18)."""
+        names = self.support_table[0]
+        idx = {nm: i for i, nm in enumerate(names)}
+        out = []
+        bodies = ["sun", "carrier", "ring", "pinion", "gear"]
+        for b in bodies:
+            if f"{b}_x" in idx and f"{b}_y" in idx:
+                out.append((b, idx[f"{b}_x"], idx[f"{b}_y"]))
+        for nm in names:
+            if nm.endswith("_radial") and nm.replace("_radial", "_tangential") in idx:
+                out.append((nm[: -len("_radial")], idx[nm], idx[nm.replace("_radial", "_tangential")]))
+        return tuple(out)
+
+    @cached_property
+    def planet_groups(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """(kind, mesh indices) per mesh kind and planet, planets in order: the half-meshes whose forces
+        sum to F_n of (8.14). Empty for a pair (no load sharing)."""
+        if self.lumped is None:
+            return ()
+        ph = self.phasing
+        N = self.gearset.n_planets
+        out = []
+        for kind in self.kinds:
+            for p in range(1, N + 1):
+                out.append((kind, tuple(m for m, (kd, pl) in enumerate(zip(ph.kinds, ph.planets))
+                                        if kd == kind and pl == p)))
+        return tuple(out)
+
+    @cached_property
+    def orbit_coords(self) -> tuple[int, ...]:
+        """Indices of the sun's x, y (pair: none) when the sun can move laterally; else ()."""
+        cn = self.coord_names
+        return (cn.index("sun_x"), cn.index("sun_y")) if "sun_x" in cn and "sun_y" in cn else ()
+
+    @cached_property
+    def axial_coords(self) -> tuple[int, ...]:
+        """Indices of the axial coordinates z the supports leave."""
+        return tuple(i for i, nm in enumerate(self.coord_names) if nm.endswith("_z"))
 
 
 # h^j: +1 for a right-hand sun (or pinion) half, -1 for left; the L half is right-hand (8.6).
@@ -820,3 +893,59 @@ def rotating_frame_frequencies_hz(model: TranslationalModel, carrier_speed_rad_s
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -G]])
     ev = np.linalg.eigvals(A)
     return np.sort(np.abs(ev[ev.imag > 0].imag)) / (2.0 * math.pi)
+
+
+# ------------------------------------------------------------------------------ result columns
+def translational_columns(model: TranslationalModel, group_max_kv: np.ndarray, kv_mean: np.ndarray,
+                          support_max_n: np.ndarray, bearing_max_n: np.ndarray, orbit_max_m: float,
+                          axial_max_m: np.ndarray, axial_min_m: np.ndarray) -> dict[str, float]:
+    """The translational result columns of one variant (docs/model.md (8.14), (8.18)-(8.21)) from the
+    record window's running reductions, which every integrator computes the same way.
+
+    group_max_kv: per :attr:`TranslationalModel.planet_groups` entry, the maximum over the record window
+    of the group's summed Kv; kv_mean: (m,) time-mean Kv per half-mesh; support_max_n: per support the
+    maximum of |F_s|; bearing_max_n: per :attr:`~TranslationalModel.bearing_pairs` the maximum of the
+    resultant; orbit_max_m: the largest distance of the sun centre from its bearing axis (NaN if the
+    sun cannot move); axial_max_m, axial_min_m: extremes of every axial coordinate.
+    """
+    out: dict[str, float] = {}
+    if model.planet_groups:
+        for kind, value in static_load_sharing(model).items():
+            out[f"k_gamma_{kind}"] = float(value)
+        for kind in model.kinds:
+            sel = [g for g, (kd, _) in enumerate(model.planet_groups) if kd == kind]
+            means = np.array([kv_mean[list(model.planet_groups[g][1])].sum() for g in sel])
+            out[f"k_gamma_dyn_{kind}"] = float(len(sel) * np.max(group_max_kv[sel]) / means.sum())
+    names = model.support_table[0]
+    for nm, val in zip(names, support_max_n):
+        out[f"support_force_max_n_{nm}"] = float(val)
+    for (body, _, _), val in zip(model.bearing_pairs, bearing_max_n):
+        out[f"bearing_force_max_n_{body}"] = float(val)
+    if model.orbit_coords:
+        out["sun_orbit_um"] = float(orbit_max_m / UM)
+    for k, i in enumerate(model.axial_coords):
+        out[f"axial_pp_um_{model.coord_names[i][: -len('_z')]}"] = float((axial_max_m[k] - axial_min_m[k]) / UM)
+    return out
+
+
+def translational_column_names(model: TranslationalModel) -> tuple[str, ...]:
+    """The names :func:`translational_columns` gives for this model (NaN-filled where a run failed)."""
+    n_g = len(model.planet_groups)
+    return tuple(translational_columns(model, np.ones(n_g), np.ones(model.n_meshes),
+                                       np.zeros(len(model.support_table[0])), np.zeros(len(model.bearing_pairs)),
+                                       0.0, np.zeros(len(model.axial_coords)), np.zeros(len(model.axial_coords))))
+
+
+def record_reductions(model: TranslationalModel, q: np.ndarray, qd: np.ndarray, kv: np.ndarray) -> dict:
+    """The running reductions of :func:`translational_columns` over record samples q, qd (samples, n)
+    and Kv (samples, m), SI units (the numpy statement of what the kernel accumulates)."""
+    _, A, k, c, s0 = model.support_table
+    F = (q @ A.T + s0) * k + (qd @ A.T) * c                    # (samples, supports), N
+    group = np.array([kv[:, list(g)].sum(axis=1).max() for _, g in model.planet_groups])
+    bear = np.array([np.sqrt(F[:, i] ** 2 + F[:, j] ** 2).max() for _, i, j in model.bearing_pairs])
+    orbit = (float(np.sqrt(q[:, model.orbit_coords[0]] ** 2 + q[:, model.orbit_coords[1]] ** 2).max())
+             if model.orbit_coords else math.nan)
+    ax = list(model.axial_coords)
+    return dict(group_max_kv=group, kv_mean=kv.mean(axis=0),
+                support_max_n=np.abs(F).max(axis=0) if F.size else np.zeros(0), bearing_max_n=bear,
+                orbit_max_m=orbit, axial_max_m=q[:, ax].max(axis=0), axial_min_m=q[:, ax].min(axis=0))
