@@ -738,6 +738,23 @@ def flops_sparse(shape, S, T, P) -> float:
     return stages + stiff_flops(shape, S, T, P) + reduction_flops(m, S, T, P)
 
 
+def flops_translational(shape, S, T, P) -> float:
+    """Arithmetic FLOPs of one RK4 step of the translational kernel (docs/model.md section 8), counted
+    as :func:`flops_sparse`: per nonzero of G and G_coast 6 (deflection, rate, force back), per half-mesh
+    10 (offset, both flanks' law, their sum), per K_t/C_t entry 4 on the diagonal and 8 off it, M^-1;
+    per record sample besides the rotational reductions the second flank's contact shares, the planet
+    sums, every support's force and the bearing resultants, the sun orbit and the axial extremes."""
+    nnz = sum(len(c) for c in shape.g_cols) + sum(len(c) for c in shape.gc_cols)
+    n, m = shape.n, shape.m
+    diag = sum(1 for i, j in shape.k_entries if i == j)
+    off = len(shape.k_entries) - diag
+    rhs = 6 * nnz + 10 * m + 4 * diag + 8 * off + n
+    stages = 4 * rhs + 4 * 8 * n + 4 * n
+    sup_nnz = sum(len(c) for c in shape.sup_cols)
+    extra = (m * 14 + sum(len(g) for g in shape.groups) + len(shape.groups) + 4 * sup_nnz + 3 * len(shape.sup_cols)
+             + 3 * len(shape.bearing_pairs) + (3 if shape.orbit else 0))
+    return stages + stiff_flops(shape, S, T, P) + reduction_flops(m, S, T, P) + P / (T + P) * extra
+
 def flops_dense(shape, S, T, P) -> float:
     r, m = shape.n - 1, shape.m
     rhs = 4 * m * r + 4 * m + 4 * r * r + 2 * m * r + r        # G Phi y, y'; F; K, C; (G Phi)^T F

@@ -7,7 +7,7 @@ import pytest
 import taichi as ti
 
 from herringbone.integrate.ensemble import ensure_taichi
-from herringbone.integrate.kernels.mechanics import mesh_force_func
+from herringbone.integrate.kernels.mechanics import mesh_force_func, two_flank_force_func
 from herringbone.model.mesh_force import backlash_function, mesh_force, two_flank_mesh_force
 
 B = 10e-6 / 1e-6             # half backlash 10 um, in the kernels' length unit (1 um)
@@ -81,3 +81,37 @@ def test_two_flank_force_with_equal_flank_deflections_is_the_single_line_law():
         fd, fc = two_flank_mesh_force(d, d, r, r, k, B, c, always)
         np.testing.assert_allclose(fd + fc, mesh_force(d, r, k, B, c, always), rtol=0, atol=1e-9)
         assert np.all(fc[d >= -B] == 0.0) and np.all(fc[d < -B] - (c * r[d < -B] if not always else 0) <= 0)
+
+
+@pytest.mark.parametrize("precision", ["f64", "f32"])
+@pytest.mark.parametrize("damp_always", [0, 1])
+def test_kernel_and_numpy_two_flank_force_agree(precision, damp_always):
+    """docs/model.md (8.10): over drive deflections spanning both gap edges and coast deflections
+    offset from them by radial approaches of both signs (so that either flank, both or none is in
+    contact), with rates of both signs, the kernels' ti.func gives numpy's drive and coast forces."""
+    ensure_taichi()
+    real = ti.f32 if precision == "f32" else ti.f64
+    law = two_flank_force_func(real)
+    d, r = _grid()
+    shift = np.tile(np.array([-2.5, -0.4, 0.0, 0.3, 1.9]) * B, d.size // 5 + 1)[: d.size]
+    dc, rc = d - shift, r[::-1].copy()
+    k, c = 1.7, 0.35
+
+    @ti.kernel
+    def run(d_: ti.types.ndarray(dtype=ti.f64, ndim=1), dc_: ti.types.ndarray(dtype=ti.f64, ndim=1),
+            r_: ti.types.ndarray(dtype=ti.f64, ndim=1), rc_: ti.types.ndarray(dtype=ti.f64, ndim=1),
+            out: ti.types.ndarray(dtype=ti.f64, ndim=2), da: ti.i32):
+        for i in range(d_.shape[0]):
+            fd, fc = law(ti.cast(d_[i], real), ti.cast(dc_[i], real), ti.cast(r_[i], real), ti.cast(rc_[i], real),
+                         ti.cast(k, real), ti.cast(B, real), ti.cast(c, real), da)
+            out[i, 0] = ti.cast(fd, ti.f64)
+            out[i, 1] = ti.cast(fc, ti.f64)
+
+    out = np.zeros((d.size, 2))
+    run(d, dc, r, rc, out, damp_always)
+    rd = (lambda x: np.float64(np.float32(x))) if precision == "f32" else np.float64
+    fd, fc = two_flank_mesh_force(rd(d), rd(dc), rd(r), rd(rc), rd(k), rd(B), rd(c), bool(damp_always))
+    assert np.any(fc < 0.0) and np.any(fd > 0.0) and np.any((fd == 0.0) & (fc == 0.0))
+    tol = 1e-5 if precision == "f32" else 1e-14
+    np.testing.assert_allclose(out[:, 0], fd, rtol=tol, atol=tol * B * k)
+    np.testing.assert_allclose(out[:, 1], fc, rtol=tol, atol=tol * B * k)

@@ -412,9 +412,9 @@ def test_rotating_frame_terms_split_translational_pairs_in_proportion_to_carrier
     assert abs(r2 / r1 - 4.0) < 0.05
 
 
-def test_single_rigid_mode_integrators_are_refused_for_the_translational_model():
-    """The rotational integrators remove one rigid mode through ``rigid_mode`` and read neither the
-    pin-error offsets nor the coast-flank rows, so a translational model refuses them with an input
+def test_single_rigid_mode_interface_is_refused_for_the_translational_model():
+    """Code written for one rigid mode (``rigid_mode``: shooting, continuation) reads neither the
+    pin-error offsets nor the coast-flank rows, so a translational model refuses it with an input
     error naming ``model`` instead of giving numbers of the wrong physics."""
     from herringbone.errors import InputError
 
@@ -504,8 +504,8 @@ def test_translational_set_from_a_yaml_file(tmp_path):
 @pytest.mark.parametrize("block", ["set: {model: translational}\nfactors:\n  speed_rpm: [3000, 6000]\n",
                                    "factors:\n  model: [rotational, translational]\n  speed_rpm: [3000, 6000]\n"])
 def test_a_study_that_would_integrate_the_translational_model_is_refused_before_anything_is_written(tmp_path, block):
-    """Until the integrators carry the translational terms (pin-error offsets, coast flank, further rigid
-    modes), a study asking for them is bad input: one line with file:line and the key, exit 2, no output."""
+    """Studies do not carry the translational model yet (its result store, report and recording): a
+    study asking for it is bad input: one line with file:line and the key, exit 2, no output."""
     study = tmp_path / "tr.yaml"
     study.write_text("schema: 1\nname: tr\ngearset: paper2016\n" + block)
     out = tmp_path / "out"
@@ -516,18 +516,13 @@ def test_a_study_that_would_integrate_the_translational_model_is_refused_before_
     assert not out.exists()
 
 
-def test_simulate_and_the_reference_refuse_the_translational_model_per_variant():
-    """simulate marks a translational row failed (naming the model) and still runs the rotational rows
-    beside it; the one-variant reference refuses it with an InputError naming the key."""
-    import herringbone
+def test_shooting_refuses_the_translational_model_naming_model():
+    """Shooting and continuation carry the rotational model's one rigid mode and single-flank law, so a
+    translational model is refused with an InputError naming ``model`` (time integration runs it:
+    tests/test_translational_dynamics.py)."""
     from herringbone.errors import InputError
-    from herringbone.integrate.reference import simulate_reference
+    from herringbone.orbits.shooting import ShootingBatch
 
-    lp = load_gearset("lin_parker_1999")
     with pytest.raises(InputError) as ei:
-        simulate_reference(lp)
+        ShootingBatch([load_gearset("lin_parker_1999")])
     assert ei.value.key == "model"
-    df = herringbone.simulate([lp, load_gearset("pair_helical")], solver={
-        "method": "reference", "transient_periods": 4, "record_periods": 12, "steps_per_period": 32})
-    assert list(df["status"]) == ["failed", "ok"]
-    assert "translational" in df["status_detail"][0]

@@ -37,7 +37,14 @@ import numpy as np
 
 from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
 from herringbone.integrate.packing import pack_variant
-from herringbone.integrate.preparation import Preparation, assemble_all, shape_key, twist_pairs
+from herringbone.integrate.preparation import (
+    Preparation,
+    assemble_all,
+    is_translational,
+    shape_key,
+    translational_pattern,
+    twist_pairs,
+)
 from herringbone.model.assembly import Model, assemble
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
 from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
@@ -131,6 +138,8 @@ class BatchResult:
     lyapunov_1_s: np.ndarray
     series: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)     # seconds: 'prepare' (assembly, modes, packing), 'kernel', 'results'
+    # per variant, the translational columns of docs/model.md (8.14), (8.18)-(8.22) ({} for rotational rows)
+    extra_columns: list = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.models)
@@ -187,7 +196,7 @@ class BatchResult:
         dyn = self.dynamics()
         groups: dict = {}
         for v, model in enumerate(self.models):
-            key = (model.mesh_names, model.kinds, model.kind_index.tobytes())
+            key = (model.mesh_names, model.kinds, model.kind_index.tobytes(), is_translational(model))
             groups.setdefault(key, []).append(v)
         for members in groups.values():
             model = self.models[members[0]]
@@ -214,6 +223,12 @@ class BatchResult:
             cols["record_periods"] = [run.record_periods for run in runs]
             cols["initial_state"] = [run.initial_state for run in runs]
             cols["mesh_frequency_hz"] = [self.models[v].omega_m / (2.0 * math.pi) for v in members]
+            if self.extra_columns:
+                names: dict = {}
+                for v in members:
+                    names.update(dict.fromkeys(self.extra_columns[v]))
+                for k in names:
+                    cols[k] = [self.extra_columns[v].get(k) for v in members]
             yield members, cols
 
 
@@ -230,11 +245,18 @@ def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics:
     from herringbone.integrate.kernels.rk4 import KernelShape
 
     g_cols = tuple(tuple(int(c) for c in np.flatnonzero(row != 0.0)) for row in model.G)
-    pairs = twist_pairs(model)
+    extra = {}
+    if is_translational(model):
+        gc, ke, sup, bp, grp, orb, ax, nr = translational_pattern(model)
+        pairs = ()
+        extra = dict(translational=True, gc_cols=gc, k_entries=ke, sup_cols=sup, bearing_pairs=bp, groups=grp,
+                     orbit=orb, axial=ax, n_rigid=nr)
+    else:
+        pairs = twist_pairs(model)
     return KernelShape(n=model.n_coords, g_cols=g_cols, pairs=pairs,
                        kind_of=tuple(int(k) for k in model.kind_index), n_kinds=len(model.kinds),
                        n_terms=n_terms, harmonics=harmonics, subharmonics=subharmonics,
-                       precision=precision, lyapunov=bool(lyapunov))
+                       precision=precision, lyapunov=bool(lyapunov), **extra)
 
 
 def n_terms_for(models: Sequence[Model]) -> int:
@@ -361,7 +383,8 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     out = dict(stats=np.zeros((V, m, N_STATS)), harm=np.zeros((V, shape.harmonics * shape.subharmonics * m * 2)),
                poinc=np.full((V, max(record_periods, 1), m, 2), np.nan), final=np.zeros((V, 2 * n)),
                status=np.zeros(V, dtype=np.int32), status_tau=np.zeros(V), lyap=np.zeros(V),
-               series=np.full((max(series_slots, 1), max(n_series, 1), m, 2), np.nan))
+               series=np.full((max(series_slots, 1), max(n_series, 1), m, 2), np.nan),
+               tout=np.zeros((V, max(shape.tout_layout["_size"][0], 1))))
     if not V:
         return out
     packs = lane_packs(pint, lanes_for(shape.precision))
@@ -381,7 +404,7 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     fold = scratch("fold", fold_shape(shape, slots, s_max))
     queue = np.zeros(1, dtype=np.int32)
     kernel(pr3, pint_g, lint, init3, out["stats"], out["harm"], out["poinc"], out["final"], out["status"],
-           out["status_tau"], out["lyap"], out["series"], ktab, fold, queue)
+           out["status_tau"], out["lyap"], out["series"], ktab, fold, queue, out["tout"])
     return out
 
 
@@ -437,7 +460,7 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     if share_preparation:
         models = assemble_all(items)
     else:
-        models = [it if isinstance(it, Model) else assemble(it) for it in items]
+        models = [it if isinstance(it, Model) or is_translational(it) else assemble(it) for it in items]
     prep = Preparation(models) if share_preparation else None
     V = len(models)
     if isinstance(settings, RunSettings) or settings is None:
@@ -472,10 +495,28 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     period = np.zeros(V, dtype=np.int64)
     lyap = np.full(V, np.nan)
     series = {}
+    extra: list[dict] = [{} for _ in range(V)]
+    refused = {}
+    for v, (mdl, run) in enumerate(zip(models, runs)):
+        if is_translational(mdl):
+            from herringbone.model.translational import translational_column_names
+
+            extra[v] = dict.fromkeys(translational_column_names(mdl), math.nan)
+            # docs/model.md section 8, "Time integration": what the kernel does not carry
+            if not mdl.mass_is_diagonal:
+                refused[v] = ("model: the ensemble kernel needs a diagonal mass matrix; rigid pins on a floating "
+                              "carrier with unequally spaced planets couple it (use the reference integrator)")
+            elif run.lyapunov:
+                refused[v] = "lyapunov: the Lyapunov tangent is not available for model 'translational'"
+    for v, why in refused.items():
+        status[v] = "failed"
+        detail[v] = why
 
     # Group by kernel shape: same topology, N, halves, L, Q, precision, tangent -> one compiled kernel.
     groups: dict = {}
     for v, (mdl, run) in enumerate(zip(models, runs)):
+        if v in refused:
+            continue
         if prep is not None:
             key = prep.group_key(v, run.harmonics, run.subharmonics)
         else:
@@ -497,7 +538,7 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
             idx = members[c0:c0 + chunk]
             _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g,
                        per_mesh, pdefl, prate, harm_out, fq, fqd, status, detail, div_t, lyap, series,
-                       timings=timings, prep=prep,
+                       timings=timings, prep=prep, extra=extra,
                        consts=dict(N_PINT=N_PINT, N_STATS=N_STATS, PI_DECIMATE=PI_DECIMATE, PI_RECORD=PI_RECORD,
                                    PI_SERIES_SLOT=PI_SERIES_SLOT, PI_STEPS=PI_STEPS, PI_TRANSIENT=PI_TRANSIENT,
                                    STATUS_OK=STATUS_OK, STAT=(STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM,
@@ -512,11 +553,11 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     return BatchResult(models=models, runs=runs, mesh_names=[m.mesh_names for m in models], per_mesh=per_mesh,
                        poincare_defl_um=pdefl, poincare_rate_mm_s=prate, harmonics_um=harm_out, final_q_m=fq,
                        final_qd_m_s=fqd, status=status, status_detail=detail, diverged_at_s=div_t,
-                       period=period, lyapunov_1_s=lyap, series=series, timings=timings)
+                       period=period, lyapunov_1_s=lyap, series=series, timings=timings, extra_columns=extra)
 
 
 def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, per_mesh, pdefl, prate, harm_out,
-               fq, fqd, status, detail, div_t, lyap, series, timings, consts, prep=None):
+               fq, fqd, status, detail, div_t, lyap, series, timings, consts, prep=None, extra=None):
     import time
 
     C = consts
@@ -606,6 +647,24 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
         prate[vs, :P, :m] = poinc[sel, :P, :, 1] * L[sel, None, None] * w[sel, None, None] / 1e-3
     if shape.lyapunov:
         lyap[v_ok] = ly[c_ok] / (P_v[c_ok] * T_m[c_ok])
+    if shape.translational and extra is not None:
+        from herringbone.model.translational import translational_columns
+
+        tl = {k: v for k, v in shape.tout_layout.items() if k != "_size"}
+        tout = raw["tout"]
+
+        def part(c, name):
+            o, ln = tl[name]
+            return tout[c, o:o + ln]
+
+        for c in c_ok:
+            v = idx[c]
+            F_scale = L[c] * w[c] * w[c]                   # scaled force -> N
+            extra[v] = translational_columns(
+                models[v], group_max_kv=part(c, "group"), kv_mean=per_mesh["kv_mean"][v, :m],
+                support_max_n=part(c, "sup") * F_scale, bearing_max_n=np.sqrt(part(c, "bear")) * F_scale,
+                orbit_max_m=float(np.sqrt(part(c, "orbit")[0]) * L[c]) if tl["orbit"][1] else math.nan,
+                axial_max_m=part(c, "ax_max") * L[c], axial_min_m=part(c, "ax_min") * L[c])
     for c in c_ok:
         v = idx[c]
         if v not in slots:

@@ -58,6 +58,15 @@ def structural_row(model: Model, shape, lay: dict) -> np.ndarray:
 
     put("minv", 1.0 / model.mass)
     put("gval", np.concatenate([model.G[mi, list(cols)] for mi, cols in enumerate(shape.g_cols)]))
+    if shape.translational:
+        # docs/model.md (8.11): coast rows, K_t and C_t by entry, the supports' rows for their forces
+        put("gcval", np.concatenate([model.G_coast[mi, list(c)] for mi, c in enumerate(shape.gc_cols)]))
+        put("ktv", np.array([model.K_t[i, j] for i, j in shape.k_entries]) / (w * w))
+        put("ctv", np.array([model.C_t[i, j] for i, j in shape.k_entries]) / w)
+        _, A, k, c, _ = model.support_table
+        put("sup_g", np.concatenate([A[s, list(cols)] for s, cols in enumerate(shape.sup_cols)] + [np.zeros(0)]))
+        put("sup_k", k / (w * w))
+        put("sup_c", c / w)
     if shape.pairs:
         put("kt", pair_values(model, model.K_t, shape.pairs) / (w * w))
         put("ct", pair_values(model, model.C_t, shape.pairs) / w)
@@ -70,9 +79,16 @@ def structural_row(model: Model, shape, lay: dict) -> np.ndarray:
     put("wave_ratio", [wf.ratio for wf in model.waveforms])
     put("wave_phase", [wf.phase for wf in model.waveforms])
     put("damp_always", 1.0 if model.damping_always else 0.0)
-    phi = model.rigid_mode
-    put("proj_w", phi * model.mass / float(phi @ (model.mass * phi)))
-    put("phi", phi)
+    if shape.translational:
+        # P = I - R (R^T M R)^-1 R^T M of docs/model.md (8.12): row k of proj_w gives mode k's content
+        R = model.rigid_modes
+        MR = model.M @ R
+        put("proj_w", np.linalg.solve(R.T @ MR, MR.T).ravel())
+        put("phi", R.T.ravel())
+    else:
+        phi = model.rigid_mode
+        put("proj_w", phi * model.mass / float(phi @ (model.mass * phi)))
+        put("phi", phi)
     put("t_per_tau", 1.0 / w)
     return row
 
@@ -101,6 +117,10 @@ def pack_variant(model: Model, run: ResolvedRun, shape, previous=None) -> tuple[
     put("h", run.step_s(model.T_m) * w)
     put("f0", model.F0 / (L * w * w))
     d_static = model.G @ static_solution(model)
+    if shape.translational:
+        d_static = d_static + model.delta0
+        put("d0", model.delta0 / L)
+        put("sup_s0", model.support_table[4] / L)
     bound = DIVERGENCE_FACTOR * (np.abs(d_static).max() + b) / L
     put("bound_x", 10.0 * bound)
     put("bound_d", bound)

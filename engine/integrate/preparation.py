@@ -54,10 +54,32 @@ def twist_pairs(model: Model) -> tuple[tuple[int, int], ...]:
     return tuple((i, j) for i in range(n) for j in range(i + 1, n) if pat[i, j])
 
 
+def is_translational(model) -> bool:
+    return getattr(model, "model_kind", "rotational") == "translational"
+
+
+def _nonzeros(mat: np.ndarray) -> tuple[tuple[int, ...], ...]:
+    return tuple(tuple(int(c) for c in np.flatnonzero(r != 0.0)) for r in mat)
+
+
+def translational_pattern(model) -> tuple:
+    """The compile-time structure of a translational model (docs/model.md section 8), in the order of
+    the KernelShape fields: coast rows, K_t/C_t entries (i <= j), support rows, bearing pairs, planet
+    groups, sun-orbit and axial coordinates, number of rigid-body modes."""
+    n = model.n_coords
+    pat = (model.K_t != 0.0) | (model.C_t != 0.0)
+    k_entries = tuple((i, j) for i in range(n) for j in range(i, n) if pat[i, j])
+    return (_nonzeros(model.G_coast), k_entries, _nonzeros(model.support_table[1]),
+            tuple((i, j) for _, i, j in model.bearing_pairs), tuple(g for _, g in model.planet_groups),
+            tuple(model.orbit_coords), tuple(model.axial_coords), int(model.n_rigid))
+
+
 def shape_key(model: Model) -> tuple:
     """What the variants of one compiled kernel (ensemble or shooting) must share: the coordinate count,
-    the sparsity of G, the twist pairs and the mesh kinds. The one statement of the kernel-shape key."""
-    return (model.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in model.G), twist_pairs(model),
+    the sparsity of G, the twist pairs (the translational model: its whole pattern) and the mesh kinds.
+    The one statement of the kernel-shape key."""
+    pairs = ("translational",) + translational_pattern(model) if is_translational(model) else twist_pairs(model)
+    return (model.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in model.G), pairs,
             tuple(model.kind_index), len(model.kinds))
 
 class GeometryCache:
@@ -117,11 +139,18 @@ class ModelCache:
 def assemble_all(items: Sequence[GearSet | Model], models: ModelCache | None = None) -> list[Model]:
     """Models of a batch: GearSets assembled once per gear set up to speed and backlash (:class:`ModelCache`)."""
     models = models or ModelCache()
-    return [it if isinstance(it, Model) else models(it) for it in items]
+    return [it if isinstance(it, Model) or is_translational(it) else models(it) for it in items]
 
 
 def structure_key(model: Model) -> tuple:
     """The inputs of the modal analysis and of the basis: M, the rigid mode, K_t, C_t, G, k_mean, c_mesh."""
+    if is_translational(model):
+        # with what else the kernel rows and the static state read: coast rows, offsets, supports
+        _, A, k, c, s0 = model.support_table
+        return (model.M.tobytes(), model.rigid_modes.tobytes(), model.K_t.tobytes(), model.C_t.tobytes(),
+                model.G.shape, model.G.tobytes(), model.k_mean.tobytes(), model.c_mesh.tobytes(),
+                model.G_coast.tobytes(), model.delta0.tobytes(), A.shape, A.tobytes(), k.tobytes(), c.tobytes(),
+                s0.tobytes(), model.rigid_modes.shape)
     return (model.mass.tobytes(), model.rigid_mode.tobytes(), model.K_t.tobytes(), model.C_t.tobytes(),
             model.G.shape, model.G.tobytes(), model.k_mean.tobytes(), model.c_mesh.tobytes())
 
@@ -187,7 +216,8 @@ class Preparation:
         out = self._static.get(key)
         if out is None:
             q = static_solution(mdl)
-            out = self._static[key] = (q, mdl.G @ q, self.projector(v) @ q)
+            d = mdl.G @ q + mdl.delta0 if is_translational(mdl) else mdl.G @ q
+            out = self._static[key] = (q, d, self.projector(v) @ q)
         return out
 
     def projector(self, v: int) -> np.ndarray:
@@ -270,6 +300,10 @@ class Preparation:
         put("bound_x", 10.0 * bound)
         put("bound_d", bound)
         put("dstat", d_static / L[:, None])
+        if shape.translational:
+            put("d0", np.array([mdl.delta0 for mdl in models]).reshape(Vc, m) / L[:, None])
+            ns = len(shape.sup_cols)
+            put("sup_s0", np.array([mdl.support_table[4] for mdl in models]).reshape(Vc, ns) / L[:, None])
         q0 = np.empty((Vc, n))
         qd0 = np.empty((Vc, n))
         for c, v in enumerate(idx):

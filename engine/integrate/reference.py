@@ -9,7 +9,7 @@ exactly as :mod:`herringbone.integrate.metrics` defines.
 The translational model (docs/model.md section 8) runs through the same steps: its equations (8.11)
 (both flanks, pin-error offsets delta0, supports, a full M if rigid pins make it one), a start without
 content along any of its rigid-body modes (the projector P), and besides the section 5 reductions the
-outputs of (8.14), (8.18)-(8.21) (:func:`herringbone.model.translational.translational_columns`).
+outputs of (8.14), (8.18)-(8.22) (:func:`herringbone.model.translational.translational_columns`).
 """
 
 from __future__ import annotations

@@ -215,11 +215,6 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
         if gs is None:
             rows[i] = {"status": "failed", "status_detail": err}
             continue
-        if gs.is_translational:
-            # docs/model.md section 8: modes and statics exist, the integrators are rotational only
-            rows[i] = {**gs.to_dict(), "status": "failed",
-                       "status_detail": "model: time integration is not available for model 'translational' yet"}
-            continue
         row = dict(gs.to_dict())
         if row.get("planet_angles_deg") is not None:
             row["planet_angles_deg"] = list(row["planet_angles_deg"])

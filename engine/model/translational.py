@@ -257,11 +257,12 @@ class TranslationalModel:
 
     @property
     def rigid_mode(self) -> np.ndarray:
-        """Refused: the rotational integrators remove one rigid mode through this and read neither
-        ``delta0`` nor ``G_coast`` nor a full M, so they must not run this model; use ``rigid_modes``."""
-        raise InputError("time integration is not available for model 'translational' yet (inspect and "
-                         "modes are); the integrators would ignore its pin errors, coast flank and "
-                         "further rigid modes", key="model")
+        """Refused: code written for the rotational model's one rigid mode (shooting, continuation)
+        reads neither ``delta0`` nor ``G_coast`` nor a full M, so it must not run this model; the
+        integrators that do (engine.simulate, run_batch, the reference) use ``rigid_modes``."""
+        raise InputError("shooting and continuation are not available for model 'translational' (time "
+                         "integration, inspect and modes are); they would ignore its pin errors, coast flank "
+                         "and further rigid modes", key="model")
 
     # ------------------------------------------------------------------ rigid modes and reduced basis
     @cached_property
@@ -361,7 +362,7 @@ class TranslationalModel:
     @cached_property
     def support_table(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(names, rows A (s, n) over q, k (s,), c (s,), constant stretch s0 (s,)) of the elastic supports:
-        the force a support carries is F_s = k_s (A_s q + s0_s) + c_s A_s q' (8.7), (8.18), N."""
+        the force a support carries is F_s = k_s (A_s q + s0_s) + c_s A_s q' (8.7), (8.19), N."""
         names = tuple(nm for nm, *_ in self.supports)
         n = self.n_coords
         A = np.array([row @ self.T for _, row, *_ in self.supports]).reshape(len(names), n)
@@ -373,7 +374,7 @@ class TranslationalModel:
     @cached_property
     def bearing_pairs(self) -> tuple[tuple[str, int, int], ...]:
         """(body, i, j): the two lateral supports of a body (x and y, or a pin's radial and tangential)
-        whose resultant is the body's radial bearing load (8.18)."""
+        whose resultant is the body's radial bearing load (8.20)."""
         names = self.support_table[0]
         idx = {nm: i for i, nm in enumerate(names)}
         out = []
@@ -899,7 +900,7 @@ def rotating_frame_frequencies_hz(model: TranslationalModel, carrier_speed_rad_s
 def translational_columns(model: TranslationalModel, group_max_kv: np.ndarray, kv_mean: np.ndarray,
                           support_max_n: np.ndarray, bearing_max_n: np.ndarray, orbit_max_m: float,
                           axial_max_m: np.ndarray, axial_min_m: np.ndarray) -> dict[str, float]:
-    """The translational result columns of one variant (docs/model.md (8.14), (8.18)-(8.21)) from the
+    """The translational result columns of one variant (docs/model.md (8.14), (8.18)-(8.22)) from the
     record window's running reductions, which every integrator computes the same way.
 
     group_max_kv: per :attr:`TranslationalModel.planet_groups` entry, the maximum over the record window

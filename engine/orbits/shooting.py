@@ -47,9 +47,13 @@ class ShootingBatch:
         from herringbone.integrate.ensemble import ensure_taichi, kernel_shape_of, n_terms_for, resolve_for
 
         ensure_taichi()
-        self.models = [it if isinstance(it, Model) else assemble(it) for it in items]
+        self.models = [it if isinstance(it, Model) or getattr(it, "model_kind", "") == "translational"
+                       else assemble(it) for it in items]
         if not self.models:
             raise ValueError("no variants")
+        for mdl in self.models:
+            if getattr(mdl, "model_kind", "rotational") == "translational":
+                mdl.rigid_mode  # noqa: B018 - raises the InputError naming `model` (docs/model.md section 8)
         keys = {shape_key(m) for m in self.models}
         if len(keys) != 1:
             raise ValueError("a shooting batch needs variants of one topology shape (topology, planets, halves)")

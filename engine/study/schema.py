@@ -488,15 +488,14 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         _check_levels(ctx, f, fspec[f.name])
 
     design = _design(ctx, top.get("design"), factors)
-    # Every study integrates; the translational model has modes and statics only (docs/model.md section 8).
+    # Studies (their stores, reports and recordings) do not carry the translational model yet; it
+    # integrates through engine.simulate and run_batch (docs/model.md section 8).
     if base_gs.is_translational and not any(f.name == "model" for f in factors):
         raise ctx.error("set.model" if "model" in overrides else "gearset",
-                        "time integration is not available for model 'translational' yet (inspect and "
-                        "modes are)")
+                        "studies do not run model 'translational' yet (engine.simulate does)")
     for f in factors:
         if f.name == "model" and "translational" in f.levels:
-            raise ctx.error("factors.model", "time integration is not available for model 'translational' "
-                            "yet (inspect and modes are)")
+            raise ctx.error("factors.model", "studies do not run model 'translational' yet (engine.simulate does)")
 
     # --- solver
     # The solver block and outputs.harmonics / subharmonics: checked by the RunSettings declarations.

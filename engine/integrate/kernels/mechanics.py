@@ -36,6 +36,26 @@ def mesh_force_func(real):
     return mesh_force
 
 
+
+@cache
+def two_flank_force_func(real):
+    """The two-flank law of docs/model.md (8.10) as a ``ti.func`` in precision ``real``: (drive and
+    coast deflections, their rates, k, b, c, damp_always) -> (F_drive, F_coast). Drive contact
+    k (d - b) where d > b, coast contact k (d_c + b) <= 0 where d_c < -b; the damper along the drive
+    row everywhere (damp_always != 0) or along the flank in contact. The kernels' one statement of it
+    (numpy's: :func:`herringbone.model.mesh_force.two_flank_mesh_force`)."""
+
+    @ti.func
+    def two_flank_force(d, dc, r, rc, k, b, c, damp_always):
+        zero = ti.cast(0.0, real)
+        on_d = d > b
+        on_c = dc < -b
+        fd = ti.select(on_d, k * (d - b), zero) + ti.select((damp_always != 0) | on_d, c * r, zero)
+        fc = ti.select(on_c, k * (dc + b), zero) + ti.select((damp_always == 0) & on_c, c * rc, zero)
+        return fd, fc
+
+    return two_flank_force
+
 def mesh_functions(shape, real):
     """The ``ti.func`` helpers of one kernel shape (herringbone.integrate.kernels.rk4.KernelShape) and precision."""
     m = shape.m
@@ -151,6 +171,14 @@ def mesh_functions(shape, real):
         under = ti.select(flat, ti.select(d0 < b, 1.0, 0.0), ti.select(dd > 0.0, tu, 1.0 - tu))
         return ti.max(under - back, 0.0), back
 
-    return SimpleNamespace(mesh_force=mesh_force, non_finite=non_finite, non_finite64=non_finite64,
+    @ti.func
+    def interval2(d0, d1, c0, c1, b):
+        """The two-flank shares of metrics.two_flank_interval_fractions: separation from the drive
+        deflection d0 -> d1 less back-side contact from the coast deflection c0 -> c1 (docs/model.md (8.10))."""
+        sep_d, back_d = interval(d0, d1, b)
+        _sep_c, back_c = interval(c0, c1, b)
+        return ti.max(sep_d + back_d - back_c, 0.0), back_c
+
+    return SimpleNamespace(mesh_force=mesh_force, interval2=interval2, non_finite=non_finite, non_finite64=non_finite64,
                            wave_ratio=wave_ratio, excitation=excitation, forces=forces, accel=accel, load=load,
                            interval=interval)

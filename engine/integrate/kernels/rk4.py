@@ -11,6 +11,13 @@ most three nonzeros, so one right-hand side costs O(meshes) instead of the O(dof
 (docs/model.md section 3). The rigid coordinate carries no force, so deflections and Kv do not see it; the driver
 starts every variant without rigid momentum, and in f32 the projector P is re-applied every mesh period.
 
+The translational model (docs/model.md section 8, "Time integration") runs through the same kernel,
+its additions behind ``ti.static`` switches on :class:`KernelShape` fields that are empty for the
+rotational model (whose compiled code is unchanged by them): rows of G and G_coast with up to ten
+nonzeros and the two-flank law (8.10) with the pin-error offsets delta0, K_t and C_t by their nonzero
+entries (supports and twists), the projector with every rigid-body mode in f32, and the running
+reductions of (8.14), (8.19)-(8.22) in a row of ``tout`` per variant. M must be diagonal there too.
+
 Lanes. The driver packs variants that share their step counts (steps per period S, transient and
 record periods) into packs of :func:`lanes_for` variants (f64: 4 with AVX2, 8 with AVX-512, one vector
 register, :func:`host_lanes`; twice as many in f32); a pack
@@ -45,7 +52,12 @@ from functools import cache
 
 import taichi as ti
 
-from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
+from herringbone.integrate.kernels.mechanics import (  # noqa: F401 - SPUR_EPS_BETA re-exported
+    SPUR_EPS_BETA,
+    TWO_PI,
+    mesh_functions,
+    two_flank_force_func,
+)
 
 STATUS_OK, STATUS_DIVERGED = 0, 1
 LANE_CHOICES = (1, 2, 4, 8)
@@ -102,7 +114,8 @@ N_LINT = 5
 class KernelShape:
     """Compile-time structure shared by all variants of one topology.
 
-    ``g_cols[m]`` lists the coordinates of the nonzeros of G's row m (at most three), ``pairs`` the
+    ``g_cols[m]`` lists the coordinates of the nonzeros of G's row m (any number: three in the
+    rotational model, up to ten in the translational one), ``pairs`` the
     (i, j) coordinates joined by a twist spring and damper, ``kind_of[m]`` the mesh kind index;
     ``n_terms`` the number of tooth-pair terms of the trapezoid sum (extra terms add exact zeros),
     ``harmonics`` and ``subharmonics`` L and Q of the running Fourier sums.
@@ -118,10 +131,51 @@ class KernelShape:
     subharmonics: int
     precision: str = "f64"
     lyapunov: bool = False
+    # The translational model (docs/model.md section 8); every field below is empty for the rotational
+    # one, whose kernel is then the code it always was (each addition sits behind ti.static).
+    translational: bool = False
+    gc_cols: tuple[tuple[int, ...], ...] = ()        # coast-flank rows of G_coast, as g_cols
+    k_entries: tuple[tuple[int, int], ...] = ()      # (i <= j) nonzeros of K_t or C_t (symmetric)
+    sup_cols: tuple[tuple[int, ...], ...] = ()       # per elastic support, the nonzeros of its row
+    bearing_pairs: tuple[tuple[int, int], ...] = ()  # support indices whose resultant is a bearing load
+    groups: tuple[tuple[int, ...], ...] = ()         # half-meshes of one planet and kind (8.14)
+    orbit: tuple[int, ...] = ()                      # (sun_x, sun_y) coordinates, or ()
+    axial: tuple[int, ...] = ()                      # axial coordinates
+    n_rigid: int = 1                                 # rigid-body modes removed in f32
 
     @property
     def m(self) -> int:
         return len(self.g_cols)
+
+    @property
+    def gc_offsets(self) -> tuple[int, ...]:
+        out, o = [], 0
+        for cols in self.gc_cols:
+            out.append(o)
+            o += len(cols)
+        return tuple(out)
+
+    @property
+    def sup_offsets(self) -> tuple[int, ...]:
+        out, o = [], 0
+        for cols in self.sup_cols:
+            out.append(o)
+            o += len(cols)
+        return tuple(out)
+
+    @property
+    def tout_layout(self) -> dict[str, tuple[int, int]]:
+        """Offsets and lengths of the translational running reductions (one row of ``tout``): the
+        maximum of each planet group's summed Kv, of each support's |F| and each bearing pair's F^2
+        (scaled), of the sun's x^2 + y^2, and the maxima and minima of the axial coordinates."""
+        items = [("group", len(self.groups)), ("sup", len(self.sup_cols)), ("bear", len(self.bearing_pairs)),
+                 ("orbit", 1 if self.orbit else 0), ("ax_max", len(self.axial)), ("ax_min", len(self.axial))]
+        out, o = {}, 0
+        for name, ln in items:
+            out[name] = (o, ln)
+            o += ln
+        out["_size"] = (o, 0)
+        return out
 
     @property
     def g_offsets(self) -> tuple[int, ...]:
@@ -152,7 +206,15 @@ def param_layout(shape: KernelShape) -> dict[str, tuple[int, int]]:
              ("ct", len(shape.pairs)), ("km", m), ("cm", m), ("delay", m),
              ("wave_code", nk), ("wave_ea", nk), ("wave_eb", nk), ("wave_ratio", nk), ("wave_phase", nk),
              ("b", 1), ("te_a", 1), ("te_r", 1), ("te_phi", 1), ("damp_always", 1), ("h", 1), ("f0", 1),
-             ("bound_x", 1), ("bound_d", 1), ("dstat", m), ("proj_w", n), ("phi", n), ("t_per_tau", 1)]
+             ("bound_x", 1), ("bound_d", 1), ("dstat", m), ("proj_w", shape.n_rigid * n),
+             ("phi", shape.n_rigid * n), ("t_per_tau", 1)]
+    if shape.translational:
+        # gcval: G_coast nonzeros; d0: delta0 / b_hat; ktv, ctv: K_t, C_t entries / w0^2, / w0; per
+        # support the row's nonzeros, k / w0^2, c / w0 and its constant stretch / b_hat.
+        ns = len(shape.sup_cols)
+        items += [("gcval", sum(len(c) for c in shape.gc_cols)), ("d0", m), ("ktv", len(shape.k_entries)),
+                  ("ctv", len(shape.k_entries)), ("sup_g", sum(len(c) for c in shape.sup_cols)),
+                  ("sup_k", ns), ("sup_c", ns), ("sup_s0", ns)]
     out, o = {}, 0
     for name, length in items:
         out[name] = (o, length)
@@ -186,6 +248,28 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     f = mesh_functions(shape, real)
     non_finite, non_finite64, wave_ratio, interval = f.non_finite, f.non_finite64, f.wave_ratio, f.interval
     mesh_force = f.mesh_force
+    interval2 = f.interval2
+    # Translational model (docs/model.md section 8): compile-time patterns, empty for the rotational one.
+    TR = shape.translational
+    if TR and LYAP:
+        raise ValueError("the Lyapunov tangent is not available for the translational model")
+    two_flank = two_flank_force_func(real)
+    gc_cols, gc_off = shape.gc_cols, shape.gc_offsets
+    kpat = shape.k_entries
+    NKE = len(kpat)
+    sup_cols, sup_off = shape.sup_cols, shape.sup_offsets
+    NSUP = len(sup_cols)
+    bpairs = shape.bearing_pairs
+    groups = shape.groups
+    orbit, axial = shape.orbit, shape.axial
+    NRIG = shape.n_rigid
+    TL = {k: v[0] for k, v in shape.tout_layout.items()}
+    NTO = shape.tout_layout["_size"][0]
+    NTOB = max(NTO, 1)
+    NGC_T = sum(len(c) for c in gc_cols)
+    NSG_T = sum(len(c) for c in sup_cols)
+    NGC = max(NGC_T, 1)
+    NSG = max(NSG_T, 1)
 
     MW = m * W
     # The parameters the stiffness/TE table is made of (with the steps per period).
@@ -208,6 +292,20 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             ys[i * W + l] = y[i * W + l] + hc * v_
             yds[i * W + l] = yd[i * W + l] + hc * a
 
+    @ti.func
+    def projectn(x: ti.template(), xd: ti.template(), pw: ti.template(), phi: ti.template(), l):
+        # P of docs/model.md (8.12) with NRIG rigid-body modes: every mode's content taken out at once.
+        s1 = ti.Vector.zero(real, NRIG)
+        s2 = ti.Vector.zero(real, NRIG)
+        for k in ti.static(range(NRIG)):
+            for i in ti.static(range(n)):
+                s1[k] += pw[(k * n + i) * W + l] * x[i * W + l]
+                s2[k] += pw[(k * n + i) * W + l] * xd[i * W + l]
+        for k in ti.static(range(NRIG)):
+            for i in ti.static(range(n)):
+                x[i * W + l] -= phi[(k * n + i) * W + l] * s1[k]
+                xd[i * W + l] -= phi[(k * n + i) * W + l] * s2[k]
+
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=3), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
             lint: ti.types.ndarray(dtype=ti.i32, ndim=3), init: ti.types.ndarray(dtype=ti.f64, ndim=3),
@@ -217,7 +315,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             lyap: ti.types.ndarray(dtype=ti.f64, ndim=1), series: ti.types.ndarray(dtype=ti.f64, ndim=4),
             ktab: ti.types.ndarray(dtype=ti.types.vector(3 * MW, ti.f64), ndim=2),
             fold: ti.types.ndarray(dtype=ti.types.vector(MW, ti.f64), ndim=2),
-            queue: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+            queue: ti.types.ndarray(dtype=ti.i32, ndim=1), tout: ti.types.ndarray(dtype=ti.f64, ndim=2)):
         # One worker slot per task: without it the CPU backend hands each thread >= 512 iterations.
         ti.loop_config(block_dim=1)
         for slot in range(ktab.shape[0]):
@@ -278,8 +376,17 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 bound_x = ti.Vector.zero(ti.f64, W)
                 bound_d = ti.Vector.zero(ti.f64, W)
                 dstat = ti.Vector.zero(ti.f64, m * W)
-                phi = ti.Vector.zero(real, n * W)
-                pw = ti.Vector.zero(real, n * W)
+                phi = ti.Vector.zero(real, NRIG * n * W)
+                pw = ti.Vector.zero(real, NRIG * n * W)
+                # translational parameters (size 1 when unused)
+                gcval = ti.Vector.zero(real, NGC * W)
+                d0v = ti.Vector.zero(real, m * W)
+                ktv = ti.Vector.zero(real, max(NKE, 1) * W)
+                ctv = ti.Vector.zero(real, max(NKE, 1) * W)
+                supg = ti.Vector.zero(real, NSG * W)
+                supk = ti.Vector.zero(real, max(NSUP, 1) * W)
+                supc = ti.Vector.zero(real, max(NSUP, 1) * W)
+                sups0 = ti.Vector.zero(real, max(NSUP, 1) * W)
                 x = ti.Vector.zero(real, n * W)
                 xd = ti.Vector.zero(real, n * W)
                 has_te = 0
@@ -287,8 +394,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     for i in ti.static(range(n)):
                         minv[i * W + l] = ti.cast(pr[g, O["minv"] + i, l], real)
                         fext[i * W + l] = ti.cast(pr[g, O["fext"] + i, l], real)
-                        phi[i * W + l] = ti.cast(pr[g, O["phi"] + i, l], real)
-                        pw[i * W + l] = ti.cast(pr[g, O["proj_w"] + i, l], real)
+                        for k in ti.static(range(NRIG)):
+                            phi[(k * n + i) * W + l] = ti.cast(pr[g, O["phi"] + k * n + i, l], real)
+                            pw[(k * n + i) * W + l] = ti.cast(pr[g, O["proj_w"] + k * n + i, l], real)
                         x[i * W + l] = ti.cast(init[g, i, l], real)
                         xd[i * W + l] = ti.cast(init[g, n + i, l], real)
                     for j in ti.static(range(NNZ)):
@@ -308,6 +416,20 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     bound_d[l] = pr[g, O["bound_d"], l]
                     if pr[g, O["te_a"], l] != 0.0:
                         has_te = 1
+                    if ti.static(TR):
+                        for j in ti.static(range(NGC_T)):
+                            gcval[j * W + l] = ti.cast(pr[g, O["gcval"] + j, l], real)
+                        for mi in ti.static(range(m)):
+                            d0v[mi * W + l] = ti.cast(pr[g, O["d0"] + mi, l], real)
+                        for e in ti.static(range(NKE)):
+                            ktv[e * W + l] = ti.cast(pr[g, O["ktv"] + e, l], real)
+                            ctv[e * W + l] = ti.cast(pr[g, O["ctv"] + e, l], real)
+                        for j in ti.static(range(NSG_T)):
+                            supg[j * W + l] = ti.cast(pr[g, O["sup_g"] + j, l], real)
+                        for si in ti.static(range(NSUP)):
+                            supk[si * W + l] = ti.cast(pr[g, O["sup_k"] + si, l], real)
+                            supc[si * W + l] = ti.cast(pr[g, O["sup_c"] + si, l], real)
+                            sups0[si * W + l] = ti.cast(pr[g, O["sup_s0"] + si, l], real)
 
                 # Stiffness and TE depend only on the position within the current mesh period, and the
                 # stage times of every step fall on the 2 S + 1 points (r + c) / S, c in {0, 1/2, 1}, of
@@ -356,6 +478,15 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 for j in range(Smax * (QH * (QH + 1) // 2)):
                     fold[slot, j] = ti.Vector.zero(ti.f64, MW)
                 d_prev = ti.Vector.zero(ti.f64, m * W)
+                dc_prev = ti.Vector.zero(ti.f64, m * W)       # coast deflection (translational)
+                tst = ti.Vector.zero(ti.f64, NTOB * W)        # translational reductions, index c W + lane
+                if ti.static(TR):
+                    for l in range(W):
+                        for gi in ti.static(range(len(groups))):
+                            tst[(TL["group"] + gi) * W + l] = -BIG
+                        for k in ti.static(range(len(axial))):
+                            tst[(TL["ax_max"] + k) * W + l] = -BIG
+                            tst[(TL["ax_min"] + k) * W + l] = BIG
                 st = ti.Vector.zero(ti.i32, W)
                 st_tau = ti.Vector.zero(ti.f64, W)
                 lsum = ti.Vector.zero(ti.f64, W)
@@ -367,6 +498,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 for c in ti.static(range(3 * MW)):
                     kb[c] = ti.cast(row0[c], real)
                 dcur = ti.Vector.zero(real, m * W)
+                dccur = ti.Vector.zero(real, m * W)
                 rcur = ti.Vector.zero(real, m * W)
                 Fcur = ti.Vector.zero(real, m * W)
                 xs = ti.Vector.zero(real, n * W)
@@ -455,13 +587,41 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             acc = ti.Vector.zero(real, n)
                             for i in ti.static(range(n)):
                                 acc[i] = fext[i * W + l]
+                            if ti.static(TR):
+                                # docs/model.md (8.11): supports and twists as the sparse symmetric K_t,
+                                # C_t; both flanks along their own rows, with the pin-error offsets.
+                                for e in ti.static(range(NKE)):
+                                    i, j = ti.static(kpat[e][0], kpat[e][1])
+                                    acc[i] -= ktv[e * W + l] * xs[j * W + l] + ctv[e * W + l] * xds[j * W + l]
+                                    if ti.static(i != j):
+                                        acc[j] -= ktv[e * W + l] * xs[i * W + l] + ctv[e * W + l] * xds[i * W + l]
+                                for mi in ti.static(range(m)):
+                                    d = d0v[mi * W + l] - kb[po + MW + mi * W + l]
+                                    r = -kb[po + 2 * MW + mi * W + l]
+                                    dc = d
+                                    rc = r
+                                    for j in ti.static(range(len(g_cols[mi]))):
+                                        d += gval[(g_off[mi] + j) * W + l] * xs[g_cols[mi][j] * W + l]
+                                        r += gval[(g_off[mi] + j) * W + l] * xds[g_cols[mi][j] * W + l]
+                                    for j in ti.static(range(len(gc_cols[mi]))):
+                                        dc += gcval[(gc_off[mi] + j) * W + l] * xs[gc_cols[mi][j] * W + l]
+                                        rc += gcval[(gc_off[mi] + j) * W + l] * xds[gc_cols[mi][j] * W + l]
+                                    fd, fc = two_flank(d, dc, r, rc, kb[po + mi * W + l], b[l], cm[mi * W + l], da[l])
+                                    dcur[mi * W + l] = d
+                                    dccur[mi * W + l] = dc
+                                    rcur[mi * W + l] = r
+                                    Fcur[mi * W + l] = fd + fc
+                                    for j in ti.static(range(len(g_cols[mi]))):
+                                        acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * fd
+                                    for j in ti.static(range(len(gc_cols[mi]))):
+                                        acc[gc_cols[mi][j]] -= gcval[(gc_off[mi] + j) * W + l] * fc
                             for p in ti.static(range(NP)):
                                 i, j = ti.static(pairs[p][0], pairs[p][1])
                                 fp = (kt[p * W + l] * (xs[i * W + l] - xs[j * W + l])
                                       + ct[p * W + l] * (xds[i * W + l] - xds[j * W + l]))
                                 acc[i] -= fp
                                 acc[j] += fp
-                            for mi in ti.static(range(m)):
+                            for mi in ti.static(range(0 if TR else m)):
                                 d = -kb[po + MW + mi * W + l]
                                 r = -kb[po + 2 * MW + mi * W + l]
                                 for j in ti.static(range(len(g_cols[mi]))):
@@ -508,6 +668,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     for mi in ti.static(range(m)):
                                         dm = ti.cast(dcur[mi * W + l], ti.f64)
                                         sp, bk = interval(d_prev[mi * W + l], dm, b64[l])
+                                        if ti.static(TR):
+                                            sp, bk = interval2(d_prev[mi * W + l], dm, dc_prev[mi * W + l],
+                                                               ti.cast(dccur[mi * W + l], ti.f64), b64[l])
                                         sts[STAT_SEP_SUM * MW + mi * W + l] += sp
                                         sts[STAT_BACK_SUM * MW + mi * W + l] += bk
                                         if row >= 0 and st[l] == STATUS_OK:
@@ -533,6 +696,11 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     dm = ti.cast(dcur[c], ti.f64)
                                     bb = b64[l]
                                     sp, bk = interval(d_prev[c], dm, bb)
+                                    dback = dm                      # the deflection of back-side contact
+                                    if ti.static(TR):
+                                        dback = ti.cast(dccur[c], ti.f64)
+                                        sp, bk = interval2(d_prev[c], dm, dc_prev[c], dback, bb)
+                                        dc_prev[c] = ti.select(on, dback, dc_prev[c])
                                     kmax = sts[STAT_KV_MAX * MW + c]
                                     kmin = sts[STAT_KV_MIN * MW + c]
                                     bmin = sts[STAT_BACK_KV_MIN * MW + c]
@@ -542,12 +710,48 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     sts[STAT_KV_MIN * MW + c] = ti.select(on, ti.min(kmin, kv), kmin)
                                     sts[STAT_KV_SUM * MW + c] += ti.select(on, kv, 0.0)
                                     sts[STAT_KV2_SUM * MW + c] += ti.select(on, kv * kv, 0.0)
-                                    sts[STAT_BACK_KV_MIN * MW + c] = ti.select(on and dm < -bb, ti.min(bmin, kv), bmin)
+                                    sts[STAT_BACK_KV_MIN * MW + c] = ti.select(on and dback < -bb, ti.min(bmin, kv),
+                                                                               bmin)
                                     sts[STAT_D_MAX * MW + c] = ti.select(on, ti.max(dmax, dm), dmax)
                                     sts[STAT_D_MIN * MW + c] = ti.select(on, ti.min(dmin, dm), dmin)
                                     sts[STAT_SEP_SUM * MW + c] += ti.select(on and not first, sp, 0.0)
                                     sts[STAT_BACK_SUM * MW + c] += ti.select(on and not first, bk, 0.0)
                                     d_prev[c] = ti.select(on, dm, d_prev[c])
+                            if ti.static(TR):
+                                # docs/model.md (8.14), (8.18)-(8.22) at the same samples.
+                                for l in range(W):
+                                    if act[l] == 1:
+                                        for gi in ti.static(range(len(groups))):
+                                            sg = ti.cast(0.0, ti.f64)
+                                            for mi in ti.static(groups[gi]):
+                                                sg += ti.cast(Fcur[mi * W + l], ti.f64)
+                                            o_ = (TL["group"] + gi) * W + l
+                                            tst[o_] = ti.max(tst[o_], sg / f0[l])
+                                        fs = ti.Vector.zero(ti.f64, max(NSUP, 1))
+                                        for si in ti.static(range(NSUP)):
+                                            a_ = sups0[si * W + l]
+                                            ad = ti.cast(0.0, real)
+                                            for j in ti.static(range(len(sup_cols[si]))):
+                                                a_ += supg[(sup_off[si] + j) * W + l] * x[sup_cols[si][j] * W + l]
+                                                ad += supg[(sup_off[si] + j) * W + l] * xd[sup_cols[si][j] * W + l]
+                                            fs[si] = ti.cast(supk[si * W + l] * a_ + supc[si * W + l] * ad, ti.f64)
+                                            o_ = (TL["sup"] + si) * W + l
+                                            tst[o_] = ti.max(tst[o_], ti.abs(fs[si]))
+                                        for bi in ti.static(range(len(bpairs))):
+                                            i, j = ti.static(bpairs[bi][0], bpairs[bi][1])
+                                            o_ = (TL["bear"] + bi) * W + l
+                                            tst[o_] = ti.max(tst[o_], fs[i] * fs[i] + fs[j] * fs[j])
+                                        if ti.static(len(orbit) == 2):
+                                            xo = ti.cast(x[orbit[0] * W + l], ti.f64)
+                                            yo = ti.cast(x[orbit[1] * W + l], ti.f64)
+                                            o_ = TL["orbit"] * W + l
+                                            tst[o_] = ti.max(tst[o_], xo * xo + yo * yo)
+                                        for k in ti.static(range(len(axial))):
+                                            za = ti.cast(x[axial[k] * W + l], ti.f64)
+                                            o1 = (TL["ax_max"] + k) * W + l
+                                            o2 = (TL["ax_min"] + k) * W + l
+                                            tst[o1] = ti.max(tst[o1], za)
+                                            tst[o2] = ti.min(tst[o2], za)
                             # Single-sided DFT at l f_m / q, folded: the phasor of sample rk depends
                             # only on rk mod q S, so each q keeps the running sums of delta - static
                             # per residue (rows Smax q (q - 1) / 2 + residue); their DFT is taken once,
@@ -618,14 +822,17 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 if ti.static(is_f32):
                                     # Rounding of F_ext . phi would drift the rigid coordinate as t^2
                                     # (docs/model.md section 3).
-                                    s1 = ti.cast(0.0, real)
-                                    s2 = ti.cast(0.0, real)
-                                    for i in ti.static(range(n)):
-                                        s1 += pw[i * W + l] * x[i * W + l]
-                                        s2 += pw[i * W + l] * xd[i * W + l]
-                                    for i in ti.static(range(n)):
-                                        x[i * W + l] -= phi[i * W + l] * s1
-                                        xd[i * W + l] -= phi[i * W + l] * s2
+                                    if ti.static(NRIG == 1):
+                                        s1 = ti.cast(0.0, real)
+                                        s2 = ti.cast(0.0, real)
+                                        for i in ti.static(range(n)):
+                                            s1 += pw[i * W + l] * x[i * W + l]
+                                            s2 += pw[i * W + l] * xd[i * W + l]
+                                        for i in ti.static(range(n)):
+                                            x[i * W + l] -= phi[i * W + l] * s1
+                                            xd[i * W + l] -= phi[i * W + l] * s2
+                                    else:
+                                        projectn(x, xd, pw, phi, l)
                                 bad = 0
                                 for i in ti.static(range(n)):
                                     if (non_finite(x[i * W + l]) or non_finite(xd[i * W + l])
@@ -713,6 +920,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         status[row] = st[l]
                         status_tau[row] = st_tau[l]
                         lyap[row] = lsum[l]
+                        if ti.static(TR):
+                            for k in ti.static(range(NTO)):
+                                tout[row, k] = tst[k * W + l]
                 g = ti.atomic_add(queue[0], 1)
 
     return run
