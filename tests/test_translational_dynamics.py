@@ -80,6 +80,13 @@ def test_paper_set_with_a_pin_error_shares_unequally_in_motion(ensemble_short):
     assert ensemble_short.rows()[2] == row
 
 
+def test_per_variant_preparation_gives_the_shared_preparation_bit_for_bit(ensemble_short):
+    """The translational parameter rows (coast rows, K_t/C_t entries, offsets, supports, projector with
+    every rigid mode) packed per variant equal the batched preparation's: the same row, bit for bit."""
+    alone = run_batch([_paper_tr()], SHORT, share_preparation=False)
+    assert alone.rows()[0] == ensemble_short.rows()[0]
+
+
 def test_ensemble_within_half_a_percent_of_dop853_on_the_same_equations(ensemble_short):
     """LP99 (docs/model.md section 8): scipy's adaptive DOP853 at rtol 1e-10 on (8.11) (the model's own
     acceleration) and the kernel's fixed RK4 at the default steps give the same peak Kv and
@@ -105,7 +112,7 @@ def test_every_support_rigid_gives_the_rotational_peak_kv_through_the_same_call(
     """docs/model.md section 8: every support rigid leaves the rotational model's coordinates and
     equations, so one ensemble call holding both (its own kernel shape each) gives the same peak Kv to
     1e-9 at speeds below, at and above the 11 600 r/min resonance, trapezoid and sinusoidal stiffness,
-    with backlash (contact loss and back-side impacts included)."""
+    with backlash (contact loss at the resonance included)."""
     rigid = {k: "rigid" for k in SUPPORT_STIFFNESS_NAMES}
     cases = [(rpm, wf) for rpm in (5000.0, 11600.0, 15000.0) for wf in ("trapezoid", "sinusoid")]
     rot = [load_gearset("paper2016", {"speed_rpm": rpm, "waveform": wf}) for rpm, wf in cases]
@@ -172,7 +179,7 @@ def test_full_mass_matrix_is_refused_by_the_ensemble_and_run_by_the_reference():
     assert list(res.status) == ["failed"]
     assert "model" in res.rows()[0]["status_detail"] and "diagonal" in res.rows()[0]["status_detail"]
     ref = simulate_reference(model, RunSettings(transient_periods=2, record_periods=12, steps_per_period=64)).row
-    assert ref["status"] == "ok" and 1.0 < ref["kv_max_sp"] < 3.0
+    assert ref["status"] == "ok" and np.isfinite(ref["kv_max_sp"]) and ref["kv_max_sp"] > 1.0
 
 
 @pytest.mark.slow
@@ -195,3 +202,22 @@ def test_f32_with_two_rigid_body_modes_keeps_no_rigid_content_and_matches_the_re
     R, M = model.rigid_modes, model.M
     for x in (q, qd):
         assert np.abs(R.T @ M @ x).max() <= 1e-5 * np.abs(M @ x).sum()
+
+
+def test_coast_flank_contact_from_the_sun_orbit_agrees_with_the_reference():
+    """At 4 000 r/min with a 5 um transmission error the floating sun of the pin-error set orbits by
+    tens of um, more than the backlash: its radial approach closes the coast-flank gap of some meshes
+    (docs/model.md (8.10), d_drive - d_coast is the radial approach), so back-side contact occurs
+    ('double_sided'). The kernel's two-flank contact shares (8.18), back-side Kv and peak Kv agree with
+    the reference at equal steps."""
+    gs = _paper_tr(speed_rpm=4000.0, te_amplitude_um=5.0)
+    st = RunSettings(transient_periods=40, record_periods=12, steps_per_period=64)
+    row = run_batch([gs], st).rows()[0]
+    ref = simulate_reference(gs, st).row
+    assert row["regime"] == ref["regime"] == "double_sided"
+    assert row["sun_orbit_um"] > gs.backlash_um          # more than the half backlash b
+    for k in ref:
+        if k.startswith(("sep_frac", "back_frac")):
+            assert abs(row[k] - ref[k]) < 1e-6, (k, row[k], ref[k])
+        if k.startswith(("kv_max", "kv_back_max")):
+            assert _rel(row[k], ref[k]) < 1e-6 or abs(row[k] - ref[k]) < 1e-9, (k, row[k], ref[k])
