@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from herringbone.integrate.jumps import has_jumps
 from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
 from herringbone.integrate.packing import pack_variant
 from herringbone.integrate.preparation import Preparation, assemble_all, shape_key, twist_pairs
@@ -234,7 +235,7 @@ def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics:
     return KernelShape(n=model.n_coords, g_cols=g_cols, pairs=pairs,
                        kind_of=tuple(int(k) for k in model.kind_index), n_kinds=len(model.kinds),
                        n_terms=n_terms, harmonics=harmonics, subharmonics=subharmonics,
-                       precision=precision, lyapunov=bool(lyapunov))
+                       precision=precision, lyapunov=bool(lyapunov), split_jumps=has_jumps(model))
 
 
 def n_terms_for(models: Sequence[Model]) -> int:
@@ -485,8 +486,8 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
 
     for key, members in groups.items():
         gm = [models[v] for v in members]
-        shape = kernel_shape_of(gm[0], n_terms=n_terms_for(gm), harmonics=key[5], subharmonics=key[6],
-                                precision=key[7], lyapunov=key[8])
+        shape = kernel_shape_of(gm[0], n_terms=n_terms_for(gm), harmonics=key[-4], subharmonics=key[-3],
+                                precision=key[-2], lyapunov=key[-1])
         kernel = get_kernel(shape)
         P_g = max(runs[v].record_periods for v in members)
         per_var = bytes_per_variant(shape, P_g)

@@ -31,6 +31,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from herringbone.integrate.jumps import has_jumps
 from herringbone.integrate.packing import DIVERGENCE_FACTOR, structural_row
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.parameters.gearset import GearSet
@@ -56,9 +57,10 @@ def twist_pairs(model: Model) -> tuple[tuple[int, int], ...]:
 
 def shape_key(model: Model) -> tuple:
     """What the variants of one compiled kernel (ensemble or shooting) must share: the coordinate count,
-    the sparsity of G, the twist pairs and the mesh kinds. The one statement of the kernel-shape key."""
+    the sparsity of G, the twist pairs, the mesh kinds and whether steps split at spur stiffness jumps
+    (docs/model.md (5.21)). The one statement of the kernel-shape key."""
     return (model.n_coords, tuple(tuple(np.flatnonzero(r != 0.0)) for r in model.G), twist_pairs(model),
-            tuple(model.kind_index), len(model.kinds))
+            tuple(model.kind_index), len(model.kinds), has_jumps(model))
 
 class GeometryCache:
     """check_gearset once per distinct geometry (docs/model.md section 1); an unphysical set raises every time."""
@@ -173,7 +175,8 @@ class Preparation:
     def group_key(self, v: int, harmonics: int, subharmonics: int) -> tuple:
         """The kernel-shape key of run_batch (sparsity of G, twist pairs, kinds, L, Q) of variant v."""
         mdl = self.models[v]
-        k = (self.skeys[v], mdl.kind_index.tobytes(), len(mdl.kinds))
+        # The waveform (spur jumps or not) is not part of the structure key: it is keyed here.
+        k = (self.skeys[v], mdl.kind_index.tobytes(), len(mdl.kinds), has_jumps(mdl))
         base = self._group.get(k)
         if base is None:
             base = self._group[k] = shape_key(mdl)

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from herringbone.errors import InputError
+from herringbone.integrate.jumps import has_jumps, jump_bases, step_cuts
 from herringbone.integrate.metrics import detect_period, interval_fractions, kind_columns, mesh_columns, regime_of
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.model.mesh_force import mesh_force
@@ -75,10 +76,11 @@ class _Scaled:
         """dz/dtau at tau (the adaptive solver's clock, dimensionless time)."""
         return self.rhs_at_phase(tau / self.w / self.m.T_m, z)
 
-    def rhs_at_phase(self, base, z):
-        """dz/dtau at ``base`` mesh periods after a period start (the fixed-step clock)."""
+    def rhs_at_phase(self, base, z, stiffness_base=None):
+        """dz/dtau at ``base`` mesh periods after a period start (the fixed-step clock); the stiffness read
+        at ``stiffness_base`` if given (a sub-step's plateau, docs/model.md (5.21))."""
         q, qd = self.from_state(z)
-        acc = self.m.acceleration_at_phase(q, qd, base)
+        acc = self.m.acceleration_at_phase(q, qd, base, stiffness_base)
         return np.concatenate([z[self.n:], acc / (self.L * self.w * self.w)])
 
 
@@ -89,15 +91,48 @@ def grid_phase(t_index, steps_per_period: int):
     return (np.asarray(t_index, dtype=float) * 0.5) * (1.0 / float(steps_per_period))
 
 
-def _rk4_step(f, k, S, z, h):
-    """RK4 step k (global step count) of S per mesh period; f(base, z) at the exact grid positions."""
-    t1 = 2 * (k % S)
-    k1 = f(grid_phase(t1, S), z)
-    half = grid_phase(t1 + 1, S)
-    k2 = f(half, z + 0.5 * h * k1)
-    k3 = f(half, z + 0.5 * h * k2)
-    k4 = f(grid_phase(t1 + 2, S), z + h * k3)
-    return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+def _rk4_step(f, k, S, z, h, splits=None, at_jumps=None):
+    """RK4 step k (global step count) of S per mesh period; f(base, z, stiffness_base) at the exact grid
+    positions. ``splits[r]``: the split points of step r at spur jumps (docs/model.md (5.21)); such a step
+    is integrated as RK4 sub-steps between them, the kernels' exact arithmetic; ``at_jumps`` (a list)
+    receives (state, position, left plateau, right plateau) at every split point."""
+    r = k % S
+    t1 = 2 * r
+    cuts, end_jump, needs = splits[r] if splits is not None else ((), False, False)
+    if not needs:
+        k1 = f(grid_phase(t1, S), z)
+        half = grid_phase(t1 + 1, S)
+        k2 = f(half, z + 0.5 * h * k1)
+        k3 = f(half, z + 0.5 * h * k2)
+        k4 = f(grid_phase(t1 + 2, S), z + h * k3)
+        return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    inv_s = 1.0 / float(S)
+    bounds = [0.0, *cuts, 1.0]
+    for j in range(len(bounds) - 1):
+        a, b = bounds[j], bounds[j + 1]
+        hs = h * (b - a)
+        mid = (float(r) + 0.5 * (a + b)) * inv_s
+        k1 = f((float(r) + a) * inv_s, z, mid)
+        k2 = f(mid, z + 0.5 * hs * k1, mid)
+        k3 = f(mid, z + 0.5 * hs * k2, mid)
+        k4 = f((float(r) + b) * inv_s, z + hs * k3, mid)
+        z = z + (hs / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if at_jumps is not None and j < len(bounds) - 2:
+            c = bounds[j + 2]
+            at_jumps.append((z, (float(r) + b) * inv_s, mid, (float(r) + 0.5 * (b + c)) * inv_s))
+    if at_jumps is not None and end_jump:
+        # The step ends on a jump: its left-hand force (the right-hand one is the next sample).
+        at_jumps.append((z, (float(r) + 1.0) * inv_s, mid, mid))
+    return z
+
+
+def split_table(model, S: int) -> list[tuple[list[float], bool, bool]] | None:
+    """:func:`herringbone.integrate.jumps.step_cuts` of every step of one mesh period (None without spur
+    jumps)."""
+    if not has_jumps(model):
+        return None
+    bases = jump_bases(model)
+    return [step_cuts(bases, r, S) for r in range(S)]
 
 
 def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None, *, method: str = "rk4",
@@ -127,9 +162,11 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     d_static = model.G @ q_static
     bound = DIVERGENCE_FACTOR * (np.abs(d_static).max() + model.backlash_m) / sys_.L
 
+    at_jumps: list = []                      # (state, position, left, right plateau) at record-step jumps
     if method == "rk4":
+        splits = split_table(model, S)
         for k in range(T * S):
-            z = _rk4_step(sys_.rhs_at_phase, k, S, z, h)
+            z = _rk4_step(sys_.rhs_at_phase, k, S, z, h, splits)
             if not np.all(np.isfinite(z)) or np.abs(z[: sys_.n]).max() > bound * 10:
                 status, detail = "diverged", f"diverged at t = {(k + 1) * h_t:.6g} s"
                 break
@@ -137,7 +174,7 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
             for k in range(n_rec + 1):
                 samples[k] = z
                 if k < n_rec:
-                    z = _rk4_step(sys_.rhs_at_phase, T * S + k, S, z, h)
+                    z = _rk4_step(sys_.rhs_at_phase, T * S + k, S, z, h, splits, at_jumps)
     elif method == "dop853":
         tau_rec0 = T * S * h
         if T > 0:
@@ -179,8 +216,22 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     d = delta[:-1]
     sep_i, back_i = interval_fractions(delta[:-1], delta[1:], b)
     back_force = np.where(d < -b, force[:-1], np.inf)
+    kv_peaks = kv
+    if at_jumps:
+        # The one-sided forces at the spur jumps of the record steps join the peaks (docs/model.md (5.21)).
+        zj = np.array([a[0] for a in at_jumps])
+        pos = np.array([a[1] for a in at_jumps])
+        qj, qdj = zj[:, : sys_.n] * sys_.L, zj[:, sys_.n:] * sys_.L * sys_.w
+        ej, edj = model.transmission_error_at_phase(pos)
+        dj = qj @ model.G.T - ej
+        rj = qdj @ model.G.T - edj
+        sides = [mesh_force(dj, rj, model.stiffness_at_phase(np.array([a[i] for a in at_jumps])), b, model.c_mesh,
+                            model.damping_always) for i in (2, 3)]
+        kv_peaks = np.concatenate([kv, sides[0] / model.F0, sides[1] / model.F0])
+        back_force = np.concatenate([back_force, np.where(dj < -b, sides[0], np.inf),
+                                     np.where(dj < -b, sides[1], np.inf)])
     per_mesh = {
-        "kv_max": kv.max(axis=0), "kv_min": kv.min(axis=0), "kv_mean": kv.mean(axis=0),
+        "kv_max": kv_peaks.max(axis=0), "kv_min": kv_peaks.min(axis=0), "kv_mean": kv.mean(axis=0),
         "kv_rms": np.sqrt((kv ** 2).mean(axis=0)),
         "kv_back_max": np.maximum(0.0, -np.min(back_force, axis=0)) / model.F0,
         "dpp_um": (d.max(axis=0) - d.min(axis=0)) / 1e-6,

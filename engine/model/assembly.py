@@ -186,21 +186,26 @@ class Model:
         """(delta, F) of every half-mesh at one instant (P5-P9)."""
         return self.mesh_forces_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
 
-    def mesh_forces_at_phase(self, q: np.ndarray, qd: np.ndarray, base) -> tuple[np.ndarray, np.ndarray]:
-        """(delta, F) of every half-mesh at ``base`` mesh periods after a period start (P5-P9)."""
+    def mesh_forces_at_phase(self, q: np.ndarray, qd: np.ndarray, base,
+                             stiffness_base=None) -> tuple[np.ndarray, np.ndarray]:
+        """(delta, F) of every half-mesh at ``base`` mesh periods after a period start (P5-P9).
+
+        ``stiffness_base``: where to read the stiffness if not at ``base`` (a sub-step between spur jumps
+        reads its plateau at its midpoint, docs/model.md (5.21))."""
         e, ed = self.transmission_error_at_phase(base)
         delta = self.G @ q - e
         rate = self.G @ qd - ed
-        return delta, mesh_force(delta, rate, self.stiffness_at_phase(base), self.backlash_m, self.c_mesh,
-                                 self.damping_always)
+        k = self.stiffness_at_phase(base if stiffness_base is None else stiffness_base)
+        return delta, mesh_force(delta, rate, k, self.backlash_m, self.c_mesh, self.damping_always)
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         """q'' from docs/model.md (3.6)."""
         return self.acceleration_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
 
-    def acceleration_at_phase(self, q: np.ndarray, qd: np.ndarray, base) -> np.ndarray:
-        """q'' from docs/model.md (3.6) at ``base`` mesh periods after a period start."""
-        _, F = self.mesh_forces_at_phase(q, qd, base)
+    def acceleration_at_phase(self, q: np.ndarray, qd: np.ndarray, base, stiffness_base=None) -> np.ndarray:
+        """q'' from docs/model.md (3.6) at ``base`` mesh periods after a period start (``stiffness_base``:
+        see :meth:`mesh_forces_at_phase`)."""
+        _, F = self.mesh_forces_at_phase(q, qd, base, stiffness_base)
         return (self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ F) / self.mass
 
 

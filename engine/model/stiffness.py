@@ -120,6 +120,16 @@ class Waveform:
     ratio: float
     phase: float
 
+    @property
+    def jumps(self) -> tuple[float, ...]:
+        """Positions w in [0, 1) of the mesh period where k(w) jumps: the spur trapezoid changes its count
+        of tooth pairs at w = 0 and w = ea - floor(ea) (docs/model.md (2.4)); none if that count is
+        constant (integer ea) and none for helical, sinusoidal or constant stiffness."""
+        frac = self.ea - math.floor(self.ea)
+        if self.code != 0 or self.eb > SPUR_EPS_BETA or frac <= 0.0:
+            return ()
+        return (0.0, frac)
+
     def __call__(self, u: np.ndarray) -> np.ndarray:
         u = np.asarray(u, dtype=float)
         if self.code == 0:

@@ -45,6 +45,7 @@ from functools import cache
 
 import taichi as ti
 
+from herringbone.integrate.jumps import JUMP_TOL
 from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, TWO_PI, mesh_functions  # noqa: F401 - SPUR_EPS_BETA re-exported
 
 STATUS_OK, STATUS_DIVERGED = 0, 1
@@ -118,6 +119,7 @@ class KernelShape:
     subharmonics: int
     precision: str = "f64"
     lyapunov: bool = False
+    split_jumps: bool = False     # spur stiffness jumps: steps containing them are split, docs/model.md (5.21)
 
     @property
     def m(self) -> int:
@@ -172,6 +174,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     real = ti.f32 if shape.precision == "f32" else ti.f64
     is_f32 = shape.precision == "f32"
     LYAP = shape.lyapunov
+    SPLIT = shape.split_jumps
+    NJ = 2 * m                 # jump candidates per lane: two per half-mesh (docs/model.md (5.21))
     LH, QH = shape.harmonics, shape.subharmonics
     W = lanes_for(shape.precision)
     MW = m * W                 # one number per half-mesh and lane
@@ -207,6 +211,73 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             syd[i * W + l] += wgt * a
             ys[i * W + l] = y[i * W + l] + hc * v_
             yds[i * W + l] = yd[i * W + l] + hc * a
+
+    @ti.func
+    def next_split(jph: ti.template(), l, r, S, a):
+        # The next jump after a within step r of S (a fraction of the step), 1.0 if none: the repeated
+        # minimum of herringbone.integrate.jumps.step_splits, in the same operations.
+        nb = ti.cast(1.0, ti.f64)
+        for j in ti.static(range(NJ)):
+            pos = jph[j * W + l] * ti.cast(S, ti.f64) - ti.cast(r, ti.f64)
+            if pos > a + JUMP_TOL and pos < 1.0 - JUMP_TOL:
+                nb = ti.min(nb, pos)
+        return nb
+
+    @ti.func
+    def peak_update(sts: ti.template(), c, F, d, b, f0):
+        # Kv peaks of mesh-lane c with one more value (docs/model.md (5.5)); back-side minimum where d < -b.
+        kv = ti.cast(F, ti.f64) / f0
+        sts[STAT_KV_MAX * MW + c] = ti.max(sts[STAT_KV_MAX * MW + c], kv)
+        sts[STAT_KV_MIN * MW + c] = ti.min(sts[STAT_KV_MIN * MW + c], kv)
+        if d < -b:
+            sts[STAT_BACK_KV_MIN * MW + c] = ti.min(sts[STAT_BACK_KV_MIN * MW + c], kv)
+
+    @ti.func
+    def step_flags(jph: ti.template(), l, r, S):
+        # (a jump on the step's end, a jump just after its start): herringbone.integrate.jumps.step_cuts.
+        end = 0
+        start = 0
+        Sf = ti.cast(S, ti.f64)
+        for j in ti.static(range(NJ)):
+            pos = jph[j * W + l] * Sf - ti.cast(r, ti.f64)
+            if jph[j * W + l] >= 0.0:
+                if ti.abs(pos - 1.0) <= JUMP_TOL or ti.abs(pos + Sf - 1.0) <= JUMP_TOL:
+                    end = 1
+                if pos > 0.0 and pos <= JUMP_TOL:
+                    start = 1
+        return end, start
+
+    @ti.func
+    def fill_substep(pr: ti.template(), g, l, r, S, a, bnd, jkind: ti.template(), kb: ti.template()):
+        # Stiffness, TE and TE rate at the three stage points of the sub-step [a, bnd] of step r (the
+        # layout of kb): a jumping kind keeps its plateau (read at the midpoint), the others and the TE
+        # are read at each point.
+        inv_s = 1.0 / ti.cast(S, ti.f64)
+        rf = ti.cast(r, ti.f64)
+        mid = (rf + 0.5 * (a + bnd)) * inv_s
+        te_a = pr[g, O["te_a"], l]
+        for q in ti.static(range(3)):
+            base = mid
+            if ti.static(q == 0):
+                base = (rf + a) * inv_s
+            if ti.static(q == 2):
+                base = (rf + bnd) * inv_s
+            for mi in ti.static(range(m)):
+                kd = ti.static(kind_of[mi])
+                dl = pr[g, O["delay"] + mi, l]
+                kbase = ti.select(jkind[kd * W + l] != 0, mid, base)
+                kb[q * 3 * MW + mi * W + l] = ti.cast(pr[g, O["km"] + mi, l] * wave_ratio(
+                    kbase - dl, pr[g, O["wave_code"] + kd, l], pr[g, O["wave_ea"] + kd, l],
+                    pr[g, O["wave_eb"] + kd, l], pr[g, O["wave_ratio"] + kd, l],
+                    pr[g, O["wave_phase"] + kd, l]), real)
+                e_ = ti.cast(0.0, real)
+                ed_ = ti.cast(0.0, real)
+                if te_a != 0.0:
+                    arg = TWO_PI * (base - dl) + pr[g, O["te_phi"], l]
+                    e_ = ti.cast(te_a * ti.sin(arg), real)
+                    ed_ = ti.cast(pr[g, O["te_r"], l] * ti.cos(arg), real)
+                kb[q * 3 * MW + MW + mi * W + l] = e_
+                kb[q * 3 * MW + 2 * MW + mi * W + l] = ed_
 
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=3), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
@@ -308,6 +379,24 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     bound_d[l] = pr[g, O["bound_d"], l]
                     if pr[g, O["te_a"], l] != 0.0:
                         has_te = 1
+                # Spur jump positions in the mesh period per lane (herringbone.integrate.jumps.jump_bases):
+                # -1 where a half-mesh has none; jkind marks the kinds whose stiffness jumps.
+                jph = ti.Vector.zero(ti.f64, NJ * W)
+                jkind = ti.Vector.zero(ti.i32, nk * W)
+                if ti.static(SPLIT):
+                    for l in range(W):
+                        for mi in ti.static(range(m)):
+                            kd = ti.static(kind_of[mi])
+                            ea = pr[g, O["wave_ea"] + kd, l]
+                            frac = ea - ti.floor(ea)
+                            jumps = (pr[g, O["wave_code"] + kd, l] == 0.0 and pr[g, O["wave_eb"] + kd, l] <= SPUR_EPS_BETA
+                                     and frac > 0.0)
+                            v0 = pr[g, O["delay"] + mi, l] + 0.0
+                            v1 = pr[g, O["delay"] + mi, l] + frac
+                            jph[2 * mi * W + l] = ti.select(jumps, v0 - ti.floor(v0), -1.0)
+                            jph[(2 * mi + 1) * W + l] = ti.select(jumps, v1 - ti.floor(v1), -1.0)
+                            if jumps:
+                                jkind[kd * W + l] = 1
 
                 # Stiffness and TE depend only on the position within the current mesh period, and the
                 # stage times of every step fall on the 2 S + 1 points (r + c) / S, c in {0, 1/2, 1}, of
@@ -444,11 +533,37 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             vxds[c] = vxd[c]
                             stx[c] = zero_r
                             stv[c] = zero_r
+                    # Sub-steps between spur jumps (docs/model.md (5.21)): [sa, sb] of the step per lane,
+                    # hs its length; without a jump in the step, one sub-step, the whole step.
+                    hs = h
+                    sa = ti.Vector.zero(ti.f64, W)
+                    sb = ti.Vector.zero(ti.f64, W)
+                    kend = ti.Vector.zero(real, 3 * MW)
+                    endj = ti.Vector.zero(ti.i32, W)
+                    need = ti.Vector.zero(ti.i32, W)
+                    any_split = 0
+                    if ti.static(SPLIT):
+                        for l in range(W):
+                            sb[l] = next_split(jph, l, rl[l], Sl[l], 0.0)
+                            e_j, s_j = step_flags(jph, l, rl[l], Sl[l])
+                            endj[l] = e_j
+                            if sb[l] < 1.0 or e_j == 1 or s_j == 1:
+                                need[l] = 1
+                                any_split = 1
+                        if any_split == 1:
+                            for c in ti.static(range(3 * MW)):
+                                kend[c] = kb[6 * MW + c]
+                            for l in range(W):
+                                if need[l] == 1:
+                                    hs[l] = h[l] * ti.cast(sb[l], real)
+                                    fill_substep(pr, g, l, rl[l], Sl[l], 0.0, sb[l], jkind, kb)
                     stage = 0
-                    while stage < 4:
-                        po = ti.select(stage == 0, 0, ti.select(stage == 3, 2, 1)) * 3 * MW
-                        wgt = ti.cast(ti.select((stage == 0) | (stage == 3), 1.0, 2.0), real)
-                        cnext = ti.cast(ti.select(stage == 2, 1.0, 0.5), real)
+                    send = 4
+                    while stage < send:
+                        sst = stage % 4
+                        po = ti.select(sst == 0, 0, ti.select(sst == 3, 2, 1)) * 3 * MW
+                        wgt = ti.cast(ti.select((sst == 0) | (sst == 3), 1.0, 2.0), real)
+                        cnext = ti.cast(ti.select(sst == 2, 1.0, 0.5), real)
                         # docs/model.md (3.6) for all lanes: mesh deflections, the dead zone h(delta) of (P5), forces,
                         # twist pairs, G^T F; then the stage's share of the RK4 sums and the next stage.
                         for l in range(W):
@@ -473,7 +588,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 Fcur[mi * W + l] = F
                                 for j in ti.static(range(len(g_cols[mi]))):
                                     acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * F
-                            advance(acc, l, wgt, cnext * h[l], minv, x, xd, xs, xds, sx, sv)
+                            advance(acc, l, wgt, cnext * hs[l], minv, x, xd, xs, xds, sx, sv)
                         if ti.static(LYAP):
                             if any_ly == 1:
                                 # Variational equations of docs/model.md (3.6): dh/ddelta = 1 outside the gap, 0 inside.
@@ -497,7 +612,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                               + ti.select(outside, kb[po + mi * W + l] * dd, ti.cast(0.0, real)))
                                         for j in ti.static(range(len(g_cols[mi]))):
                                             tac[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * dF
-                                    advance(tac, l, wgt, cnext * h[l], minv, vx, vxd, vxs, vxds, stx, stv)
+                                    advance(tac, l, wgt, cnext * hs[l], minv, vx, vxd, vxs, vxds, stx, stv)
                         if stage == 0 and n_end > 0:
                             # The end sample of a lane: closes its last contact interval, is its last
                             # section point, and its state is the lane's final state.
@@ -591,9 +706,71 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                                 series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
                                                 series[sl, rk_ // dec, mi, 1] = (ti.cast(Fcur[mi * W + l], ti.f64)
                                                                                  / f0[l])
+                        if ti.static(SPLIT):
+                            if sst == 3 and any_split == 1:
+                                # The end of a sub-step: lanes past their last jump go on with empty
+                                # sub-steps (no change) until every lane has reached the step's end.
+                                more = 0
+                                for l in range(W):
+                                    if sb[l] < 1.0:
+                                        more = 1
+                                if more == 1:
+                                    for l in range(W):
+                                        h6 = hs[l] / ti.cast(6.0, real)
+                                        for i in ti.static(range(n)):
+                                            x[i * W + l] += h6 * sx[i * W + l]
+                                            xd[i * W + l] += h6 * sv[i * W + l]
+                                            if ti.static(LYAP):
+                                                on_ly = kk >= ly0l[l] and kk < ENDl[l]
+                                                vx[i * W + l] += ti.select(on_ly, h6 * stx[i * W + l],
+                                                                           ti.cast(0.0, real))
+                                                vxd[i * W + l] += ti.select(on_ly, h6 * stv[i * W + l],
+                                                                            ti.cast(0.0, real))
+                                        a_ = sb[l]
+                                        b_ = ti.cast(1.0, ti.f64)
+                                        if a_ < 1.0:
+                                            b_ = next_split(jph, l, rl[l], Sl[l], a_)
+                                        sa[l] = a_
+                                        sb[l] = b_
+                                        hs[l] = h[l] * ti.cast(b_ - a_, real)
+                                        # At a jump inside a record step the force takes both one-sided
+                                        # values; the peaks (5.5) include them (docs/model.md (5.21)).
+                                        at_jump = a_ < 1.0 and act[l] == 1
+                                        dj = ti.Vector.zero(real, m)
+                                        rj = ti.Vector.zero(real, m)
+                                        if at_jump:
+                                            for mi in ti.static(range(m)):
+                                                d = -kb[7 * MW + mi * W + l]
+                                                r = -kb[8 * MW + mi * W + l]
+                                                for j in ti.static(range(len(g_cols[mi]))):
+                                                    d += gval[(g_off[mi] + j) * W + l] * x[g_cols[mi][j] * W + l]
+                                                    r += gval[(g_off[mi] + j) * W + l] * xd[g_cols[mi][j] * W + l]
+                                                dj[mi] = d
+                                                rj[mi] = r
+                                                peak_update(sts, mi * W + l, mesh_force(
+                                                    d, r, kb[6 * MW + mi * W + l], b[l], cm[mi * W + l], da[l]),
+                                                    d, b[l], f0[l])
+                                        if a_ < 1.0:
+                                            fill_substep(pr, g, l, rl[l], Sl[l], a_, b_, jkind, kb)
+                                        if at_jump:
+                                            for mi in ti.static(range(m)):
+                                                peak_update(sts, mi * W + l, mesh_force(
+                                                    dj[mi], rj[mi], kb[mi * W + l], b[l], cm[mi * W + l], da[l]),
+                                                    dj[mi], b[l], f0[l])
+                                    for c in range(n * W):
+                                        xs[c] = x[c]
+                                        xds[c] = xd[c]
+                                        sx[c] = zero_r
+                                        sv[c] = zero_r
+                                        if ti.static(LYAP):
+                                            vxs[c] = vx[c]
+                                            vxds[c] = vxd[c]
+                                            stx[c] = zero_r
+                                            stv[c] = zero_r
+                                    send += 4
                         stage += 1
                     for l in range(W):
-                        h6 = h[l] / ti.cast(6.0, real)
+                        h6 = hs[l] / ti.cast(6.0, real)
                         for i in ti.static(range(n)):
                             x[i * W + l] += h6 * sx[i * W + l]
                             xd[i * W + l] += h6 * sv[i * W + l]
@@ -601,6 +778,22 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 on_ly = kk >= ly0l[l] and kk < ENDl[l]
                                 vx[i * W + l] += ti.select(on_ly, h6 * stx[i * W + l], ti.cast(0.0, real))
                                 vxd[i * W + l] += ti.select(on_ly, h6 * stv[i * W + l], ti.cast(0.0, real))
+                    if ti.static(SPLIT):
+                        if any_split == 1:
+                            for l in range(W):
+                                if endj[l] == 1 and act[l] == 1:
+                                    # The step ends on a jump: its left-hand force joins the peaks (the
+                                    # right-hand one is the next sample).
+                                    for mi in ti.static(range(m)):
+                                        d = -kb[7 * MW + mi * W + l]
+                                        r = -kb[8 * MW + mi * W + l]
+                                        for j in ti.static(range(len(g_cols[mi]))):
+                                            d += gval[(g_off[mi] + j) * W + l] * x[g_cols[mi][j] * W + l]
+                                            r += gval[(g_off[mi] + j) * W + l] * xd[g_cols[mi][j] * W + l]
+                                        peak_update(sts, mi * W + l, mesh_force(
+                                            d, r, kb[6 * MW + mi * W + l], b[l], cm[mi * W + l], da[l]), d, b[l], f0[l])
+                            for c in ti.static(range(3 * MW)):
+                                kb[6 * MW + c] = kend[c]
                     for c in range(3 * MW):
                         kb[c] = kb[6 * MW + c]
                     kk += 1

@@ -35,7 +35,8 @@ from functools import cache
 
 import taichi as ti
 
-from herringbone.integrate.kernels.mechanics import mesh_functions
+from herringbone.integrate.jumps import JUMP_TOL
+from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, mesh_functions
 from herringbone.integrate.kernels.rk4 import KernelShape, param_layout
 
 TWO_PI = 2.0 * math.pi
@@ -64,6 +65,51 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     NP = len(pairs)
     f = mesh_functions(shape, real)
     non_finite, excitation, forces, accel, load = f.non_finite, f.excitation, f.forces, f.accel, f.load
+    wave_ratio = f.wave_ratio
+    SPLIT = shape.split_jumps
+    NJ = 2 * m
+
+    @ti.func
+    def next_split(jph: ti.template(), r, S, a):
+        # herringbone.integrate.jumps.step_cuts' next split after a in step r of S (1.0 if none).
+        nb = ti.cast(1.0, ti.f64)
+        for j in ti.static(range(NJ)):
+            pos = jph[j] * ti.cast(S, ti.f64) - ti.cast(r, ti.f64)
+            if pos > a + JUMP_TOL and pos < 1.0 - JUMP_TOL:
+                nb = ti.min(nb, pos)
+        return nb
+
+    @ti.func
+    def step_flags(jph: ti.template(), r, S):
+        end = 0
+        start = 0
+        Sf = ti.cast(S, ti.f64)
+        for j in ti.static(range(NJ)):
+            pos = jph[j] * Sf - ti.cast(r, ti.f64)
+            if jph[j] >= 0.0:
+                if ti.abs(pos - 1.0) <= JUMP_TOL or ti.abs(pos + Sf - 1.0) <= JUMP_TOL:
+                    end = 1
+                if pos > 0.0 and pos <= JUMP_TOL:
+                    start = 1
+        return end, start
+
+    @ti.func
+    def sub_excitation(base, mid, jk, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi):
+        # excitation() at base, except that a jumping kind reads its plateau at the sub-step's midpoint.
+        kv, e, ed = excitation(base, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi)
+        for mi in ti.static(range(m)):
+            kd = ti.static(shape.kind_of[mi])
+            if jk[kd] != 0:
+                kv[mi] = ti.cast(km[mi] * wave_ratio(mid - delay[mi], wcode[kd], wea[kd], web[kd], wra[kd], wph[kd]),
+                                 real)
+        return kv, e, ed
+
+    @ti.func
+    def peaks(stats: ti.template(), v, F, d, f0):
+        for mi in ti.static(range(m)):
+            kvv = F[mi] / f0
+            stats[v, mi, SS_KV_MAX] = ti.max(stats[v, mi, SS_KV_MAX], kvv)
+            stats[v, mi, SS_KV_MIN] = ti.min(stats[v, mi, SS_KV_MIN], kvv)
 
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
@@ -96,6 +142,20 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             NSTEP = pint[v, SP_PERIODS] * S
             NTAN = pint[v, SP_TANGENTS]
             inv_S = 1.0 / ti.cast(S, ti.f64)
+            # Spur jump positions in the mesh period (herringbone.integrate.jumps.jump_bases), -1: none.
+            jph = ti.Vector.zero(ti.f64, NJ)
+            jk = ti.Vector.zero(ti.i32, nk)
+            if ti.static(SPLIT):
+                for mi in ti.static(range(m)):
+                    kd = ti.static(shape.kind_of[mi])
+                    frac = wea[kd] - ti.floor(wea[kd])
+                    jumps = wcode[kd] == 0.0 and web[kd] <= SPUR_EPS_BETA and frac > 0.0
+                    v0 = delay[mi] + 0.0
+                    v1 = delay[mi] + frac
+                    jph[2 * mi] = ti.select(jumps, v0 - ti.floor(v0), -1.0)
+                    jph[2 * mi + 1] = ti.select(jumps, v1 - ti.floor(v1), -1.0)
+                    if jumps:
+                        jk[kd] = 1
 
             x = ti.Vector.zero(real, n)
             xd = ti.Vector.zero(real, n)
@@ -130,106 +190,152 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     else:
                         k1, e1, ed1 = kv_, e_, ed_
                 first = 0
-                xs = x
-                xds = xd
-                sum_x = ti.Vector.zero(real, n)
-                sum_v = ti.Vector.zero(real, n)
-                for stage in range(4):
-                    ks, es, eds = kh, eh, edh
-                    if stage == 0:
-                        ks, es, eds = k0, e0, ed0
-                    elif stage == 3:
-                        ks, es, eds = k1, e1, ed1
-                    d1, _rate, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
-                    out1 = ti.Vector([ti.select(ti.abs(d1[mi]) > b, 1.0, 0.0) for mi in ti.static(range(m))])
-                    if stage == 0:
-                        o0 = out1
-                        for mi in ti.static(range(m)):
-                            kvv = F1[mi] / f0
-                            stats[v, mi, SS_KV_MAX] = ti.max(stats[v, mi, SS_KV_MAX], kvv)
-                            stats[v, mi, SS_KV_MIN] = ti.min(stats[v, mi, SS_KV_MIN], kvv)
-                            stats[v, mi, SS_D_MAX] = ti.max(stats[v, mi, SS_D_MAX], d1[mi])
-                            stats[v, mi, SS_D_MIN] = ti.min(stats[v, mi, SS_D_MIN], d1[mi])
-                    elif stage == 1:
-                        o1 = out1
-                    elif stage == 2:
-                        o2 = out1
-                    else:
-                        o3 = out1
-                    acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
-                    wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
-                    sum_x += wgt * xds
-                    sum_v += wgt * acc
-                    cnext = ti.select(stage == 2, 1.0, 0.5) * h
-                    xs_new = x + cnext * xds
-                    xds = xd + cnext * acc
-                    xs = xs_new
-                x = x + (h / 6.0) * sum_x
-                xd = xd + (h / 6.0) * sum_v
-                # Tangent vectors: the same RK4 step, each stage with the orbit's stage mask and stiffness;
-                # TL of them at a time in lanes (locals indexed c TL + lane, the right-hand side one
-                # loop over the lanes, which the compiler vectorises).
-                for jg in range((NTAN + TL - 1) // TL):
-                    tv = ti.Vector.zero(real, n * TL)
-                    tvd = ti.Vector.zero(real, n * TL)
-                    tvs = ti.Vector.zero(real, n * TL)
-                    tvds = ti.Vector.zero(real, n * TL)
-                    stx = ti.Vector.zero(real, n * TL)
-                    stv = ti.Vector.zero(real, n * TL)
-                    for l in range(TL):
-                        jt = jg * TL + l
-                        if jt < NTAN:
-                            for i in ti.static(range(n)):
-                                tv[i * TL + l] = tan[v, jt, i]
-                                tvd[i * TL + l] = tan[v, jt, n + i]
-                    for c in range(n * TL):
-                        tvs[c] = tv[c]
-                        tvds[c] = tvd[c]
+                # Sub-steps between spur jumps (docs/model.md (5.21)), the ensemble kernel's: [sa, sbv]
+                # of the step, hs its length; one sub-step, the whole step, where the step meets no jump.
+                r_ = kk % S
+                sbv = ti.cast(1.0, ti.f64)
+                needs = 0
+                endj = 0
+                if ti.static(SPLIT):
+                    sbv = next_split(jph, r_, S, 0.0)
+                    endj, startj = step_flags(jph, r_, S)
+                    if sbv < 1.0 or endj == 1 or startj == 1:
+                        needs = 1
+                k1g, e1g, ed1g = k1, e1, ed1
+                sa = ti.cast(0.0, ti.f64)
+                while sa < 1.0:
+                    hs = h
+                    if ti.static(SPLIT):
+                        if needs == 1:
+                            hs = h * (sbv - sa)
+                            rf = ti.cast(r_, ti.f64)
+                            mid = (rf + 0.5 * (sa + sbv)) * inv_S
+                            k0, e0, ed0 = sub_excitation((rf + sa) * inv_S, mid, jk, delay, km, wcode, wea, web, wra,
+                                                         wph, te_a, te_r, te_phi)
+                            kh, eh, edh = sub_excitation(mid, mid, jk, delay, km, wcode, wea, web, wra, wph, te_a,
+                                                         te_r, te_phi)
+                            k1, e1, ed1 = sub_excitation((rf + sbv) * inv_S, mid, jk, delay, km, wcode, wea, web, wra,
+                                                         wph, te_a, te_r, te_phi)
+                    xs = x
+                    xds = xd
+                    sum_x = ti.Vector.zero(real, n)
+                    sum_v = ti.Vector.zero(real, n)
                     for stage in range(4):
-                        ks = kh
-                        os = o1
+                        ks, es, eds = kh, eh, edh
                         if stage == 0:
-                            ks = k0
-                            os = o0
-                        elif stage == 2:
-                            os = o2
+                            ks, es, eds = k0, e0, ed0
                         elif stage == 3:
-                            ks = k1
-                            os = o3
+                            ks, es, eds = k1, e1, ed1
+                        d1, _rate, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
+                        out1 = ti.Vector([ti.select(ti.abs(d1[mi]) > b, 1.0, 0.0) for mi in ti.static(range(m))])
+                        if stage == 0:
+                            o0 = out1
+                            if sa == 0.0:                       # a sample: the start of a step
+                                for mi in ti.static(range(m)):
+                                    kvv = F1[mi] / f0
+                                    stats[v, mi, SS_KV_MAX] = ti.max(stats[v, mi, SS_KV_MAX], kvv)
+                                    stats[v, mi, SS_KV_MIN] = ti.min(stats[v, mi, SS_KV_MIN], kvv)
+                                    stats[v, mi, SS_D_MAX] = ti.max(stats[v, mi, SS_D_MAX], d1[mi])
+                                    stats[v, mi, SS_D_MIN] = ti.min(stats[v, mi, SS_D_MIN], d1[mi])
+                        elif stage == 1:
+                            o1 = out1
+                        elif stage == 2:
+                            o2 = out1
+                        else:
+                            o3 = out1
+                        acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
                         wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
-                        cnext = ti.select(stage == 2, 1.0, 0.5) * h
+                        sum_x += wgt * xds
+                        sum_v += wgt * acc
+                        cnext = ti.select(stage == 2, 1.0, 0.5) * hs
+                        xs_new = x + cnext * xds
+                        xds = xd + cnext * acc
+                        xs = xs_new
+                    x = x + (hs / 6.0) * sum_x
+                    xd = xd + (hs / 6.0) * sum_v
+                    # Tangent vectors: the same RK4 step, each stage with the orbit's stage mask and stiffness;
+                    # TL of them at a time in lanes (locals indexed c TL + lane, the right-hand side one
+                    # loop over the lanes, which the compiler vectorises).
+                    for jg in range((NTAN + TL - 1) // TL):
+                        tv = ti.Vector.zero(real, n * TL)
+                        tvd = ti.Vector.zero(real, n * TL)
+                        tvs = ti.Vector.zero(real, n * TL)
+                        tvds = ti.Vector.zero(real, n * TL)
+                        stx = ti.Vector.zero(real, n * TL)
+                        stv = ti.Vector.zero(real, n * TL)
                         for l in range(TL):
-                            # Variational equations: h' = 1 outside the gap, 0 inside (docs/model.md (5.17)).
-                            acc = ti.Vector.zero(real, n)
-                            for p in ti.static(range(NP)):
-                                i, j = ti.static(pairs[p][0], pairs[p][1])
-                                fp = (kt[p] * (tvs[i * TL + l] - tvs[j * TL + l])
-                                      + ct[p] * (tvds[i * TL + l] - tvds[j * TL + l]))
-                                acc[i] -= fp
-                                acc[j] += fp
-                            for mi in ti.static(range(m)):
-                                dd = ti.cast(0.0, real)
-                                dr = ti.cast(0.0, real)
-                                for j in ti.static(range(len(g_cols[mi]))):
-                                    dd += gval[g_off[mi] + j] * tvs[g_cols[mi][j] * TL + l]
-                                    dr += gval[g_off[mi] + j] * tvds[g_cols[mi][j] * TL + l]
-                                dmp = ti.select((damp_always != 0) | (os[mi] > 0.5), cm[mi] * dr, 0.0)
-                                dF = dmp + os[mi] * ks[mi] * dd
-                                for j in ti.static(range(len(g_cols[mi]))):
-                                    acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
-                            for i in ti.static(range(n)):
-                                a_ = acc[i] * minv[i]
-                                v_ = tvds[i * TL + l]
-                                stx[i * TL + l] += wgt * v_
-                                stv[i * TL + l] += wgt * a_
-                                tvs[i * TL + l] = tv[i * TL + l] + cnext * v_
-                                tvds[i * TL + l] = tvd[i * TL + l] + cnext * a_
-                    for l in range(TL):
-                        jt = jg * TL + l
-                        if jt < NTAN:
-                            for i in ti.static(range(n)):
-                                tan[v, jt, i] = tv[i * TL + l] + (h / 6.0) * stx[i * TL + l]
-                                tan[v, jt, n + i] = tvd[i * TL + l] + (h / 6.0) * stv[i * TL + l]
+                            jt = jg * TL + l
+                            if jt < NTAN:
+                                for i in ti.static(range(n)):
+                                    tv[i * TL + l] = tan[v, jt, i]
+                                    tvd[i * TL + l] = tan[v, jt, n + i]
+                        for c in range(n * TL):
+                            tvs[c] = tv[c]
+                            tvds[c] = tvd[c]
+                        for stage in range(4):
+                            ks = kh
+                            os = o1
+                            if stage == 0:
+                                ks = k0
+                                os = o0
+                            elif stage == 2:
+                                os = o2
+                            elif stage == 3:
+                                ks = k1
+                                os = o3
+                            wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
+                            cnext = ti.select(stage == 2, 1.0, 0.5) * hs
+                            for l in range(TL):
+                                # Variational equations: h' = 1 outside the gap, 0 inside (docs/model.md (5.17)).
+                                acc = ti.Vector.zero(real, n)
+                                for p in ti.static(range(NP)):
+                                    i, j = ti.static(pairs[p][0], pairs[p][1])
+                                    fp = (kt[p] * (tvs[i * TL + l] - tvs[j * TL + l])
+                                          + ct[p] * (tvds[i * TL + l] - tvds[j * TL + l]))
+                                    acc[i] -= fp
+                                    acc[j] += fp
+                                for mi in ti.static(range(m)):
+                                    dd = ti.cast(0.0, real)
+                                    dr = ti.cast(0.0, real)
+                                    for j in ti.static(range(len(g_cols[mi]))):
+                                        dd += gval[g_off[mi] + j] * tvs[g_cols[mi][j] * TL + l]
+                                        dr += gval[g_off[mi] + j] * tvds[g_cols[mi][j] * TL + l]
+                                    dmp = ti.select((damp_always != 0) | (os[mi] > 0.5), cm[mi] * dr, 0.0)
+                                    dF = dmp + os[mi] * ks[mi] * dd
+                                    for j in ti.static(range(len(g_cols[mi]))):
+                                        acc[g_cols[mi][j]] -= gval[g_off[mi] + j] * dF
+                                for i in ti.static(range(n)):
+                                    a_ = acc[i] * minv[i]
+                                    v_ = tvds[i * TL + l]
+                                    stx[i * TL + l] += wgt * v_
+                                    stv[i * TL + l] += wgt * a_
+                                    tvs[i * TL + l] = tv[i * TL + l] + cnext * v_
+                                    tvds[i * TL + l] = tvd[i * TL + l] + cnext * a_
+                        for l in range(TL):
+                            jt = jg * TL + l
+                            if jt < NTAN:
+                                for i in ti.static(range(n)):
+                                    tan[v, jt, i] = tv[i * TL + l] + (hs / 6.0) * stx[i * TL + l]
+                                    tan[v, jt, n + i] = tvd[i * TL + l] + (hs / 6.0) * stv[i * TL + l]
+                    if ti.static(SPLIT):
+                        if needs == 1 and (sbv < 1.0 or endj == 1):
+                            # A jump at the sub-step's end: the force's left-hand value joins the peaks,
+                            # and at a split also the right-hand one (the next sub-step's plateau).
+                            d1, _r1, F1 = forces(x, xd, k1, e1, ed1, gval, cm, b, damp_always)
+                            peaks(stats, v, F1, d1, f0)
+                            if sbv < 1.0:
+                                nxt = next_split(jph, r_, S, sbv)
+                                knext, _e, _ed = sub_excitation((ti.cast(r_, ti.f64) + sbv) * inv_S,
+                                                                (ti.cast(r_, ti.f64) + 0.5 * (sbv + nxt)) * inv_S, jk,
+                                                                delay, km, wcode, wea, web, wra, wph, te_a, te_r,
+                                                                te_phi)
+                                d2, _r2, F2 = forces(x, xd, knext, e1, ed1, gval, cm, b, damp_always)
+                                peaks(stats, v, F2, d2, f0)
+                    sa = sbv
+                    if ti.static(SPLIT):
+                        if sa < 1.0:
+                            sbv = next_split(jph, r_, S, sa)
+                k1, e1, ed1 = k1g, e1g, ed1g
                 k0, e0, ed0 = k1, e1, ed1
                 kk += 1
                 if kk % S == 0:
