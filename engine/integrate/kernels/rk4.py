@@ -389,8 +389,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             kd = ti.static(kind_of[mi])
                             ea = pr[g, O["wave_ea"] + kd, l]
                             frac = ea - ti.floor(ea)
-                            jumps = (pr[g, O["wave_code"] + kd, l] == 0.0 and pr[g, O["wave_eb"] + kd, l] <= SPUR_EPS_BETA
-                                     and frac > 0.0)
+                            jumps = (pr[g, O["wave_code"] + kd, l] == 0.0
+                                     and pr[g, O["wave_eb"] + kd, l] <= SPUR_EPS_BETA and frac > 0.0)
                             v0 = pr[g, O["delay"] + mi, l] + 0.0
                             v1 = pr[g, O["delay"] + mi, l] + frac
                             jph[2 * mi * W + l] = ti.select(jumps, v0 - ti.floor(v0), -1.0)
