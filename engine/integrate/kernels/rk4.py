@@ -35,6 +35,11 @@ kernel compiles once per shape and precision, never per batch size.
 
 Mesh stiffness and TE are evaluated once per distinct stage time: RK4's stages 2 and 3 share the
 half-step time, and stage 4 of one step is stage 1 of the next, so two table rows per step.
+
+Spur shapes (``split_jumps``) split a step that contains stiffness jumps into RK4 sub-steps between them
+(docs/model.md (5.21)): the stage loop runs four more stages per sub-step, each sub-step with its own
+plateau computed on the fly; the samples stay on the grid, and the one-sided forces at the jumps join the
+Kv peaks. Other shapes compile without this code.
 """
 
 

@@ -25,6 +25,10 @@ the right-hand side one loop over the lanes), with the orbit's per-stage masks a
 locals: one copy of the tangent code, so the cold compile stays short. The parameter row is exactly
 :func:`herringbone.integrate.kernels.rk4.param_layout` (the ensemble's packing is reused).
 
+Spur shapes take the ensemble's sub-steps between stiffness jumps (docs/model.md (5.21)): orbit and
+tangents restart at every jump with the new plateau, so the monodromy stays the exact derivative of the
+period map without saltation terms.
+
 Per-mesh reductions over the q periods, samples at the start of every step as :mod:`herringbone.integrate.metrics`:
 Kv max and min, deflection max and min.
 """
