@@ -25,7 +25,7 @@ import hashlib, sys, time
 import numpy as np
 from herringbone.integrate.ensemble import ensure_taichi, run_batch
 from herringbone.integrate.kernels.rk4 import LANES
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 V, T, P = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 ensure_taichi()
@@ -81,7 +81,7 @@ def main(argv=None) -> None:
         return
 
     from herringbone.integrate.ensemble import ensure_taichi, run_batch
-    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.loading import load_gearset
     from herringbone.parameters.run_settings import RunSettings
 
     ensure_taichi()

@@ -26,7 +26,7 @@ import numpy as np
 
 from herringbone.integrate.ensemble import ensure_taichi, run_batch
 from herringbone.orbits.shooting import ShootingBatch, shoot
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
 TARGET = 1e-6

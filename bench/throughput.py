@@ -47,7 +47,7 @@ L_HARM, Q_SUB = 8, 4
 def make_variants(V: int, S: int, T: int, P: int):
     from herringbone.integrate.ensemble import kernel_shape_of, pack_variant, resolve_for
     from herringbone.model.assembly import assemble
-    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.loading import load_gearset
     from herringbone.parameters.run_settings import RunSettings
 
     base = load_gearset("paper2016")
@@ -764,7 +764,7 @@ def e2e_tables(V: int):
     carrier inertias and helix angle (no two share a structure)."""
     import pandas as pd
 
-    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.loading import load_gearset
 
     base = load_gearset("paper2016").to_dict()
     n_s = 32

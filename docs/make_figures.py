@@ -278,7 +278,7 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
 
     from herringbone.orbits.continuation import ContinuationOptions, continue_branches, switch_period_doubling
     from herringbone.orbits.shooting import ShootingBatch
-    from herringbone.parameters.gearset import gearset_from_mapping
+    from herringbone.parameters.loading import gearset_from_mapping
     from herringbone.parameters.run_settings import RunSettings
     from herringbone.sinks.figures import bifurcation_diagram
 

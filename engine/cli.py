@@ -22,7 +22,7 @@ EXIT_RUN_FAILED = 1              # a run stopped by something other than its inp
 
 
 def _gearset(args):
-    from herringbone.parameters.gearset import load_gearset, parse_override
+    from herringbone.parameters.loading import load_gearset, parse_override
 
     overrides = dict(parse_override(s) for s in (args.set or []))
     speed = getattr(args, "speed_rpm", None)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from herringbone.model.assembly import assemble
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from herringbone.model.assembly import assemble, static_solution
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 
 VARIANTS = {
     "paper": ("paper2016", {}),

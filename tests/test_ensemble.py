@@ -20,7 +20,7 @@ from herringbone.integrate.simulate import simulate
 from herringbone.model.assembly import Model, assemble
 from herringbone.model.geometry import beta0_deg
 from herringbone.model.modes import modal_analysis
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
 pytestmark = pytest.mark.slow
@@ -473,7 +473,7 @@ import hashlib
 import numpy as np
 from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.kernels.rk4 import LANES
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 pair = load_gearset("pair_helical")          # two half-meshes: a kernel that compiles in seconds at 8 lanes
 sets = [pair.replace(speed_rpm=s, backlash_um=b) for s in (3000.0, 6000.0, 9000.0) for b in (0.0, 10.0, 20.0)]

@@ -129,7 +129,7 @@ def test_path_of_contact_from_first_principles(paper, beta):
 
 def test_pair_path_of_contact_from_first_principles():
     """The pair topology's external mesh has the chord length of the line of action in both tip circles."""
-    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.loading import load_gearset
 
     gs = load_gearset("pair_helical")
     geo = geometry(gs)

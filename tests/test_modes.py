@@ -11,7 +11,7 @@ import pytest
 
 from herringbone.model.assembly import assemble, mesh_frequency_per_rpm_hz
 from herringbone.model.modes import campbell, harmonic_excites, modal_analysis, mode_groups
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 
 # tooth numbers 30/20/70: (z_s + z_r) = 100 is divisible by 4 and 5 (the paper's 132 by 3, 4, 6)
 SETS = {

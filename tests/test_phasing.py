@@ -12,6 +12,7 @@ from herringbone.errors import InputError
 from herringbone.model.assembly import assemble
 from herringbone.model.geometry import geometry
 from herringbone.model.phasing import frac, phasing
+from herringbone.parameters.loading import load_gearset
 
 
 def test_paper_phases_are_thirds(paper):
@@ -62,7 +63,7 @@ def test_stagger_shifts_every_right_half(paper, s):
 
 def test_pair_stagger(paper):
     """For the pair topology the R half is delayed by the stagger and the L half is the delay origin."""
-    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.loading import load_gearset
 
     gs = load_gearset("pair_helical", {"stagger": 0.5})
     ph = phasing(gs, geometry(gs))
@@ -132,9 +133,12 @@ def test_explicit_planet_angles_satisfying_assembly_are_used(paper):
 @pytest.mark.parametrize("angles,bad", [([0.0, 100.0, 240.0], 1), ([0.0, 120.0, 245.0], 2)])
 def test_planet_angles_violating_assembly_are_rejected(paper, angles, bad):
     """Explicit planet angles with (z_s + z_r) psi / 360 not an integer cannot be assembled with identical
-    planets: an InputError naming the offending entry."""
+    planets: an InputError naming the offending entry, where the set is loaded and where it is built."""
     with pytest.raises(InputError) as exc:
-        paper.replace(planet_angles_deg=angles)
+        load_gearset("paper2016", {"planet_angles_deg": angles})
+    assert f"planet_angles_deg[{bad}]" in str(exc.value)
+    with pytest.raises(InputError) as exc:
+        assemble(paper.replace(planet_angles_deg=angles))
     assert f"planet_angles_deg[{bad}]" in str(exc.value)
 
 

@@ -13,7 +13,7 @@ import pytest
 from herringbone.integrate.reference import simulate_reference
 from herringbone.model.assembly import assemble, static_solution
 from herringbone.model.modes import modal_analysis
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
 pytestmark = pytest.mark.slow

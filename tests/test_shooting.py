@@ -16,7 +16,7 @@ from herringbone.integrate.ensemble import run_batch
 from herringbone.model.assembly import assemble
 from herringbone.model.modes import modal_analysis
 from herringbone.orbits.shooting import ShootingBatch, linear_multipliers, shoot
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
 pytestmark = pytest.mark.slow

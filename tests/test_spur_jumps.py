@@ -18,7 +18,7 @@ from herringbone.integrate.jumps import JUMP_TOL, has_jumps, jump_bases, step_cu
 from herringbone.integrate.reference import simulate_reference
 from herringbone.model.assembly import assemble
 from herringbone.orbits.shooting import ShootingBatch, shoot
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
 

@@ -92,7 +92,7 @@ def test_spur_tw_is_rectangular_wave(ea):
 def test_spur_from_gearset_is_rectangular():
     """The spur pair preset (beta = 0) gives a stiffness that takes only the two values k_m floor(ea)/ea
     and k_m ceil(ea)/ea over a mesh period."""
-    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.loading import load_gearset
 
     gs = load_gearset("pair_spur")
     m = assemble(gs)

@@ -17,7 +17,8 @@ from conftest import herringbone_exe
 from herringbone.model.assembly import assemble, static_solution
 from herringbone.model.modes import campbell, modal_analysis, mode_groups
 from herringbone.model.translational import load_sharing_factor, static_load_sharing, static_mesh_forces
-from herringbone.parameters.gearset import SUPPORT_STIFFNESS_NAMES, load_gearset
+from herringbone.parameters.gearset import SUPPORT_STIFFNESS_NAMES
+from herringbone.parameters.loading import load_gearset
 
 # Lin & Parker (1999), Table 1 set with three planets: natural frequencies (Hz) by mode type.
 LP99_ROTATIONAL_HZ = (1475.7, 1930.3, 2658.3, 7462.8, 11775.3)        # and the 0 Hz rigid rotation
@@ -309,7 +310,7 @@ def test_two_laterally_floating_central_members_are_a_mechanism(spec, n_planets)
     stiffness matrix has them: checked here without the input check), and the input is refused."""
     from herringbone.errors import InputError
     from herringbone.model.translational import assemble_translational
-    from herringbone.parameters.gearset import gearset_from_mapping, gearset_mapping
+    from herringbone.parameters.loading import gearset_from_mapping, gearset_mapping
 
     data = gearset_mapping(spec)[0]
     data.update(n_planets=n_planets, bearing_stiffness_sun_n_m=0.0, bearing_stiffness_carrier_n_m=0.0)

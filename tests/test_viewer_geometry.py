@@ -21,7 +21,7 @@ from herringbone.model.assembly import assemble
 from herringbone.model.geometry import beta0_deg
 from herringbone.model.phasing import derived_gamma_rs
 from herringbone.model.stiffness import SPUR_EPS_BETA, pairs_in_contact
-from herringbone.parameters.gearset import load_gearset
+from herringbone.parameters.loading import load_gearset
 from herringbone.viewer.animation import Kinematics
 from herringbone.viewer.teeth import build
 

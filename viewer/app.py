@@ -144,7 +144,7 @@ def source_from_dir(path: str | Path) -> Source:
 
 
 def source_from_gearset(spec: str, overrides: dict | None = None) -> Source:
-    from herringbone.parameters.gearset import load_gearset
+    from herringbone.parameters.loading import load_gearset
 
     gs = load_gearset(spec, overrides or {})
     if not gs.is_planetary:

@@ -39,7 +39,7 @@ def open_source(target: str, overrides: dict | None = None):
 
 
 def cmd_view(args) -> int:
-    from herringbone.parameters.gearset import parse_override
+    from herringbone.parameters.loading import parse_override
     from herringbone.viewer.app import ViewerApp
 
     overrides = dict(parse_override(s) for s in (args.set or []))

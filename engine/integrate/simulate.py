@@ -24,7 +24,8 @@ from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.preparation import OPERATING_POINT_FIELDS, GeometryCache, ModelCache
 from herringbone.integrate.reference import simulate_reference
 from herringbone.model.derived import summary_columns
-from herringbone.parameters.gearset import PARAMETER_NAMES, GearSet, check_value, gearset_from_mapping, gearset_mapping
+from herringbone.parameters.gearset import PARAMETER_NAMES, GearSet, check_value
+from herringbone.parameters.loading import gearset_from_mapping, gearset_mapping
 from herringbone.parameters.run_settings import RunSettings, setting_names
 
 RUN_SETTING_COLUMNS = setting_names(("run",))          # run settings a table may set per row

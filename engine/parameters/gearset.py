@@ -13,12 +13,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 from herringbone.errors import InputError, brief, nearest
-from herringbone.parameters.yamlio import load_yaml_file
 
 TOPOLOGIES = ("planetary", "pair")
 WAVEFORMS = ("trapezoid", "sinusoid", "constant")
@@ -122,10 +119,12 @@ class GearSet:
 
     # ------------------------------------------------------------------ convenience
     def replace(self, **changes: Any) -> GearSet:
-        """A validated copy with some parameters changed (same rules as a mapping)."""
+        """A copy with some parameters changed, each value checked as in a mapping; whether the set can be
+        built is checked where it is built (:func:`herringbone.model.assembly.assemble`) or loaded
+        (:func:`herringbone.parameters.loading.load_gearset`)."""
         data = self.to_dict()
         data.update(changes)
-        return gearset_from_mapping(data)
+        return gearset_from_values(data)
 
     def to_dict(self, *, drop_none: bool = False) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -344,13 +343,14 @@ def _check_translational(values: dict[str, Any], topology: str) -> None:
 
 
 
-def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
-                         lines: dict | None = None, check_physics: bool = True) -> GearSet:
-    """Build and validate a GearSet from a mapping of docs/model.md section 7 names.
+def gearset_from_values(data: Mapping[str, Any], *, source: str | None = None,
+                        lines: dict | None = None) -> GearSet:
+    """A GearSet from a mapping of docs/model.md section 7 names, each value checked on its own.
 
     Raises :class:`InputError` naming the key for an unknown name (with the nearest valid one), a wrong
-    type, a value out of range, a parameter of the other topology, a missing required value, or an
-    unphysical set (checked by :func:`herringbone.model.geometry.check_gearset`).
+    type, a value out of range, a parameter of the other topology or a missing required value. Whether
+    the set can be built (tooth geometry, supports) is checked by
+    :func:`herringbone.parameters.loading.gearset_from_mapping`.
     """
     try:
         if not isinstance(data, Mapping):
@@ -378,93 +378,14 @@ def gearset_from_mapping(data: Mapping[str, Any], *, source: str | None = None,
             if halves == 2 and values.get(key) is None:
                 raise InputError("required for a double-helical set (halves: 2)", key=key)
         _check_translational(values, topology)
-        gs = GearSet(**values)
-        if check_physics:
-            from herringbone.model.geometry import check_gearset
-
-            check_gearset(gs)
-            if gs.is_translational:
-                from herringbone.model.translational import check_translational
-
-                check_translational(gs)
-        return gs
+        return GearSet(**values)
     except InputError as exc:
         raise exc.located(source=source, lines=lines) from None
 
 
-# ---------------------------------------------------------------------------------------- presets
-def preset_names() -> list[str]:
-    folder = resources.files("herringbone.parameters") / "presets"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
-
-
-def _preset_path(name: str):
-    return resources.files("herringbone.parameters") / "presets" / f"{name}.yaml"
-
-
-def parse_override(text: str) -> tuple[str, Any]:
-    """``key=value`` from the command line; the value is read as YAML (numbers, lists, strings)."""
-    import yaml
-
-    from herringbone.parameters.yamlio import parse_scalar
-
-    if "=" not in text:
-        raise InputError(f"expected key=value, got {brief(text)}", source="--set")
-    key, raw = text.split("=", 1)
-    key = key.strip()
-    try:
-        value = parse_scalar(raw) if raw.strip() else None
-    except yaml.YAMLError:
-        value = raw
-    return key, value
-
-
-def gearset_mapping(spec: str | Mapping[str, Any]) -> tuple[dict[str, Any], str, dict]:
-    """The raw parameter mapping of a preset name, a YAML file or an inline mapping, with its source."""
-    if isinstance(spec, Mapping):
-        return dict(spec), "<inline>", {}
-    path = Path(spec)
-    if spec.endswith((".yaml", ".yml")) or path.exists():
-        data, lines = load_yaml_file(path)
-        src = str(spec)
-    else:
-        res = _preset_path(spec)
-        if not res.is_file():
-            hint = nearest(spec, preset_names())
-            raise InputError(f"unknown preset or file '{spec}'"
-                             + (f" (did you mean '{hint}'?)" if hint else "")
-                             + f"; presets: {', '.join(preset_names())}", source="GEARSET")
-        text = res.read_text(encoding="utf-8")
-        from herringbone.parameters.yamlio import load_yaml_text
-
-        data, lines = load_yaml_text(text, f"preset {spec}")
-        src = f"preset {spec}"
-    if data is None:
-        data = {}
-    if not isinstance(data, Mapping):
-        raise InputError("expected a mapping of gear-set parameters", source=src)
-    return dict(data), src, lines
-
-
-def load_gearset(spec: str | Mapping[str, Any], overrides: Mapping[str, Any] | None = None,
-                 *, override_source: str = "--set") -> GearSet:
-    """A validated GearSet from a preset name, a YAML path or a mapping, with overrides applied."""
-    data, src, lines = gearset_mapping(spec)
-    base = gearset_from_mapping(data, source=src, lines=lines)
-    if not overrides:
-        return base
-    merged = base.to_dict()
-    for key, value in overrides.items():
-        if key not in PARAMETER_NAMES:
-            hint = nearest(str(key), PARAMETER_NAMES)
-            raise InputError("unknown parameter" + (f" (did you mean '{hint}'?)" if hint else ""),
-                             source=override_source, key=str(key))
-        merged[key] = value
-    return gearset_from_mapping(merged, source=f"{src} with {override_source}")
-
 
 __all__ = [
-    "GearSet", "PARAMETER_NAMES", "TOPOLOGIES", "WAVEFORMS", "gearset_from_mapping", "load_gearset",
-    "preset_names", "parse_override", "gearset_mapping", "INTEGER_PARAMETERS", "check_value",
+    "GearSet", "PARAMETER_NAMES", "TOPOLOGIES", "WAVEFORMS", "gearset_from_values", "INTEGER_PARAMETERS",
+    "check_value",
 ]
 

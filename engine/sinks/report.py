@@ -191,7 +191,7 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
         return None
     from herringbone.model.assembly import assemble
     from herringbone.model.modes import campbell, modal_analysis
-    from herringbone.parameters.gearset import gearset_from_mapping
+    from herringbone.parameters.loading import gearset_from_mapping
 
     base = dict(res.study.get("base_parameters") or {})
     gs = gearset_from_mapping(base)

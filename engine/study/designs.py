@@ -17,7 +17,8 @@ from scipy.stats import qmc
 
 from herringbone.errors import InputError
 from herringbone.model.geometry import beta0_deg
-from herringbone.parameters.gearset import INTEGER_PARAMETERS, GearSet, gearset_from_mapping
+from herringbone.parameters.gearset import INTEGER_PARAMETERS, GearSet
+from herringbone.parameters.loading import gearset_from_mapping
 from herringbone.parameters.run_settings import FACTOR_SETTINGS, INTEGER_SETTINGS
 from herringbone.study.schema import Factor, Study, count_variants
 

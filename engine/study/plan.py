@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from herringbone.model.assembly import assemble
-from herringbone.parameters.gearset import gearset_from_mapping
+from herringbone.parameters.loading import gearset_from_mapping
 from herringbone.results.store import ResultsDir
 from herringbone.study.designs import count_variants, design_table
 from herringbone.study.execute import ChunkOutput

@@ -16,13 +16,8 @@ from typing import Any
 
 from herringbone.errors import InputError, brief, lookup_line, nearest
 from herringbone.integrate.metrics import PER_KIND_METRICS
-from herringbone.parameters.gearset import (
-    INTEGER_PARAMETERS,
-    PARAMETER_NAMES,
-    check_value,
-    gearset_from_mapping,
-    gearset_mapping,
-)
+from herringbone.parameters.gearset import INTEGER_PARAMETERS, PARAMETER_NAMES, check_value
+from herringbone.parameters.loading import gearset_from_mapping, gearset_mapping
 from herringbone.parameters.run_settings import (
     FACTOR_SETTINGS,
     INTEGER_SETTINGS,
