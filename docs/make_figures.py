@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 from herringbone import results as results_mod  # noqa: E402
 from herringbone.model.assembly import assemble  # noqa: E402
 from herringbone.model.modes import campbell, modal_analysis, mode_groups  # noqa: E402
-from herringbone.parameters.gearset import load_gearset  # noqa: E402
+from herringbone.parameters.loading import load_gearset  # noqa: E402
 from herringbone.study.runner import run_study  # noqa: E402
 from herringbone.study.schema import load_study  # noqa: E402
 
@@ -278,7 +278,7 @@ def fig_continuation(res, sweep, out: Path, numbers: dict) -> None:
 
     from herringbone.orbits.continuation import ContinuationOptions, continue_branches, switch_period_doubling
     from herringbone.orbits.shooting import ShootingBatch
-    from herringbone.parameters.gearset import gearset_from_mapping
+    from herringbone.parameters.loading import gearset_from_mapping
     from herringbone.parameters.run_settings import RunSettings
     from herringbone.sinks.figures import bifurcation_diagram
 

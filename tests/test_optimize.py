@@ -165,7 +165,7 @@ def test_optimiser_finds_the_stagger_of_the_phasing_rule_within_the_scan_resolut
     s = load_study(write_text(tmp_path / "s.yaml", _sub("kind: tpe", "kind: cmaes").replace(
         "  constraints:\n    - column: sep_frac_sp\n      reduce: max\n      le: 0.5\n", "").replace(
         "trials: 12", "trials: 32").replace("seed: 1", "seed: 0")))
-    from herringbone.parameters.gearset import gearset_from_mapping
+    from herringbone.parameters.loading import gearset_from_mapping
 
     staggers = np.linspace(0.0, 1.0, 101)
     scan = run_batch([gearset_from_mapping({**s.base, "stagger": float(x)}) for x in staggers], s.solver)

@@ -13,7 +13,8 @@ import pytest
 from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.reference import simulate_reference
 from herringbone.model.assembly import assemble
-from herringbone.parameters.gearset import SUPPORT_STIFFNESS_NAMES, load_gearset
+from herringbone.parameters.gearset import SUPPORT_STIFFNESS_NAMES
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
 # Short windows: the checks are of the integrators, not of a settled response.

@@ -329,25 +329,26 @@ class TranslationalModel:
         """
         return self.flank_forces_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
 
-    def flank_forces_at_phase(self, q, qd, base):
+    def flank_forces_at_phase(self, q, qd, base, stiffness_base=None):
         """:meth:`flank_forces` at ``base`` mesh periods after a period start (the integrators' clock).
-        ``q``, ``qd`` may be (n,) or (samples, n) with ``base`` (samples,)."""
+        ``q``, ``qd`` may be (n,) or (samples, n) with ``base`` (samples,); the stiffness read at
+        ``stiffness_base`` if given (as :meth:`herringbone.model.assembly.Model.mesh_forces_at_phase`)."""
         e, ed = self.transmission_error_at_phase(base)
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         d = q @ self.G.T + self.delta0 - e
         dc = q @ self.G_coast.T + self.delta0 - e
         rate, rate_c = qd @ self.G.T - ed, qd @ self.G_coast.T - ed
-        Fd, Fc = two_flank_mesh_force(d, dc, rate, rate_c, self.stiffness_at_phase(base), self.backlash_m,
-                                      self.c_mesh, self.damping_always)
+        k = self.stiffness_at_phase(base if stiffness_base is None else stiffness_base)
+        Fd, Fc = two_flank_mesh_force(d, dc, rate, rate_c, k, self.backlash_m, self.c_mesh, self.damping_always)
         return d, dc, Fd, Fc
 
     def acceleration(self, q, qd, t):
         """q'' of (8.11)."""
         return self.acceleration_at_phase(q, qd, np.asarray(t, dtype=float) / self.T_m)
 
-    def acceleration_at_phase(self, q, qd, base):
+    def acceleration_at_phase(self, q, qd, base, stiffness_base=None):
         """q'' of (8.11) at ``base`` mesh periods after a period start."""
-        _, _, Fd, Fc = self.flank_forces_at_phase(q, qd, base)
+        _, _, Fd, Fc = self.flank_forces_at_phase(q, qd, base, stiffness_base)
         rhs = self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ Fd - self.G_coast.T @ Fc
         return np.linalg.solve(self.M, rhs) if not self.mass_is_diagonal else rhs / self.mass
 
