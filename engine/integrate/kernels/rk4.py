@@ -314,6 +314,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             for i in ti.static(range(n)):
                 x[i * W + l] -= phi[(k * n + i) * W + l] * s1[k]
                 xd[i * W + l] -= phi[(k * n + i) * W + l] * s2[k]
+    @ti.func
     def next_split(jph: ti.template(), l, r, S, a):
         # The next jump after a within step r of S (a fraction of the step), 1.0 if none: the repeated
         # minimum of herringbone.integrate.jumps.step_splits, in the same operations.
