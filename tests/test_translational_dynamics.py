@@ -184,19 +184,22 @@ def test_full_mass_matrix_is_refused_by_the_ensemble_and_run_by_the_reference():
 
 @pytest.mark.slow
 def test_f32_with_two_rigid_body_modes_keeps_no_rigid_content_and_matches_the_reference():
-    """No axial support anywhere: the set has two rigid-body modes (rotation and axial shift, (8.12)).
-    In f32 the kernel re-applies the projector with both every mesh period, so the final state has no
-    content along either (below 1e-5 of the state's size, in M-weighted terms) and the peak Kv is the
-    f64 reference's within f32 rounding (1e-4)."""
-    free = {k: 0.0 for k in ("axial_stiffness_sun_n_m", "axial_stiffness_planet_n_m", "axial_stiffness_ring_n_m")}
-    model = assemble(_paper_tr(**free))
+    """A double-helical pair on elastic bearings with no axial support has two rigid-body modes (rotation
+    and a common axial shift, (8.12)). In f32 the kernel re-applies the projector with both every mesh
+    period, so the final state has no content along either (below 1e-5 of the state's size, in
+    M-weighted terms) and the peak Kv is the f64 reference's within f32 rounding (1e-4). (A small set:
+    an f32 kernel holds twice the lanes, and its compile grows with them.)"""
+    model = assemble(load_gearset("pair_helical", {
+        "model": "translational", "bearing_stiffness_pinion_n_m": 5e8, "bearing_stiffness_gear_n_m": 5e8,
+        "axial_stiffness_pinion_n_m": 0.0, "axial_stiffness_gear_n_m": 0.0, "mass_pinion_kg": 2.0,
+        "mass_gear_kg": 6.0}))
     assert model.n_rigid == 2
     st = RunSettings(transient_periods=4, record_periods=12, steps_per_period=64)
     res = run_batch([model], dataclasses.replace(st, precision="f32"))
     ref = simulate_reference(model, st).row
     row = res.rows()[0]
     assert row["status"] == "ok"
-    for k in ("kv_max_sp", "kv_max_rp", "k_gamma_dyn_sp"):
+    for k in ("kv_max", "kv_min"):
         assert _rel(row[k], ref[k]) < 1e-4, (k, row[k], ref[k])
     q, qd = res.final_state(0)
     R, M = model.rigid_modes, model.M
