@@ -163,16 +163,47 @@ class VariantData:
     q: np.ndarray | None = None      # (samples, n) vibratory coordinates, m
     poincare: tuple | None = None
     status: str = ""
+    run_row: dict = field(default_factory=dict)    # the engine's summary row of an on-demand integration
+    integrated_on: str = ""                        # the thread that ran it (the process's Taichi thread)
 
     def attach(self, series: dict) -> None:
         self.series = {k: np.asarray(v) for k, v in series.items()}
         self.q = vibratory_coordinates(self.model, self.series["delta_um"], self.series["t_s"])
 
 
+@dataclass(frozen=True)
+class OnDemand:
+    """One variant integrated for the viewer: its record-window series, Poincare section and summary row."""
+
+    series: dict
+    poincare: tuple
+    row: dict
+    thread: str
+
+
+def _integrate_here(gs: GearSet, settings: RunSettings, decimate: int) -> OnDemand:
+    from herringbone.integrate.ensemble import run_batch
+
+    res = run_batch([gs], settings, time_series_rows=[0], decimate=decimate)
+    return OnDemand(series=res.series[0],
+                    poincare=(np.asarray(res.poincare_defl_um[0]), np.asarray(res.poincare_rate_mm_s[0])),
+                    row=res.rows()[0], thread=threading.current_thread().name)
+
+
+def integrate_variant(gs: GearSet, settings: RunSettings, decimate: int) -> OnDemand:
+    """Integrate one variant with the engine, on the process's one Taichi thread.
+
+    Requests come from the viewer's per-request threads (and may overlap: a user typing rows, several
+    browser tabs); Taichi must not be entered from two threads at once, so they queue there."""
+    from herringbone.integrate.taichi_thread import on_taichi_thread
+
+    return on_taichi_thread(_integrate_here, gs, settings, decimate)
+
+
 # ---------------------------------------------------------------------------------------------- app
 class ViewerApp:
     def __init__(self, source: Source, host: str = "127.0.0.1", port: int = 8080, *, start_loop: bool = True,
-                 fps: float = 30.0, verbose: bool = False):
+                 fps: float = 30.0, verbose: bool = False, warm_up: bool = True):
         import viser
 
         self.source = source
@@ -205,6 +236,9 @@ class ViewerApp:
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self._build_gui()
         self.select(source.first_stored())
+        self.warm_up = None
+        if warm_up and self.data.series is not None:
+            self.warm_up = self._warm_up_kernel()
         self._thread = None
         if start_loop:
             self._thread = threading.Thread(target=self._loop, name="viewer-animation", daemon=True)
@@ -308,7 +342,7 @@ class ViewerApp:
                 self.render()
 
     # ------------------------------------------------------------------ selection
-    def select(self, i: int) -> None:
+    def select(self, i: int) -> VariantData:
         """Show variant i: rebuild the scene if its geometry differs, load or compute its series."""
         gs, settings = self.source.gearset(i)
         model = assemble(gs)
@@ -350,32 +384,31 @@ class ViewerApp:
             data.status = "integrating on demand..."
             self._start_integration(data, settings)
         self._update_params()
+        return data
 
     def _start_integration(self, data: VariantData, settings: RunSettings) -> None:
         self.progress.visible = True
         self.progress.value = 5.0
-        self._jobs += 1
+        with self.lock:
+            self._jobs += 1
         t0 = time.perf_counter()
 
         def work():
-            from herringbone.integrate.ensemble import run_batch
-
             try:
-                res = run_batch([data.gearset], settings, time_series_rows=[0], decimate=self.source.decimate)
-                series = res.series[0]
-                poinc = (np.asarray(res.poincare_defl_um[0]), np.asarray(res.poincare_rate_mm_s[0]))
+                done = integrate_variant(data.gearset, settings, self.source.decimate)
                 with self.lock:
-                    data.attach(series)
+                    data.attach(done.series)
                     if data.poincare is None:
-                        data.poincare = poinc
-                    row = res.rows()[0]
+                        data.poincare = done.poincare
                     data.status = (f"integrated on demand in {time.perf_counter() - t0:.1f} s "
-                                   f"({row.get('status', 'ok')})")
-                    data.run_row = row
+                                   f"({done.row.get('status', 'ok')})")
+                    data.run_row = done.row
+                    data.integrated_on = done.thread
             except Exception as exc:  # noqa: BLE001 - shown in the GUI, the server keeps running
                 data.status = f"integration failed: {exc}"
             finally:
-                self._jobs -= 1
+                with self.lock:
+                    self._jobs -= 1
                 if self.data is data:
                     self.progress.visible = False
                     self._after_series(data)
@@ -391,6 +424,23 @@ class ViewerApp:
 
         threading.Thread(target=work, name=f"integrate-{data.index}", daemon=True).start()
         threading.Thread(target=ticker, daemon=True).start()
+
+    def _warm_up_kernel(self):
+        """Trace and load the opening variant's kernel on the Taichi thread in the background.
+
+        A process pays for Taichi once, at its first kernel call, even with the compiled kernel in the
+        offline cache: importing and initialising Taichi, turning the kernel's Python into Taichi IR (the
+        cache key) and loading the cached code (seconds; docs/viewer.md). The viewer opens on a stored
+        series, so that time passes while the user looks at it; a later on-demand integration of a
+        variant of the same kernel shape then costs its integration alone. A one-period run has the
+        shape of the full one (the shape depends on the model and the reductions, not on the periods)."""
+        import dataclasses
+
+        from herringbone.integrate.taichi_thread import submit_on_taichi_thread
+
+        gs, settings = self.source.gearset(self.data.index)
+        short = dataclasses.replace(settings, transient_periods=0, record_periods=1)
+        return submit_on_taichi_thread(_integrate_here, gs, short, 1)
 
     def _after_series(self, data: VariantData) -> None:
         if data.series is not None:

@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import os
 import socket
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from urllib.parse import urlsplit
 
 from herringbone.errors import InputError, RunFailure
 from herringbone.integrate.ensemble import ensure_taichi
+from herringbone.integrate.taichi_thread import on_taichi_thread as _on_taichi_thread
 from herringbone.study.execute import run_chunk
 from herringbone.study.plan import initial_states, record_chunk
 
@@ -34,26 +33,13 @@ class _TaichiSetup(_WorkerPlugin):
         _on_taichi_thread(ensure_taichi, self.threads)
 
 
-_TI_EXECUTOR = None
-_TI_EXECUTOR_LOCK = threading.Lock()
-
-
-def _on_taichi_thread(fn, *args):
-    """Run ``fn`` on this process's one Taichi thread. Taichi's LLVM context belongs to the thread that
-    called ``ti.init`` (a kernel compiled on another thread fails an assertion), while a Dask worker runs
-    plugins on its event loop and tasks on executor threads: every Taichi call goes through one thread."""
-    global _TI_EXECUTOR
-    with _TI_EXECUTOR_LOCK:
-        if _TI_EXECUTOR is None:
-            _TI_EXECUTOR = ThreadPoolExecutor(max_workers=1, thread_name_prefix="herringbone-taichi")
-    return _TI_EXECUTOR.submit(fn, *args).result()
-
-
 def _run_chunk_here(study, variants, init, series_rows):
     ensure_taichi(int(os.environ.get("HERRINGBONE_THREADS", "0")) or None)
     return run_chunk(study, list(variants), init, series_rows)
 
 
+# Taichi's LLVM context belongs to the thread that called ``ti.init`` while a Dask worker runs plugins on its
+# event loop and tasks on executor threads: every Taichi call goes through the process's one Taichi thread.
 def _chunk_task(study, variants, init, series_rows):
     return _on_taichi_thread(_run_chunk_here, study, variants, init, series_rows)
 
