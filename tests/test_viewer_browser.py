@@ -86,14 +86,15 @@ def _wait_for(cond, what, detail=None, poll=0.2, limit=LIMIT_S):
         time.sleep(poll)
 
 
-def _camera_reported(client, t_set: float) -> bool:
+def _camera_reported(client, t_set: float, position=CAMERA_POSITION, look_at=(0.0, 0.0, 0.0)) -> bool:
     """The page has sent back the camera the test set (after t_set), for a W x H canvas."""
     cam = client.camera
     if cam.update_timestamp <= t_set or (cam.image_width, cam.image_height) != (W, H):
         return False
-    if not (np.allclose(cam.position, CAMERA_POSITION, atol=1e-3) and np.allclose(cam.look_at, 0.0, atol=1e-3)):
+    if not (np.allclose(cam.position, position, atol=1e-3) and np.allclose(cam.look_at, look_at, atol=1e-3)):
         return False
-    o, up = _project(client, np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]]))
+    c = np.asarray(look_at, dtype=float)
+    o, up = _project(client, np.array([c, c + (0.0, 0.1, 0.0)]))
     return bool(np.allclose(o, (W / 2, H / 2), atol=1.0) and abs(up[0] - o[0]) < 1.0 and up[1] < o[1] - 20)
 
 
@@ -391,6 +392,98 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session, tmp_path):
         print("PROJ", [_project(client, np.array([[centres[m, 0], centres[m, 1], z_top]]))[0] for m in (hi, lo)],
               _project(client, np.array([[0, 0, 0.04]])), client.camera.fov, client.camera.aspect, client.camera.wxyz,
               client.camera.position)
+
+
+@pytest.mark.browser
+def test_pair_is_drawn_pinion_and_gear_with_markers_in_their_force_colours(tmp_path):
+    """`view pair_helical` (stagger 0.5): the pinion is drawn orange on the axis, the gear blue at the
+    centre distance, the background white around them, and once the on-demand series is in, the marker
+    of the visible (R) half-mesh is drawn in the colormap colour of its Kv, not the no-data grey."""
+    _need_browser()
+    from playwright.sync_api import sync_playwright
+
+    from herringbone.viewer.animation import MARKER_PROTRUSION_MM
+    from herringbone.viewer.app import NO_DATA_RGB, ViewerApp, source_from_gearset
+    from herringbone.viewer.cli import free_port
+
+    app = ViewerApp(source_from_gearset("pair_helical", {"stagger": 0.5}), port=free_port("127.0.0.1", 8491),
+                    fps=10.0)
+    pw = sync_playwright().start()
+    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
+    try:
+        kin = app.data.kin
+        assert app.data.gearset.topology == "pair" and kin.N == 1
+        mid = (0.5 * kin.a * 1e-3, 0.0, 0.0)
+        position = (mid[0], 0.0, CAMERA_POSITION[2])
+        page = browser.new_page(viewport={"width": W, "height": H})
+        page.set_default_timeout(LIMIT_S * 1000)
+        page.goto(app.url)
+        _wait_for(app.server.get_clients, "the page to connect to the viser server")
+        client = next(iter(app.server.get_clients().values()))
+        client.camera.position = position
+        client.camera.look_at = mid
+        client.camera.up_direction = (0.0, 1.0, 0.0)
+        t_set = time.time()
+        _wait_for(lambda: _camera_reported(client, t_set, position, mid),
+                  "the page to report the test's camera (top view of the pair, +y up)")
+        _wait_for(lambda: app.data.series is not None or app.data.status.startswith("integration failed"),
+                  "the on-demand series of the pair", lambda: app.data.status, poll=0.25)
+        assert app.data.series is not None, app.data.status
+        _pause(app, page)
+        f = kin.f
+        top = (kin.gap / 2 + kin.B) * 1e-3
+        z_marker = top + MARKER_PROTRUSION_MM * 1e-3
+        names = list(app.data.model.mesh_names)
+        r_half = names.index("R")
+
+        def show():
+            """Draw the current sample (paused); the frame count, pose, marker centre and colour sent."""
+            with app.lock:
+                app.render()
+                pose = app.frame_state()[2]
+                return app.frames, pose, app.last_centres[r_half].copy(), app.last_colors[r_half].astype(float)
+
+        shown = [show()]
+
+        def samples(pose, marker):
+            px = {"pinion": _project(client, np.array([[0.5 * f["sun"].r_f * 1e-3, 0.0, top]]))[0]}
+            c = pose.centres[0]
+            p = (c + 0.55 * f["planet"].r_f * np.array([0.0, 1.0])) * 1e-3
+            px["gear"] = _project(client, np.array([[p[0], p[1], top]]))[0]
+            px["background"] = _project(client, np.array([[mid[0], -1.15 * f["planet"].r_a * 1e-3, 0.0]]))[0]
+            px["marker R"] = _project(client, np.array([[marker[0], marker[1], z_marker]]))[0]
+            return px
+
+        covered = _covered(page, samples(shown[0][1], shown[0][2]))
+        assert not covered, f"sample points not on the 3D canvas (pixel, topmost element): {covered}"
+
+        def problems(img):
+            if app.frames != shown[0][0]:
+                shown[0] = show()
+                return ["a frame other than the paused one was sent after the pause"]
+            _, pose, marker, expected = shown[0]
+            out = []
+            for name, px in samples(pose, marker).items():
+                rgb = _patch(img, px, r=1 if name.startswith("marker") else 2)
+                r, g, b = rgb
+                if name == "pinion" and not (r > b + 60 and r > g):
+                    out.append(f"pinion not orange {_rgb(rgb)}")
+                elif name == "gear" and not (b > r + 25 and b > g):
+                    out.append(f"gear not blue {_rgb(rgb)}")
+                elif name == "background" and not min(rgb) > 200:
+                    out.append(f"background not white {_rgb(rgb)}")
+                elif name == "marker R" and not (np.linalg.norm(rgb - expected)
+                                                  < np.linalg.norm(rgb - np.array(NO_DATA_RGB, float))):
+                    out.append(f"marker R drawn {_rgb(rgb)} is not nearer its Kv colour {_rgb(expected)} "
+                               f"than the no-data grey {NO_DATA_RGB}")
+            return out
+
+        _wait_for_picture(page, problems, "pinion orange, gear blue, background white and the R marker in its "
+                                          "Kv colour", tmp_path)
+    finally:
+        browser.close()
+        pw.stop()
+        app.stop()
 
 
 # ------------------------------------------------------------------ the command line (no browser needed)

@@ -49,12 +49,15 @@ def _place(pts, angle, centre):
 def _lines_of_action(kin, psi):
     """(start A, direction d, base-tangent T of the drive gear) from first principles, per kind."""
     al, a = kin.alpha, kin.a
-    rbs, rbp, rbr = (kin.f[n].r_b for n in ("sun", "planet", "ring"))
-    rap, rar = kin.f["planet"].r_a, kin.f["ring"].r_a
+    rbs, rbp = kin.f["sun"].r_b, kin.f["planet"].r_b
+    rap = kin.f["planet"].r_a
     rot = np.array([[math.cos(psi), -math.sin(psi)], [math.sin(psi), math.cos(psi)]])
     d_sp = rot @ np.array([math.sin(al), math.cos(al)])
     T_sp = rbs * np.array([math.cos(psi - al), math.sin(psi - al)])
     A_sp = T_sp + (a * math.sin(al) - math.sqrt(rap ** 2 - rbp ** 2)) * d_sp
+    if "ring" not in kin.f:                 # a pair: the pinion-gear mesh in the sun-planet place
+        return {"sp": (A_sp, d_sp)}
+    rbr, rar = kin.f["ring"].r_b, kin.f["ring"].r_a
     d_rp = rot @ np.array([math.sin(al), -math.cos(al)])
     T_rp = rbr * np.array([math.cos(psi + al), math.sin(psi + al)])
     A_rp = T_rp + math.sqrt(rar ** 2 - rbr ** 2) * d_rp
@@ -282,3 +285,65 @@ def test_bodies_are_closed_triangle_meshes():
     assert math.isclose(z_r.min() - z_l.max(), gs.gap_mm)
     twist_l = drawing.sun["L"].vertices[drawing.sun["L"].section_rows[0][0], :2]
     assert twist_l is not None
+
+
+PAIRS = {
+    "pair_helical": {},                                   # double-helical, case 1 (eps_beta < eps_alpha)
+    "pair_helical_staggered": {"stagger": 0.5},
+    "pair_helical_case3_stagger_quarter": {"stagger": 0.25, "helix_angle_deg": 45.0},
+    "pair_spur": None,                                    # one half, spur
+}
+
+
+@pytest.mark.parametrize("case", list(PAIRS))
+def test_drawn_pair_contact_count_equals_stiffness_model(case):
+    """A pair (pinion and gear, both helix halves, stagger): the tooth pairs whose drawn flanks meet on
+    the line of action inside the path of contact are pairs_in_contact(u) at u = t/T_m - gamma of each
+    half-mesh, at 40 instants; the pinion and gear are drawn in the sun's and planet 1's roles."""
+    gs = load_gearset("pair_spur") if PAIRS[case] is None else load_gearset("pair_helical", PAIRS[case])
+    model = assemble(gs)
+    drawing = build(gs, model.geometry)
+    kin = Kinematics(model, drawing)
+    assert drawing.is_pair and drawing.gear_names == {"sun": "pinion", "planet": "gear"}
+    assert drawing.sides == (("L", "R") if gs.halves == 2 else ("L",))
+    assert kin.N == 1 and kin.w_c == 0.0
+    mg = model.geometry.meshes[""]
+    if case.startswith("pair_helical"):
+        assert mg.case == (3 if "case3" in case else 1)
+    rng = np.random.default_rng(11)
+    times = np.sort(rng.uniform(0.0, 3.0, 40)) * model.T_m
+    checked = 0
+    for t in times:
+        pose = kin.pose(float(t))
+        # the carrier is at rest: the gear stays on +x at the centre distance
+        assert np.allclose(pose.centres[0], (kin.a, 0.0))
+        for m, side in enumerate(model.mesh_names):
+            u = t / model.T_m - model.delays[m]
+            if not _far_from_count_jumps(u, mg.eps_alpha, mg.eps_beta):
+                continue
+            expected = int(pairs_in_contact(np.array([u]), mg.eps_alpha, mg.eps_beta)[0])
+            got = drawn_contacts(drawing, kin, pose, "sp", 0, side)
+            assert got == expected, f"{case} {side} t/T_m={t / model.T_m:.4f}: drawn {got}, model {expected}"
+            checked += 1
+    assert checked > 0.8 * len(times) * len(model.mesh_names)
+
+
+def test_drawn_pair_teeth_do_not_interpenetrate():
+    """Transverse sections of the pinion and gear at several instants: no drawn tooth inside its mate."""
+    gs = load_gearset("pair_helical", {"stagger": 0.25})
+    model = assemble(gs)
+    drawing = build(gs, model.geometry)
+    kin = Kinematics(model, drawing)
+    tol = 5e-3 * gs.module_mm
+    for t in np.linspace(0.0, 1.0, 7)[:-1] * model.T_m + 0.0123 * model.T_m:
+        pose = kin.pose(float(t))
+        for side in drawing.sides:
+            pin_body, gear_body = drawing.sun[side], drawing.planet[side]
+            for k in (0, len(pin_body.section_z) // 2, len(pin_body.section_z) - 1):
+                z = pin_body.section_z[k]
+                pin = _world(pin_body, k, pose.sun[side], np.zeros(2))
+                gear = _world_at(gear_body, z, pose.planet[side][0], pose.centres[0])
+                near_g = gear[np.linalg.norm(gear, axis=1) < kin.f["sun"].r_a + 1.0]
+                assert len(_inside_beyond(near_g, pin, tol)) == 0, (side, k, "gear in pinion")
+                near_p = pin[np.linalg.norm(pin - pose.centres[0], axis=1) < kin.f["planet"].r_a + 1.0]
+                assert len(_inside_beyond(near_p, gear, tol)) == 0, (side, k, "pinion in gear")

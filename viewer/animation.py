@@ -10,6 +10,10 @@ sp1L enters the zone of action at its leading face (t = 0 is the start of a cycl
 turned to mesh with planet 1. Nothing else is imposed: the phases of the other meshes are what the
 drawing gives, and the tests compare them with the engine's delays.
 
+A pair is placed the same way with the carrier at rest: the pinion in the sun's place (turning
+counter-clockwise at the input speed), the gear as planet 1 at Psi = 0 (turning clockwise at
+-n z_pinion / z_gear), its one mesh (L, R halves) the sun-planet mesh of planet 1.
+
 Lines of action, planet i at carrier angle Psi (the sun mesh driven by the sun's counter-clockwise
 facing flanks, the ring mesh by the planet's clockwise-facing flanks):
 
@@ -124,17 +128,28 @@ class Kinematics:
         self.sides = drawing.sides
         f = drawing.forms
         self.f = f
+        self.pair = drawing.is_pair
         self.reach_p = math.sqrt(f["planet"].r_a ** 2 - f["planet"].r_b ** 2)
-        self.reach_r = math.sqrt(f["ring"].r_a ** 2 - f["ring"].r_b ** 2)
+        self.reach_r = 0.0 if self.pair else math.sqrt(f["ring"].r_a ** 2 - f["ring"].r_b ** 2)
         self.d_A = self.a * math.sin(self.alpha) - self.reach_p
-        self.g = {"sp": geo.meshes["sp"].g, "rp": geo.meshes["rp"].g}
+        self.kinds = tuple(model.kinds)           # ("sp", "rp"), or ("",) for a pair
+        if self.pair:
+            # the pair's one mesh is the sun-planet mesh of the planetary placement, carrier at rest
+            self.g = {"sp": geo.meshes[""].g, "": geo.meshes[""].g}
+            self.psi0 = np.zeros(1)
+        else:
+            self.g = {"sp": geo.meshes["sp"].g, "rp": geo.meshes["rp"].g}
+            self.psi0 = np.array(planet_angles_rad(gs))
         self.p_bt = tr.p_bt
-        self.psi0 = np.array(planet_angles_rad(gs))
         self.N = len(self.psi0)
-        w_s = 2.0 * math.pi * gs.speed_rpm / 60.0
+        w_s = 2.0 * math.pi * gs.speed_rpm / 60.0      # sun, or the pair's pinion
         self.w_s = w_s
-        self.w_c = w_s * gs.z_sun / (gs.z_sun + gs.z_ring)
-        self.w_p = self.w_c - gs.z_sun / gs.z_planet * (w_s - self.w_c)
+        if self.pair:
+            self.w_c = 0.0
+            self.w_p = -w_s * gs.z_pinion / gs.z_gear
+        else:
+            self.w_c = w_s * gs.z_sun / (gs.z_sun + gs.z_ring)
+            self.w_p = self.w_c - gs.z_sun / gs.z_planet * (w_s - self.w_c)
         self.T_m = model.T_m
         # --- placement at t = 0
         zl = self.lead_z("L")
@@ -145,6 +160,9 @@ class Kinematics:
             x = self.sun_flank_x(0.0, i, zi, 0, theta_s=self.theta_s0, psi=psi)
             self.theta_p0[i] = (psi + math.pi - self.alpha - f["planet"].beta0
                                 + (self.reach_p - x) / f["planet"].r_b)
+        if self.pair:
+            self.theta_r = 0.0
+            return
         psi = self.psi0[0]
         self.theta_r = (psi + self.alpha + f["ring"].beta0
                         - (self.a * math.sin(self.alpha)
@@ -177,10 +195,14 @@ class Kinematics:
             m = self.model
             H = len(self.sides)
             rb = m.base_radius_m
+            names = self.drawing.gear_names
+            # the same coordinate order for both topologies: driving gear halves, then per planet (or the
+            # pair's gear) its halves, then the carrier (planetary only)
             for k, s in enumerate(self.sides):
-                sun[s] = sun[s] + magnification * q[k] / rb["sun"]
-                planet[s] = planet[s] - magnification * q[H + np.arange(self.N) * H + k] / rb["planet"]
-            carrier = carrier + magnification * q[-1] / rb["carrier"]
+                sun[s] = sun[s] + magnification * q[k] / rb[names["sun"]]
+                planet[s] = planet[s] - magnification * q[H + np.arange(self.N) * H + k] / rb[names["planet"]]
+            if not self.pair:
+                carrier = carrier + magnification * q[-1] / rb["carrier"]
         psi = self.psi0 + carrier
         centres = self.a * np.stack([np.cos(psi), np.sin(psi)], axis=1)
         return Pose(t=t, carrier=carrier, sun=sun, planet=planet, centres=centres, psi=psi, ring=self.theta_r)
@@ -210,9 +232,9 @@ class Kinematics:
     # ---- markers
     def marker_layout(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Centres (4N, 3) mm, angles (4N,) about z and sizes (4N, 3) mm of the contact-zone markers,
-        in the model's mesh order (sp1L, sp1R, ..., spNR, rp1L, ..., rpNR)."""
+        in the model's mesh order (sp1L, sp1R, ..., spNR, rp1L, ..., rpNR; a pair's L, R)."""
         centres, angles, sizes = [], [], []
-        for kind in ("sp", "rp"):
+        for kind in (("sp",) if self.pair else ("sp", "rp")):
             for i in range(self.N):
                 A, d = self.line_of_action(kind, float(pose.psi[i]))
                 mid = A + 0.5 * self.g[kind] * d

@@ -28,8 +28,8 @@ MM = 1e-3                      # scene units are metres
 COLORS = {"sun": (214, 140, 64), "planet": (52, 96, 168), "ring": (128, 128, 136),
           "carrier": (84, 84, 96)}
 NO_DATA_RGB = (60, 60, 60)
-GEOMETRY_KEYS = ("z_sun", "z_planet", "z_ring", "n_planets", "planet_angles_deg", "module_mm",
-                 "pressure_angle_deg", "helix_angle_deg", "face_width_mm", "addendum_coef", "gap_mm",
+GEOMETRY_KEYS = ("topology", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "n_planets", "planet_angles_deg",
+                 "module_mm", "pressure_angle_deg", "helix_angle_deg", "face_width_mm", "addendum_coef", "gap_mm",
                  "halves", "stagger", "gamma_rs")
 
 
@@ -147,8 +147,6 @@ def source_from_gearset(spec: str, overrides: dict | None = None) -> Source:
     from herringbone.parameters.gearset import load_gearset
 
     gs = load_gearset(spec, overrides or {})
-    if not gs.is_planetary:
-        raise InputError("the viewer draws planetary sets only", source=spec, key="topology")
     return Source(title=f"gear set {spec}", n_variants=1, factors=[], single=gs)
 
 
@@ -284,11 +282,7 @@ class ViewerApp:
             self.planet_dd = gui.add_dropdown("Kv plot: planet", ("1",), initial_value="1")
             self.kv_plot = gui.add_uplot(
                 data=(np.array([0.0, 1.0]),) + tuple(np.array([1.0, 1.0]) for _ in range(5)),
-                series=({"label": "t / T_m"}, {"label": "sp L", "stroke": "#1f77b4", "width": 1.5},
-                        {"label": "sp R", "stroke": "#17becf", "width": 1.5},
-                        {"label": "rp L", "stroke": "#d62728", "width": 1.5},
-                        {"label": "rp R", "stroke": "#ff9896", "width": 1.5},
-                        {"label": "now", "stroke": "#000000", "width": 2}),
+                series=_kv_series(pair=False),
                 title="Kv = F / F0 (planet's meshes; black: now)", aspect=1.6,
                 scales={"x": {"time": False}, "y": {"auto": True}})
         with gui.add_folder("Poincare section"):
@@ -351,6 +345,12 @@ class ViewerApp:
             if key != self._geo_key:
                 drawing = build(gs, model.geometry)
                 self._build_scene(drawing)
+                self.kv_plot.series = _kv_series(drawing.is_pair)
+                self.planet_dd.visible = not drawing.is_pair
+                # a pair is framed about the middle of its centre distance (the gear is on +x)
+                cx = 0.5 * model.geometry.center_distance * MM if drawing.is_pair else 0.0
+                self.server.initial_camera.look_at = (cx, 0.0, 0.0)
+                self.server.initial_camera.position = (cx, -0.42, 0.55)
                 self._geo_key = key
                 self._drawing = drawing
             kin = Kinematics(model, self._drawing)
@@ -370,7 +370,7 @@ class ViewerApp:
                 self.poinc_dd.options = names
                 if self.poinc_dd.value not in names:
                     self.poinc_dd.value = names[0]
-                self.planet_dd.options = tuple(str(k + 1) for k in range(gs.n_planets))
+                self.planet_dd.options = tuple(str(k + 1) for k in range(gs.n_planets or 1))
             finally:
                 self._guard = False
         data.poincare = self.source.poincare(i)
@@ -477,14 +477,19 @@ class ViewerApp:
             lines.append(f"- {name}: {fmt_value(v)}")
         row = self.source.row(d.index) or getattr(d, "run_row", {})
         for k in ("status", "regime", "dynamics", "period", "kv_max_sp", "kv_max_rp", "sep_frac_sp",
-                  "back_frac_sp", "case_sp", "case_rp"):
+                  "back_frac_sp", "case_sp", "case_rp", "kv_max", "sep_frac", "back_frac", "case"):
             if k in row:
                 lines.append(f"- {k}: {fmt_value(row[k])}")
         geo = d.model.geometry
-        lines += ["", f"- z = {gs.z_sun}/{gs.z_planet}/{gs.z_ring}, N = {gs.n_planets}, m_n = {gs.module_mm:g} mm",
-                  f"- helix {gs.helix_angle_deg:.4g} deg, B = {gs.face_width_mm:g} mm per half, gap {gs.gap_mm:g} mm",
-                  f"- eps_alpha sp/rp = {geo.meshes['sp'].eps_alpha:.3f}/{geo.meshes['rp'].eps_alpha:.3f}, "
-                  f"eps_beta = {geo.meshes['sp'].eps_beta:.3f}",
+        if gs.is_planetary:
+            lines += ["", f"- z = {gs.z_sun}/{gs.z_planet}/{gs.z_ring}, N = {gs.n_planets}, m_n = {gs.module_mm:g} mm",
+                      f"- eps_alpha sp/rp = {geo.meshes['sp'].eps_alpha:.3f}/{geo.meshes['rp'].eps_alpha:.3f}, "
+                      f"eps_beta = {geo.meshes['sp'].eps_beta:.3f}"]
+        else:
+            lines += ["", f"- pair: z = {gs.z_pinion}/{gs.z_gear} (pinion orange, gear blue), "
+                          f"m_n = {gs.module_mm:g} mm",
+                      f"- eps_alpha = {geo.meshes[''].eps_alpha:.3f}, eps_beta = {geo.meshes[''].eps_beta:.3f}"]
+        lines += [f"- helix {gs.helix_angle_deg:.4g} deg, B = {gs.face_width_mm:g} mm per half, gap {gs.gap_mm:g} mm",
                   f"- {gs.speed_rpm:g} r/min, {gs.torque_nm:g} N m, backlash b = {gs.backlash_um:g} um, {gs.waveform}"]
         self.params_md.content = "\n".join(lines)
 
@@ -494,28 +499,30 @@ class ViewerApp:
             h.remove()
         self._handles = {}
         sc = self.server.scene
-        N = drawing.gearset.n_planets
+        N = drawing.gearset.n_planets or 1          # a pair: its gear drawn as the one planet
         with self.server.atomic():
             for side in drawing.sides:
-                b = drawing.ring[side]
-                self._handles[f"ring_{side}"] = sc.add_mesh_simple(
-                    f"/gears/ring_{side}", b.vertices * MM, b.faces, color=COLORS["ring"], side="double",
-                    cast_shadow=False, receive_shadow=False)
+                if not drawing.is_pair:
+                    b = drawing.ring[side]
+                    self._handles[f"ring_{side}"] = sc.add_mesh_simple(
+                        f"/gears/ring_{side}", b.vertices * MM, b.faces, color=COLORS["ring"], side="double",
+                        cast_shadow=False, receive_shadow=False)
                 b = drawing.sun[side]
                 self._handles[f"sun_{side}"] = sc.add_mesh_simple(
-                    f"/gears/sun_{side}", b.vertices * MM, b.faces, color=COLORS["sun"], side="double",
-                    cast_shadow=False, receive_shadow=False)
+                    f"/gears/{drawing.gear_names['sun']}_{side}", b.vertices * MM, b.faces, color=COLORS["sun"],
+                    side="double", cast_shadow=False, receive_shadow=False)
                 b = drawing.planet[side]
                 self._handles[f"planet_{side}"] = sc.add_batched_meshes_simple(
-                    f"/gears/planet_{side}", b.vertices * MM, b.faces,
+                    f"/gears/{drawing.gear_names['planet']}_{side}", b.vertices * MM, b.faces,
                     batched_wxyzs=np.tile([1.0, 0, 0, 0], (N, 1)), batched_positions=np.zeros((N, 3)),
                     batched_colors=np.tile(COLORS["planet"], (N, 1)).astype(np.uint8), lod="off", side="double",
                     cast_shadow=False, receive_shadow=False)
-            v, f = drawing.carrier
-            self._handles["carrier"] = sc.add_mesh_simple("/gears/carrier", v * MM, f, color=COLORS["carrier"],
-                                                          side="double", cast_shadow=False, receive_shadow=False)
+            if drawing.carrier is not None:
+                v, f = drawing.carrier
+                self._handles["carrier"] = sc.add_mesh_simple("/gears/carrier", v * MM, f, color=COLORS["carrier"],
+                                                              side="double", cast_shadow=False, receive_shadow=False)
             unit_v, unit_f = _unit_box()
-            M = 2 * N * len(drawing.sides)
+            M = (1 if drawing.is_pair else 2) * N * len(drawing.sides)      # one marker per half-mesh
             self._handles["markers"] = sc.add_batched_meshes_simple(
                 "/markers", unit_v, unit_f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (M, 1)),
                 batched_positions=np.zeros((M, 3)), batched_scales=np.full((M, 3), 0.01),
@@ -560,7 +567,8 @@ class ViewerApp:
                     h = self._handles[f"planet_{side}"]
                     h.batched_wxyzs = quat_z(pose.planet[side]).astype(np.float32)
                     h.batched_positions = np.column_stack([pose.centres * MM, np.zeros(N)]).astype(np.float32)
-                self._handles["carrier"].wxyz = quat_z(pose.carrier)
+                if "carrier" in self._handles:
+                    self._handles["carrier"].wxyz = quat_z(pose.carrier)
                 mk = self._handles["markers"]
                 mk.batched_positions = (centres * MM).astype(np.float32)
                 mk.batched_wxyzs = quat_z(angles).astype(np.float32)
@@ -588,8 +596,11 @@ class ViewerApp:
         lo, hi = max(0, k - half), min(n, k + half + 1)
         names = list(d.model.mesh_names)
         p = self.planet_dd.value
-        cols = [names.index(f"{kind}{p}{s}") for kind in ("sp", "rp") for s in ("L", "R")
-                if f"{kind}{p}{s}" in names]
+        if d.gearset.is_planetary:
+            cols = [names.index(f"{kind}{p}{s}") for kind in ("sp", "rp") for s in ("L", "R")
+                    if f"{kind}{p}{s}" in names]
+        else:                                   # a pair's L and R half-meshes
+            cols = list(range(len(names)))
         x = (ts[lo:hi] - ts[0]) / d.model.T_m
         ys = [np.nan_to_num(kv[lo:hi, c]) for c in cols]
         while len(ys) < 4:                      # a single-helical set has no R meshes: repeat L
@@ -621,6 +632,19 @@ class ViewerApp:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self.server.stop()
+
+
+def _kv_series(pair: bool) -> tuple:
+    """uPlot series of the Kv plot: a planet's four half-meshes, or a pair's two (the other two unused)."""
+    if pair:
+        meshes = ({"label": "L", "stroke": "#1f77b4", "width": 1.5}, {"label": "R", "stroke": "#17becf", "width": 1.5},
+                  {"label": "-", "stroke": "#ffffff", "width": 0}, {"label": "-", "stroke": "#ffffff", "width": 0})
+    else:
+        meshes = ({"label": "sp L", "stroke": "#1f77b4", "width": 1.5},
+                  {"label": "sp R", "stroke": "#17becf", "width": 1.5},
+                  {"label": "rp L", "stroke": "#d62728", "width": 1.5},
+                  {"label": "rp R", "stroke": "#ff9896", "width": 1.5})
+    return ({"label": "t / T_m"},) + meshes + ({"label": "now", "stroke": "#000000", "width": 2},)
 
 
 def _unit_box():

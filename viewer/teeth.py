@@ -288,34 +288,48 @@ def merge(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.nd
 
 @dataclass
 class GearSetDrawing:
-    """All drawn bodies of a planetary set, each in its own frame (mm), and the data that places them."""
+    """All drawn bodies of a gear set, each in its own frame (mm), and the data that places them.
+
+    Bodies are held by role (``sun``, ``planet``, ``ring``); a pair's pinion and gear are drawn in the
+    sun's and a planet's role (see :func:`build`), ``gear_names`` gives each role's parameter name."""
 
     gearset: GearSet
     geometry: Geometry
     forms: dict[str, ToothForm]
     sun: dict[str, Body]            # side -> body
     planet: dict[str, Body]         # side -> body (one geometry, instanced per planet)
-    ring: dict[str, Body]
-    carrier: tuple[np.ndarray, np.ndarray]
+    ring: dict[str, Body]           # empty for a pair
+    carrier: tuple[np.ndarray, np.ndarray] | None   # None for a pair
     hands: dict[str, float]         # per gear: +1 / -1 for the L half (R is the opposite hand)
     stagger_offset: dict[str, float]  # per gear: extra rotation of the R half's teeth, rad
     sides: tuple[str, ...]
+    # the parameters' name of the gear drawn in each role ({"sun": "pinion", "planet": "gear"} for a pair)
+    gear_names: dict[str, str] = field(default_factory=lambda: {"sun": "sun", "planet": "planet", "ring": "ring"})
+
+    @property
+    def is_pair(self) -> bool:
+        return not self.ring
 
 
 HANDS = {"sun": 1.0, "planet": -1.0, "ring": -1.0}   # mates of an external mesh have opposite hands
 
 
 def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | None = None) -> GearSetDrawing:
-    """Build the sun, planet, ring (per helix half) and the carrier from the parameters."""
-    if not gs.is_planetary:
-        from herringbone.errors import InputError
+    """Build the sun, planet, ring (per helix half) and the carrier from the parameters.
 
-        raise InputError("the viewer draws planetary sets only", key="topology")
+    A pair (``topology: pair``) is drawn in the same roles, which is what its equations are (the pair's
+    mesh is the planetary sun-planet mesh with the carrier at rest, docs/model.md section 3): the driving
+    pinion in the sun's place on the axis, the gear as the one planet at carrier angle 0, at the centre
+    distance along +x; no ring and no carrier."""
     tr = geo.transverse
     tb = math.tan(tr.beta_b)
     B, gap = geo.face_width, (gs.gap_mm if gs.halves == 2 else 0.0)
     sides = ("L", "R") if gs.halves == 2 else ("L",)
-    forms = {n: tooth_form(geo, n) for n in ("sun", "planet", "ring")}
+    if gs.is_planetary:
+        gear_names = {"sun": "sun", "planet": "planet", "ring": "ring"}
+    else:
+        gear_names = {"sun": "pinion", "planet": "gear"}
+    forms = {role: tooth_form(geo, name) for role, name in gear_names.items()}
 
     def sections(form: ToothForm) -> int:
         """Enough sections that a section turns by under a degree from the next one."""
@@ -325,7 +339,7 @@ def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | No
         return int(min(24, max(2, math.ceil(math.degrees(twist) / 1.0) + 1)))
     sense = {"sun": 1.0, "planet": -1.0, "ring": -1.0}  # sense of rotation relative to the carrier
     stagger_offset = {n: -gs.stagger * sense[n] * 2.0 * math.pi / forms[n].z for n in forms}
-    bodies: dict[str, dict[str, Body]] = {"sun": {}, "planet": {}, "ring": {}}
+    bodies: dict[str, dict[str, Body]] = {"sun": {}, "planet": {}, "ring": {}}  # by role
     m_n = gs.module_mm
     for name, form in forms.items():
         ol = outline(form, n_flank=n_flank, n_arc=3)
@@ -336,10 +350,14 @@ def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | No
                 return section_twist(z, h, tb, rb, gap)
 
             off = stagger_offset[name] if side == "R" else 0.0
-            bodies[name][side] = helix_half(f"{name}_{side}", ol, z0, z1, twist, off, sections(form),
+            bodies[name][side] = helix_half(f"{gear_names[name]}_{side}", ol, z0, z1, twist, off, sections(form),
                                             internal=form.internal,
                                             rim_radius=form.r_f + 2.5 * m_n if form.internal else None,
                                             side=side)
+    if not gs.is_planetary:
+        return GearSetDrawing(gearset=gs, geometry=geo, forms=forms, sun=bodies["sun"], planet=bodies["planet"],
+                              ring={}, carrier=None, hands={r: HANDS[r] for r in forms},
+                              stagger_offset=stagger_offset, sides=sides, gear_names=gear_names)
     # carrier: a plate on the far side of the L half and one pin per planet (in the carrier frame)
     a = geo.center_distance
     zmin = half_z_range("L", B, gap, gs.halves)[0]
@@ -354,4 +372,4 @@ def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | No
     carrier = merge(parts)
     return GearSetDrawing(gearset=gs, geometry=geo, forms=forms, sun=bodies["sun"], planet=bodies["planet"],
                           ring=bodies["ring"], carrier=carrier, hands=dict(HANDS),
-                          stagger_offset=stagger_offset, sides=sides)
+                          stagger_offset=stagger_offset, sides=sides, gear_names=gear_names)
