@@ -79,6 +79,9 @@ def ensure_taichi(threads: int | None = None) -> None:
             return
         import taichi as ti
 
+        from herringbone.integrate.taichi_trace import shorten_source_info
+
+        shorten_source_info()
         kw = dict(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, fast_math=True,
                   advanced_optimization=False, unrolling_limit=0,
                   make_cpu_multithreading_loop=False, cpu_block_dim_adaptive=False, default_cpu_block_dim=1,
