@@ -321,6 +321,14 @@ class ViewerApp:
             return
         if 0 <= i < self.source.n_variants and i != self.selected:
             self.select(i)
+        else:                   # a row already shown, or out of range: the page gets the server's row back
+            with self.lock:
+                self._guard = True
+                try:
+                    self.row_input.value = self.selected
+                    self._resend_selection()
+                finally:
+                    self._guard = False
 
     def _on_play(self, _event) -> None:
         self.playing = not self.playing
@@ -366,6 +374,7 @@ class ViewerApp:
                 if self.waveform_toggle is not None and "waveform" in self.factor_dd:
                     self.waveform_toggle.value = "TW" if self.factor_dd["waveform"].value == "trapezoid" else "SW"
                 self.row_input.value = i
+                self._resend_selection()
                 names = tuple(model.mesh_names)
                 self.poinc_dd.options = names
                 if self.poinc_dd.value not in names:
@@ -424,6 +433,21 @@ class ViewerApp:
 
         threading.Thread(target=work, name=f"integrate-{data.index}", daemon=True).start()
         threading.Thread(target=ticker, daemon=True).start()
+
+    def _resend_selection(self) -> None:
+        """Send the row box's and factor dropdowns' values to every page again, even where unchanged.
+
+        A page applies the server's GUI updates in the order they were sent, but it may apply one late
+        (a browser behind on a playing scene gets them seconds later). An update sent before the user
+        typed a row would then overwrite the typed row in the box, and the server, which already holds
+        that row, would send nothing more (viser sends a value only when it changes, and never back to
+        the page it came from). Sending the values of every selection again puts an update behind any
+        stale one, so the page's last word is always the server's current selection."""
+        handles = [self.row_input, *self.factor_dd.values()]
+        for h in handles:
+            queue = getattr(h, "_queue_update", None)
+            if queue is not None:
+                queue("value", h.value)
 
     def _warm_up_kernel(self):
         """Trace and load the opening variant's kernel on the Taichi thread in the background.
