@@ -99,18 +99,26 @@ def _camera_reported(client, t_set: float, position=CAMERA_POSITION, look_at=(0.
 
 
 @pytest.fixture(scope="module")
-def session(results_dir):
+def chromium():
+    """One Playwright and one headless Chromium for the module (Playwright's sync API runs one at a time)."""
     _need_browser()
     from playwright.sync_api import sync_playwright
 
+    pw = sync_playwright().start()
+    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
+    yield browser
+    browser.close()
+    pw.stop()
+
+
+@pytest.fixture(scope="module")
+def session(results_dir, chromium):
     from herringbone.viewer.app import ViewerApp, source_from_dir
     from herringbone.viewer.cli import free_port
 
     # 10 scene updates/s: SwiftShader draws only a few, a backlog would only slow the GUI down
     app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8471), fps=10.0)
-    pw = sync_playwright().start()
-    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
-    page = browser.new_page(viewport={"width": W, "height": H})
+    page = chromium.new_page(viewport={"width": W, "height": H})
     page.set_default_timeout(LIMIT_S * 1000)
     page.goto(app.url)
     _wait_for(app.server.get_clients, "the page to connect to the viser server")
@@ -124,8 +132,7 @@ def session(results_dir):
                       f"wxyz {client.camera.wxyz}, image {client.camera.image_width}x{client.camera.image_height}")
     page.wait_for_selector("canvas")
     yield app, page, client
-    browser.close()
-    pw.stop()
+    page.close()
     app.stop()
 
 
@@ -395,27 +402,23 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session, tmp_path):
 
 
 @pytest.mark.browser
-def test_pair_is_drawn_pinion_and_gear_with_markers_in_their_force_colours(tmp_path):
+def test_pair_is_drawn_pinion_and_gear_with_markers_in_their_force_colours(chromium, tmp_path):
     """`view pair_helical` (stagger 0.5): the pinion is drawn orange on the axis, the gear blue at the
     centre distance, the background white around them, and once the on-demand series is in, the marker
     of the visible (R) half-mesh is drawn in the colormap colour of its Kv, not the no-data grey."""
-    _need_browser()
-    from playwright.sync_api import sync_playwright
-
     from herringbone.viewer.animation import MARKER_PROTRUSION_MM
     from herringbone.viewer.app import NO_DATA_RGB, ViewerApp, source_from_gearset
     from herringbone.viewer.cli import free_port
 
     app = ViewerApp(source_from_gearset("pair_helical", {"stagger": 0.5}), port=free_port("127.0.0.1", 8491),
                     fps=10.0)
-    pw = sync_playwright().start()
-    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
+    page = None
     try:
         kin = app.data.kin
         assert app.data.gearset.topology == "pair" and kin.N == 1
         mid = (0.5 * kin.a * 1e-3, 0.0, 0.0)
         position = (mid[0], 0.0, CAMERA_POSITION[2])
-        page = browser.new_page(viewport={"width": W, "height": H})
+        page = chromium.new_page(viewport={"width": W, "height": H})
         page.set_default_timeout(LIMIT_S * 1000)
         page.goto(app.url)
         _wait_for(app.server.get_clients, "the page to connect to the viser server")
@@ -481,8 +484,8 @@ def test_pair_is_drawn_pinion_and_gear_with_markers_in_their_force_colours(tmp_p
         _wait_for_picture(page, problems, "pinion orange, gear blue, background white and the R marker in its "
                                           "Kv colour", tmp_path)
     finally:
-        browser.close()
-        pw.stop()
+        if page is not None:
+            page.close()
         app.stop()
 
 
@@ -560,23 +563,20 @@ class _HoldingProxy:
 
 
 @pytest.mark.browser
-def test_a_late_row_update_does_not_overwrite_a_typed_row(results_dir):
+def test_a_late_row_update_does_not_overwrite_a_typed_row(results_dir, chromium):
     """The server's update of the row box is held back on its way to the page (a TCP relay between them)
     while the user types another row, then delivered: the page ends showing the row the server selected,
     the typed one, not the late value. Before, the late update stayed in the box and the server, which
     already held the typed row, sent nothing after it."""
-    _need_browser()
-    from playwright.sync_api import sync_playwright
-
     from herringbone.viewer.app import ViewerApp, source_from_dir
     from herringbone.viewer.cli import free_port
 
-    app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8511), start_loop=False)
+    # no animation and no kernel warm-up: only the GUI's messages go through the relay
+    app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8511), start_loop=False,
+                    warm_up=False)
     proxy = _HoldingProxy(app.port)
-    pw = sync_playwright().start()
-    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
+    page = chromium.new_page(viewport={"width": W, "height": H})
     try:
-        page = browser.new_page(viewport={"width": W, "height": H})
         page.set_default_timeout(LIMIT_S * 1000)
         page.goto(f"http://127.0.0.1:{proxy.port}")
         _wait_for(app.server.get_clients, "the page to connect to the viser server through the relay")
@@ -599,8 +599,7 @@ def test_a_late_row_update_does_not_overwrite_a_typed_row(results_dir):
         assert box.input_value() == str(app.selected) == "3", (
             f"the page's row box shows {box.input_value()}, the server holds {app.selected}")
     finally:
-        browser.close()
-        pw.stop()
+        page.close()
         proxy.close()
         app.stop()
 

@@ -3,8 +3,8 @@
 A :class:`Source` is what is viewed: a results directory (a study's variants, their summary rows,
 Poincare sections and the stored time series of some) or a single gear set. The variant shown is
 chosen by its factor values or its row; a variant without a stored time series is integrated on
-demand (one variant, at the study's settings, in a background thread), the rigid motion playing
-meanwhile with grey markers.
+demand (one variant, at the study's settings, on the process's one Taichi thread), the rigid motion
+playing meanwhile with grey markers. A planetary set or a pair (``topology: pair``) is drawn.
 """
 
 from __future__ import annotations
@@ -354,6 +354,8 @@ class ViewerApp:
                 drawing = build(gs, model.geometry)
                 self._build_scene(drawing)
                 self.kv_plot.series = _kv_series(drawing.is_pair)
+                self.kv_plot.title = ("Kv = F / F0 (the pair's half-meshes; black: now)" if drawing.is_pair
+                                      else "Kv = F / F0 (planet's meshes; black: now)")
                 self.planet_dd.visible = not drawing.is_pair
                 # a pair is framed about the middle of its centre distance (the gear is on +x)
                 cx = 0.5 * model.geometry.center_distance * MM if drawing.is_pair else 0.0
