@@ -86,30 +86,39 @@ def _wait_for(cond, what, detail=None, poll=0.2, limit=LIMIT_S):
         time.sleep(poll)
 
 
-def _camera_reported(client, t_set: float) -> bool:
+def _camera_reported(client, t_set: float, position=CAMERA_POSITION, look_at=(0.0, 0.0, 0.0)) -> bool:
     """The page has sent back the camera the test set (after t_set), for a W x H canvas."""
     cam = client.camera
     if cam.update_timestamp <= t_set or (cam.image_width, cam.image_height) != (W, H):
         return False
-    if not (np.allclose(cam.position, CAMERA_POSITION, atol=1e-3) and np.allclose(cam.look_at, 0.0, atol=1e-3)):
+    if not (np.allclose(cam.position, position, atol=1e-3) and np.allclose(cam.look_at, look_at, atol=1e-3)):
         return False
-    o, up = _project(client, np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]]))
+    c = np.asarray(look_at, dtype=float)
+    o, up = _project(client, np.array([c, c + (0.0, 0.1, 0.0)]))
     return bool(np.allclose(o, (W / 2, H / 2), atol=1.0) and abs(up[0] - o[0]) < 1.0 and up[1] < o[1] - 20)
 
 
 @pytest.fixture(scope="module")
-def session(results_dir):
+def chromium():
+    """One Playwright and one headless Chromium for the module (Playwright's sync API runs one at a time)."""
     _need_browser()
     from playwright.sync_api import sync_playwright
 
+    pw = sync_playwright().start()
+    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
+    yield browser
+    browser.close()
+    pw.stop()
+
+
+@pytest.fixture(scope="module")
+def session(results_dir, chromium):
     from herringbone.viewer.app import ViewerApp, source_from_dir
     from herringbone.viewer.cli import free_port
 
     # 10 scene updates/s: SwiftShader draws only a few, a backlog would only slow the GUI down
     app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8471), fps=10.0)
-    pw = sync_playwright().start()
-    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
-    page = browser.new_page(viewport={"width": W, "height": H})
+    page = chromium.new_page(viewport={"width": W, "height": H})
     page.set_default_timeout(LIMIT_S * 1000)
     page.goto(app.url)
     _wait_for(app.server.get_clients, "the page to connect to the viser server")
@@ -123,8 +132,7 @@ def session(results_dir):
                       f"wxyz {client.camera.wxyz}, image {client.camera.image_width}x{client.camera.image_height}")
     page.wait_for_selector("canvas")
     yield app, page, client
-    browser.close()
-    pw.stop()
+    page.close()
     app.stop()
 
 
@@ -391,6 +399,209 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session, tmp_path):
         print("PROJ", [_project(client, np.array([[centres[m, 0], centres[m, 1], z_top]]))[0] for m in (hi, lo)],
               _project(client, np.array([[0, 0, 0.04]])), client.camera.fov, client.camera.aspect, client.camera.wxyz,
               client.camera.position)
+
+
+@pytest.mark.browser
+def test_pair_is_drawn_pinion_and_gear_with_markers_in_their_force_colours(chromium, tmp_path):
+    """`view pair_helical` (stagger 0.5): the pinion is drawn orange on the axis, the gear blue at the
+    centre distance, the background white around them, and once the on-demand series is in, the marker
+    of the visible (R) half-mesh is drawn in the colormap colour of its Kv, not the no-data grey."""
+    from herringbone.viewer.animation import MARKER_PROTRUSION_MM
+    from herringbone.viewer.app import NO_DATA_RGB, ViewerApp, source_from_gearset
+    from herringbone.viewer.cli import free_port
+
+    app = ViewerApp(source_from_gearset("pair_helical", {"stagger": 0.5}), port=free_port("127.0.0.1", 8491),
+                    fps=10.0)
+    page = None
+    try:
+        kin = app.data.kin
+        assert app.data.gearset.topology == "pair" and kin.N == 1
+        mid = (0.5 * kin.a * 1e-3, 0.0, 0.0)
+        position = (mid[0], 0.0, CAMERA_POSITION[2])
+        page = chromium.new_page(viewport={"width": W, "height": H})
+        page.set_default_timeout(LIMIT_S * 1000)
+        page.goto(app.url)
+        _wait_for(app.server.get_clients, "the page to connect to the viser server")
+        client = next(iter(app.server.get_clients().values()))
+        client.camera.position = position
+        client.camera.look_at = mid
+        client.camera.up_direction = (0.0, 1.0, 0.0)
+        t_set = time.time()
+        _wait_for(lambda: _camera_reported(client, t_set, position, mid),
+                  "the page to report the test's camera (top view of the pair, +y up)")
+        _wait_for(lambda: app.data.series is not None or app.data.status.startswith("integration failed"),
+                  "the on-demand series of the pair", lambda: app.data.status, poll=0.25)
+        assert app.data.series is not None, app.data.status
+        _pause(app, page)
+        f = kin.f
+        top = (kin.gap / 2 + kin.B) * 1e-3
+        z_marker = top + MARKER_PROTRUSION_MM * 1e-3
+        names = list(app.data.model.mesh_names)
+        r_half = names.index("R")
+
+        def show():
+            """Draw the current sample (paused); the frame count, pose, marker centre and colour sent."""
+            with app.lock:
+                app.render()
+                pose = app.frame_state()[2]
+                return app.frames, pose, app.last_centres[r_half].copy(), app.last_colors[r_half].astype(float)
+
+        shown = [show()]
+
+        def samples(pose, marker):
+            px = {"pinion": _project(client, np.array([[0.5 * f["sun"].r_f * 1e-3, 0.0, top]]))[0]}
+            c = pose.centres[0]
+            p = (c + 0.55 * f["planet"].r_f * np.array([0.0, 1.0])) * 1e-3
+            px["gear"] = _project(client, np.array([[p[0], p[1], top]]))[0]
+            px["background"] = _project(client, np.array([[mid[0], -1.15 * f["planet"].r_a * 1e-3, 0.0]]))[0]
+            px["marker R"] = _project(client, np.array([[marker[0], marker[1], z_marker]]))[0]
+            return px
+
+        covered = _covered(page, samples(shown[0][1], shown[0][2]))
+        assert not covered, f"sample points not on the 3D canvas (pixel, topmost element): {covered}"
+
+        def problems(img):
+            if app.frames != shown[0][0]:
+                shown[0] = show()
+                return ["a frame other than the paused one was sent after the pause"]
+            _, pose, marker, expected = shown[0]
+            out = []
+            for name, px in samples(pose, marker).items():
+                rgb = _patch(img, px, r=1 if name.startswith("marker") else 2)
+                r, g, b = rgb
+                if name == "pinion" and not (r > b + 60 and r > g):
+                    out.append(f"pinion not orange {_rgb(rgb)}")
+                elif name == "gear" and not (b > r + 25 and b > g):
+                    out.append(f"gear not blue {_rgb(rgb)}")
+                elif name == "background" and not min(rgb) > 200:
+                    out.append(f"background not white {_rgb(rgb)}")
+                elif name == "marker R" and not (np.linalg.norm(rgb - expected)
+                                                  < np.linalg.norm(rgb - np.array(NO_DATA_RGB, float))):
+                    out.append(f"marker R drawn {_rgb(rgb)} is not nearer its Kv colour {_rgb(expected)} "
+                               f"than the no-data grey {NO_DATA_RGB}")
+            return out
+
+        _wait_for_picture(page, problems, "pinion orange, gear blue, background white and the R marker in its "
+                                          "Kv colour", tmp_path)
+    finally:
+        if page is not None:
+            page.close()
+        app.stop()
+
+
+class _HoldingProxy:
+    """A TCP relay between the page and the viser server on 127.0.0.1 that can hold back what the server
+    sends: while held, the server's bytes are kept in order and delivered on release, as a page that
+    falls behind receives its updates late. (The viser page's websocket lives in a web worker, which
+    Playwright's websocket routing does not reach.)"""
+
+    def __init__(self, upstream_port: int):
+        import socket
+        import threading
+
+        self.upstream = upstream_port
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.port = self.listener.getsockname()[1]
+        self.lock = threading.Lock()
+        self.holding = False
+        self.held: list[tuple[object, bytes]] = []
+        self.held_bytes = 0
+        self.closed = False
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self):
+        import socket
+        import threading
+
+        while not self.closed:
+            try:
+                page_side, _ = self.listener.accept()
+            except OSError:
+                return
+            server_side = socket.create_connection(("127.0.0.1", self.upstream))
+            threading.Thread(target=self._relay, args=(page_side, server_side, False), daemon=True).start()
+            threading.Thread(target=self._relay, args=(server_side, page_side, True), daemon=True).start()
+
+    def _relay(self, src, dst, from_server: bool):
+        try:
+            while True:
+                data = src.recv(65536)
+                if not data:
+                    break
+                with self.lock:
+                    if from_server and self.holding:
+                        self.held.append((dst, data))
+                        self.held_bytes += len(data)
+                        continue
+                dst.sendall(data)
+        except OSError:
+            pass
+        finally:
+            for sock in (src, dst):
+                try:
+                    sock.close()
+                except OSError:
+                    pass
+
+    def hold(self):
+        with self.lock:
+            self.holding = True
+
+    def release(self):
+        with self.lock:
+            for dst, data in self.held:
+                try:
+                    dst.sendall(data)
+                except OSError:
+                    pass
+            self.held.clear()
+            self.holding = False
+
+    def close(self):
+        self.closed = True
+        self.listener.close()
+
+
+@pytest.mark.browser
+def test_a_late_row_update_does_not_overwrite_a_typed_row(results_dir, chromium):
+    """The server's update of the row box is held back on its way to the page (a TCP relay between them)
+    while the user types another row, then delivered: the page ends showing the row the server selected,
+    the typed one, not the late value. Before, the late update stayed in the box and the server, which
+    already held the typed row, sent nothing after it."""
+    from herringbone.viewer.app import ViewerApp, source_from_dir
+    from herringbone.viewer.cli import free_port
+
+    # no animation and no kernel warm-up: only the GUI's messages go through the relay
+    app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8511), start_loop=False,
+                    warm_up=False)
+    proxy = _HoldingProxy(app.port)
+    page = chromium.new_page(viewport={"width": W, "height": H})
+    try:
+        page.set_default_timeout(LIMIT_S * 1000)
+        page.goto(f"http://127.0.0.1:{proxy.port}")
+        _wait_for(app.server.get_clients, "the page to connect to the viser server through the relay")
+        box = page.locator(f'[id="{app.row_input._impl.uuid}"]')
+        start = app.selected
+        assert start not in (2, 3)
+        _wait_for(lambda: box.input_value() == str(start), f"the page to show the opening row {start}")
+        proxy.hold()
+        app.select(2)                           # the server's update of the row box: held back
+        _wait_for(lambda: proxy.held_bytes > 0, "the server to send the page its selection of row 2")
+        assert box.input_value() == str(start)  # the page has not seen it
+        box.fill("3")
+        box.press("Enter")
+        _wait_for(lambda: app.selected == 3, "the server to select the typed row 3",
+                  lambda: f"server on variant {app.selected}")
+        proxy.release()                         # row 2 arrives now, after the typed 3
+        marker = "late-update marker: every earlier update has been applied"
+        app.status_md.content = marker
+        _wait_for(lambda: page.get_by_text(marker).count() > 0, "the page to show a text sent after the held updates")
+        assert box.input_value() == str(app.selected) == "3", (
+            f"the page's row box shows {box.input_value()}, the server holds {app.selected}")
+    finally:
+        page.close()
+        proxy.close()
+        app.stop()
 
 
 # ------------------------------------------------------------------ the command line (no browser needed)

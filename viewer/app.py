@@ -3,8 +3,8 @@
 A :class:`Source` is what is viewed: a results directory (a study's variants, their summary rows,
 Poincare sections and the stored time series of some) or a single gear set. The variant shown is
 chosen by its factor values or its row; a variant without a stored time series is integrated on
-demand (one variant, at the study's settings, in a background thread), the rigid motion playing
-meanwhile with grey markers.
+demand (one variant, at the study's settings, on the process's one Taichi thread), the rigid motion
+playing meanwhile with grey markers. A planetary set or a pair (``topology: pair``) is drawn.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ MM = 1e-3                      # scene units are metres
 COLORS = {"sun": (214, 140, 64), "planet": (52, 96, 168), "ring": (128, 128, 136),
           "carrier": (84, 84, 96)}
 NO_DATA_RGB = (60, 60, 60)
-GEOMETRY_KEYS = ("z_sun", "z_planet", "z_ring", "n_planets", "planet_angles_deg", "module_mm",
-                 "pressure_angle_deg", "helix_angle_deg", "face_width_mm", "addendum_coef", "gap_mm",
+GEOMETRY_KEYS = ("topology", "z_sun", "z_planet", "z_ring", "z_pinion", "z_gear", "n_planets", "planet_angles_deg",
+                 "module_mm", "pressure_angle_deg", "helix_angle_deg", "face_width_mm", "addendum_coef", "gap_mm",
                  "halves", "stagger", "gamma_rs")
 
 
@@ -147,8 +147,6 @@ def source_from_gearset(spec: str, overrides: dict | None = None) -> Source:
     from herringbone.parameters.loading import load_gearset
 
     gs = load_gearset(spec, overrides or {})
-    if not gs.is_planetary:
-        raise InputError("the viewer draws planetary sets only", source=spec, key="topology")
     return Source(title=f"gear set {spec}", n_variants=1, factors=[], single=gs)
 
 
@@ -163,16 +161,47 @@ class VariantData:
     q: np.ndarray | None = None      # (samples, n) vibratory coordinates, m
     poincare: tuple | None = None
     status: str = ""
+    run_row: dict = field(default_factory=dict)    # the engine's summary row of an on-demand integration
+    integrated_on: str = ""                        # the thread that ran it (the process's Taichi thread)
 
     def attach(self, series: dict) -> None:
         self.series = {k: np.asarray(v) for k, v in series.items()}
         self.q = vibratory_coordinates(self.model, self.series["delta_um"], self.series["t_s"])
 
 
+@dataclass(frozen=True)
+class OnDemand:
+    """One variant integrated for the viewer: its record-window series, Poincare section and summary row."""
+
+    series: dict
+    poincare: tuple
+    row: dict
+    thread: str
+
+
+def _integrate_here(gs: GearSet, settings: RunSettings, decimate: int) -> OnDemand:
+    from herringbone.integrate.ensemble import run_batch
+
+    res = run_batch([gs], settings, time_series_rows=[0], decimate=decimate)
+    return OnDemand(series=res.series[0],
+                    poincare=(np.asarray(res.poincare_defl_um[0]), np.asarray(res.poincare_rate_mm_s[0])),
+                    row=res.rows()[0], thread=threading.current_thread().name)
+
+
+def integrate_variant(gs: GearSet, settings: RunSettings, decimate: int) -> OnDemand:
+    """Integrate one variant with the engine, on the process's one Taichi thread.
+
+    Requests come from the viewer's per-request threads (and may overlap: a user typing rows, several
+    browser tabs); Taichi must not be entered from two threads at once, so they queue there."""
+    from herringbone.integrate.taichi_thread import on_taichi_thread
+
+    return on_taichi_thread(_integrate_here, gs, settings, decimate)
+
+
 # ---------------------------------------------------------------------------------------------- app
 class ViewerApp:
     def __init__(self, source: Source, host: str = "127.0.0.1", port: int = 8080, *, start_loop: bool = True,
-                 fps: float = 30.0, verbose: bool = False):
+                 fps: float = 30.0, verbose: bool = False, warm_up: bool = True):
         import viser
 
         self.source = source
@@ -205,6 +234,9 @@ class ViewerApp:
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self._build_gui()
         self.select(source.first_stored())
+        self.warm_up = None
+        if warm_up and self.data.series is not None:
+            self.warm_up = self._warm_up_kernel()
         self._thread = None
         if start_loop:
             self._thread = threading.Thread(target=self._loop, name="viewer-animation", daemon=True)
@@ -250,11 +282,7 @@ class ViewerApp:
             self.planet_dd = gui.add_dropdown("Kv plot: planet", ("1",), initial_value="1")
             self.kv_plot = gui.add_uplot(
                 data=(np.array([0.0, 1.0]),) + tuple(np.array([1.0, 1.0]) for _ in range(5)),
-                series=({"label": "t / T_m"}, {"label": "sp L", "stroke": "#1f77b4", "width": 1.5},
-                        {"label": "sp R", "stroke": "#17becf", "width": 1.5},
-                        {"label": "rp L", "stroke": "#d62728", "width": 1.5},
-                        {"label": "rp R", "stroke": "#ff9896", "width": 1.5},
-                        {"label": "now", "stroke": "#000000", "width": 2}),
+                series=_kv_series(pair=False),
                 title="Kv = F / F0 (planet's meshes; black: now)", aspect=1.6,
                 scales={"x": {"time": False}, "y": {"auto": True}})
         with gui.add_folder("Poincare section"):
@@ -293,6 +321,14 @@ class ViewerApp:
             return
         if 0 <= i < self.source.n_variants and i != self.selected:
             self.select(i)
+        else:                   # a row already shown, or out of range: the page gets the server's row back
+            with self.lock:
+                self._guard = True
+                try:
+                    self.row_input.value = self.selected
+                    self._resend_selection()
+                finally:
+                    self._guard = False
 
     def _on_play(self, _event) -> None:
         self.playing = not self.playing
@@ -308,7 +344,7 @@ class ViewerApp:
                 self.render()
 
     # ------------------------------------------------------------------ selection
-    def select(self, i: int) -> None:
+    def select(self, i: int) -> VariantData:
         """Show variant i: rebuild the scene if its geometry differs, load or compute its series."""
         gs, settings = self.source.gearset(i)
         model = assemble(gs)
@@ -317,6 +353,14 @@ class ViewerApp:
             if key != self._geo_key:
                 drawing = build(gs, model.geometry)
                 self._build_scene(drawing)
+                self.kv_plot.series = _kv_series(drawing.is_pair)
+                self.kv_plot.title = ("Kv = F / F0 (the pair's half-meshes; black: now)" if drawing.is_pair
+                                      else "Kv = F / F0 (planet's meshes; black: now)")
+                self.planet_dd.visible = not drawing.is_pair
+                # a pair is framed about the middle of its centre distance (the gear is on +x)
+                cx = 0.5 * model.geometry.center_distance * MM if drawing.is_pair else 0.0
+                self.server.initial_camera.look_at = (cx, 0.0, 0.0)
+                self.server.initial_camera.position = (cx, -0.42, 0.55)
                 self._geo_key = key
                 self._drawing = drawing
             kin = Kinematics(model, self._drawing)
@@ -332,11 +376,12 @@ class ViewerApp:
                 if self.waveform_toggle is not None and "waveform" in self.factor_dd:
                     self.waveform_toggle.value = "TW" if self.factor_dd["waveform"].value == "trapezoid" else "SW"
                 self.row_input.value = i
+                self._resend_selection()
                 names = tuple(model.mesh_names)
                 self.poinc_dd.options = names
                 if self.poinc_dd.value not in names:
                     self.poinc_dd.value = names[0]
-                self.planet_dd.options = tuple(str(k + 1) for k in range(gs.n_planets))
+                self.planet_dd.options = tuple(str(k + 1) for k in range(gs.n_planets or 1))
             finally:
                 self._guard = False
         data.poincare = self.source.poincare(i)
@@ -350,32 +395,31 @@ class ViewerApp:
             data.status = "integrating on demand..."
             self._start_integration(data, settings)
         self._update_params()
+        return data
 
     def _start_integration(self, data: VariantData, settings: RunSettings) -> None:
         self.progress.visible = True
         self.progress.value = 5.0
-        self._jobs += 1
+        with self.lock:
+            self._jobs += 1
         t0 = time.perf_counter()
 
         def work():
-            from herringbone.integrate.ensemble import run_batch
-
             try:
-                res = run_batch([data.gearset], settings, time_series_rows=[0], decimate=self.source.decimate)
-                series = res.series[0]
-                poinc = (np.asarray(res.poincare_defl_um[0]), np.asarray(res.poincare_rate_mm_s[0]))
+                done = integrate_variant(data.gearset, settings, self.source.decimate)
                 with self.lock:
-                    data.attach(series)
+                    data.attach(done.series)
                     if data.poincare is None:
-                        data.poincare = poinc
-                    row = res.rows()[0]
+                        data.poincare = done.poincare
                     data.status = (f"integrated on demand in {time.perf_counter() - t0:.1f} s "
-                                   f"({row.get('status', 'ok')})")
-                    data.run_row = row
+                                   f"({done.row.get('status', 'ok')})")
+                    data.run_row = done.row
+                    data.integrated_on = done.thread
             except Exception as exc:  # noqa: BLE001 - shown in the GUI, the server keeps running
                 data.status = f"integration failed: {exc}"
             finally:
-                self._jobs -= 1
+                with self.lock:
+                    self._jobs -= 1
                 if self.data is data:
                     self.progress.visible = False
                     self._after_series(data)
@@ -391,6 +435,38 @@ class ViewerApp:
 
         threading.Thread(target=work, name=f"integrate-{data.index}", daemon=True).start()
         threading.Thread(target=ticker, daemon=True).start()
+
+    def _resend_selection(self) -> None:
+        """Send the row box's and factor dropdowns' values to every page again, even where unchanged.
+
+        A page applies the server's GUI updates in the order they were sent, but it may apply one late
+        (a browser behind on a playing scene gets them seconds later). An update sent before the user
+        typed a row would then overwrite the typed row in the box, and the server, which already holds
+        that row, would send nothing more (viser sends a value only when it changes, and never back to
+        the page it came from). Sending the values of every selection again puts an update behind any
+        stale one, so the page's last word is always the server's current selection."""
+        handles = [self.row_input, *self.factor_dd.values()]
+        for h in handles:
+            queue = getattr(h, "_queue_update", None)
+            if queue is not None:
+                queue("value", h.value)
+
+    def _warm_up_kernel(self):
+        """Trace and load the opening variant's kernel on the Taichi thread in the background.
+
+        A process pays for Taichi once, at its first kernel call, even with the compiled kernel in the
+        offline cache: importing and initialising Taichi, turning the kernel's Python into Taichi IR (the
+        cache key) and loading the cached code (seconds; docs/viewer.md). The viewer opens on a stored
+        series, so that time passes while the user looks at it; a later on-demand integration of a
+        variant of the same kernel shape then costs its integration alone. A one-period run has the
+        shape of the full one (the shape depends on the model and the reductions, not on the periods)."""
+        import dataclasses
+
+        from herringbone.integrate.taichi_thread import submit_on_taichi_thread
+
+        gs, settings = self.source.gearset(self.data.index)
+        short = dataclasses.replace(settings, transient_periods=0, record_periods=1)
+        return submit_on_taichi_thread(_integrate_here, gs, short, 1)
 
     def _after_series(self, data: VariantData) -> None:
         if data.series is not None:
@@ -427,14 +503,19 @@ class ViewerApp:
             lines.append(f"- {name}: {fmt_value(v)}")
         row = self.source.row(d.index) or getattr(d, "run_row", {})
         for k in ("status", "regime", "dynamics", "period", "kv_max_sp", "kv_max_rp", "sep_frac_sp",
-                  "back_frac_sp", "case_sp", "case_rp"):
+                  "back_frac_sp", "case_sp", "case_rp", "kv_max", "sep_frac", "back_frac", "case"):
             if k in row:
                 lines.append(f"- {k}: {fmt_value(row[k])}")
         geo = d.model.geometry
-        lines += ["", f"- z = {gs.z_sun}/{gs.z_planet}/{gs.z_ring}, N = {gs.n_planets}, m_n = {gs.module_mm:g} mm",
-                  f"- helix {gs.helix_angle_deg:.4g} deg, B = {gs.face_width_mm:g} mm per half, gap {gs.gap_mm:g} mm",
-                  f"- eps_alpha sp/rp = {geo.meshes['sp'].eps_alpha:.3f}/{geo.meshes['rp'].eps_alpha:.3f}, "
-                  f"eps_beta = {geo.meshes['sp'].eps_beta:.3f}",
+        if gs.is_planetary:
+            lines += ["", f"- z = {gs.z_sun}/{gs.z_planet}/{gs.z_ring}, N = {gs.n_planets}, m_n = {gs.module_mm:g} mm",
+                      f"- eps_alpha sp/rp = {geo.meshes['sp'].eps_alpha:.3f}/{geo.meshes['rp'].eps_alpha:.3f}, "
+                      f"eps_beta = {geo.meshes['sp'].eps_beta:.3f}"]
+        else:
+            lines += ["", f"- pair: z = {gs.z_pinion}/{gs.z_gear} (pinion orange, gear blue), "
+                          f"m_n = {gs.module_mm:g} mm",
+                      f"- eps_alpha = {geo.meshes[''].eps_alpha:.3f}, eps_beta = {geo.meshes[''].eps_beta:.3f}"]
+        lines += [f"- helix {gs.helix_angle_deg:.4g} deg, B = {gs.face_width_mm:g} mm per half, gap {gs.gap_mm:g} mm",
                   f"- {gs.speed_rpm:g} r/min, {gs.torque_nm:g} N m, backlash b = {gs.backlash_um:g} um, {gs.waveform}"]
         self.params_md.content = "\n".join(lines)
 
@@ -444,28 +525,30 @@ class ViewerApp:
             h.remove()
         self._handles = {}
         sc = self.server.scene
-        N = drawing.gearset.n_planets
+        N = drawing.gearset.n_planets or 1          # a pair: its gear drawn as the one planet
         with self.server.atomic():
             for side in drawing.sides:
-                b = drawing.ring[side]
-                self._handles[f"ring_{side}"] = sc.add_mesh_simple(
-                    f"/gears/ring_{side}", b.vertices * MM, b.faces, color=COLORS["ring"], side="double",
-                    cast_shadow=False, receive_shadow=False)
+                if not drawing.is_pair:
+                    b = drawing.ring[side]
+                    self._handles[f"ring_{side}"] = sc.add_mesh_simple(
+                        f"/gears/ring_{side}", b.vertices * MM, b.faces, color=COLORS["ring"], side="double",
+                        cast_shadow=False, receive_shadow=False)
                 b = drawing.sun[side]
                 self._handles[f"sun_{side}"] = sc.add_mesh_simple(
-                    f"/gears/sun_{side}", b.vertices * MM, b.faces, color=COLORS["sun"], side="double",
-                    cast_shadow=False, receive_shadow=False)
+                    f"/gears/{drawing.gear_names['sun']}_{side}", b.vertices * MM, b.faces, color=COLORS["sun"],
+                    side="double", cast_shadow=False, receive_shadow=False)
                 b = drawing.planet[side]
                 self._handles[f"planet_{side}"] = sc.add_batched_meshes_simple(
-                    f"/gears/planet_{side}", b.vertices * MM, b.faces,
+                    f"/gears/{drawing.gear_names['planet']}_{side}", b.vertices * MM, b.faces,
                     batched_wxyzs=np.tile([1.0, 0, 0, 0], (N, 1)), batched_positions=np.zeros((N, 3)),
                     batched_colors=np.tile(COLORS["planet"], (N, 1)).astype(np.uint8), lod="off", side="double",
                     cast_shadow=False, receive_shadow=False)
-            v, f = drawing.carrier
-            self._handles["carrier"] = sc.add_mesh_simple("/gears/carrier", v * MM, f, color=COLORS["carrier"],
-                                                          side="double", cast_shadow=False, receive_shadow=False)
+            if drawing.carrier is not None:
+                v, f = drawing.carrier
+                self._handles["carrier"] = sc.add_mesh_simple("/gears/carrier", v * MM, f, color=COLORS["carrier"],
+                                                              side="double", cast_shadow=False, receive_shadow=False)
             unit_v, unit_f = _unit_box()
-            M = 2 * N * len(drawing.sides)
+            M = (1 if drawing.is_pair else 2) * N * len(drawing.sides)      # one marker per half-mesh
             self._handles["markers"] = sc.add_batched_meshes_simple(
                 "/markers", unit_v, unit_f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (M, 1)),
                 batched_positions=np.zeros((M, 3)), batched_scales=np.full((M, 3), 0.01),
@@ -510,7 +593,8 @@ class ViewerApp:
                     h = self._handles[f"planet_{side}"]
                     h.batched_wxyzs = quat_z(pose.planet[side]).astype(np.float32)
                     h.batched_positions = np.column_stack([pose.centres * MM, np.zeros(N)]).astype(np.float32)
-                self._handles["carrier"].wxyz = quat_z(pose.carrier)
+                if "carrier" in self._handles:
+                    self._handles["carrier"].wxyz = quat_z(pose.carrier)
                 mk = self._handles["markers"]
                 mk.batched_positions = (centres * MM).astype(np.float32)
                 mk.batched_wxyzs = quat_z(angles).astype(np.float32)
@@ -538,8 +622,11 @@ class ViewerApp:
         lo, hi = max(0, k - half), min(n, k + half + 1)
         names = list(d.model.mesh_names)
         p = self.planet_dd.value
-        cols = [names.index(f"{kind}{p}{s}") for kind in ("sp", "rp") for s in ("L", "R")
-                if f"{kind}{p}{s}" in names]
+        if d.gearset.is_planetary:
+            cols = [names.index(f"{kind}{p}{s}") for kind in ("sp", "rp") for s in ("L", "R")
+                    if f"{kind}{p}{s}" in names]
+        else:                                   # a pair's L and R half-meshes
+            cols = list(range(len(names)))
         x = (ts[lo:hi] - ts[0]) / d.model.T_m
         ys = [np.nan_to_num(kv[lo:hi, c]) for c in cols]
         while len(ys) < 4:                      # a single-helical set has no R meshes: repeat L
@@ -571,6 +658,19 @@ class ViewerApp:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self.server.stop()
+
+
+def _kv_series(pair: bool) -> tuple:
+    """uPlot series of the Kv plot: a planet's four half-meshes, or a pair's two (the other two unused)."""
+    if pair:
+        meshes = ({"label": "L", "stroke": "#1f77b4", "width": 1.5}, {"label": "R", "stroke": "#17becf", "width": 1.5},
+                  {"label": "-", "stroke": "#ffffff", "width": 0}, {"label": "-", "stroke": "#ffffff", "width": 0})
+    else:
+        meshes = ({"label": "sp L", "stroke": "#1f77b4", "width": 1.5},
+                  {"label": "sp R", "stroke": "#17becf", "width": 1.5},
+                  {"label": "rp L", "stroke": "#d62728", "width": 1.5},
+                  {"label": "rp R", "stroke": "#ff9896", "width": 1.5})
+    return ({"label": "t / T_m"},) + meshes + ({"label": "now", "stroke": "#000000", "width": 2},)
 
 
 def _unit_box():
