@@ -37,13 +37,13 @@ from herringbone.model.derived import summary_columns
 from herringbone.results.store import ResultsDir, new_manifest
 from herringbone.study.designs import from_unit, resolve_row
 from herringbone.study.optimize_spec import OptimizeSpec
-from herringbone.study.progress import Progress, StopFlag
 from herringbone.study.schema import Study
+from herringbone.study.session import RUN_FILES, Progress, StopFlag, refuse_foreign_dir, reuse_results_dir
 
 STORAGE_NAME = "optuna.db"
 TRIALS_TABLE = "trials"
 EXIT_INTERRUPTED = 130
-_OWN_FILES = {"study.yaml", "study.source.yaml", "manifest.json", "chunks", ".lock", STORAGE_NAME}
+_OWN_FILES = RUN_FILES | {STORAGE_NAME, f"{STORAGE_NAME}-journal"}
 
 
 def _optuna():
@@ -255,28 +255,14 @@ def _trial_row(study: Study, r: int, slot: int, number: int, params: dict, inner
 # ------------------------------------------------------------------------------------------ the run
 def _prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool, study_text: str):
     store = ResultsDir(out_dir)
-    if store.exists():
-        manifest = store.read_manifest()
-        if restart:
-            store.clear()
-        elif manifest.get("fingerprint") != study.fingerprint():
-            raise InputError(f"{out_dir} holds results of a different study (or of this study before it "
-                             f"changed); use --restart to start over there, or choose another --out",
-                             source=study.path)
-        elif not resume:
-            if manifest.get("complete"):
-                raise InputError(f"{out_dir} already holds the complete results of this study; use --resume "
-                                 f"(nothing to do) or --restart", source=study.path)
-            raise InputError(f"{out_dir} holds an unfinished run of this study; use --resume to continue it, "
-                             f"or --restart to start over", source=study.path)
-        else:
-            return store, manifest
-    else:
-        # a start that died before its first manifest: its storage may hold committed rounds of nothing
-        # that the directory records, so it starts over
-        for name in (STORAGE_NAME, f"{STORAGE_NAME}-journal"):
-            if (out_dir / name).exists():
-                (out_dir / name).unlink()
+    manifest = reuse_results_dir(store, study, out_dir, resume=resume, restart=restart)
+    if manifest is not None:
+        return store, manifest
+    # a start that died before its first manifest: its storage may hold committed rounds of nothing
+    # that the directory records, so it starts over
+    for name in (STORAGE_NAME, f"{STORAGE_NAME}-journal"):
+        if (out_dir / name).exists():
+            (out_dir / name).unlink()
     spec = study.optimize
     out_dir.mkdir(parents=True, exist_ok=True)
     store.write_text("study.yaml", "# resolved study: every default filled in\n"
@@ -294,10 +280,7 @@ def run_optimize(study: Study, out_dir: str | Path, *, resume: bool = False, res
     """Run (or resume) an optimisation study into ``out_dir``; 0 when done, 130 if stopped by Ctrl-C."""
 
     out_dir = Path(out_dir)
-    if out_dir.exists() and not (out_dir / "manifest.json").exists() and any(
-            p.name not in _OWN_FILES and not p.name.startswith(".") for p in out_dir.iterdir()):
-        raise InputError(f"{out_dir} exists and is not a herringbone results directory; choose another --out",
-                         source=study.path)
+    refuse_foreign_dir(out_dir, _OWN_FILES, study.path)
     _optuna()
     with ResultsDir(out_dir).lock():
         store, manifest = _prepare(study, out_dir, resume=resume, restart=restart, study_text=study_text)

@@ -12,16 +12,15 @@ import yaml
 
 from herringbone.errors import InputError
 from herringbone.integrate.ensemble import convergence_check
-from herringbone.results.store import LOCK_NAME, ORBIT_TABLES, ResultsDir, new_manifest
+from herringbone.results.store import ORBIT_TABLES, ResultsDir, new_manifest
 from herringbone.study.designs import count_variants, design_table
 from herringbone.study.execute import run_chunk, run_settings_for, variant
 from herringbone.study.optimize import run_optimize
 from herringbone.study.plan import ChunkPlan, initial_states, plan_chunks, record_chunk
-from herringbone.study.progress import Progress, StopFlag
 from herringbone.study.schema import Study
 from herringbone.study.sensitivity import sobol_indices
+from herringbone.study.session import RUN_FILES, Progress, StopFlag, refuse_foreign_dir, reuse_results_dir
 
-_OWN_FILES = {"study.yaml", "study.source.yaml", "variants.parquet", "manifest.json", "chunks", LOCK_NAME}
 EXIT_INTERRUPTED = 130
 
 
@@ -40,28 +39,12 @@ def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool,
     store = ResultsDir(out_dir)
     plans = plan_chunks(study)
     n = count_variants(study)
-    if store.exists():
-        manifest = store.read_manifest()
-        if restart:
-            store.clear()
-        elif manifest.get("fingerprint") != study.fingerprint():
-            raise InputError(f"{out_dir} holds results of a different study (or of this study before it "
-                             f"changed); use --restart to start over there, or choose another --out",
-                             source=study.path)
-        elif not resume:
-            if manifest.get("complete"):
-                raise InputError(f"{out_dir} already holds the complete results of this study; use --resume "
-                                 f"(nothing to do) or --restart", source=study.path)
-            raise InputError(f"{out_dir} holds an unfinished run of this study; use --resume to continue it, "
-                             f"or --restart to start over", source=study.path)
-        else:
-            return store, manifest, plans
-    elif out_dir.exists() and any(p.name not in _OWN_FILES and not p.name.startswith(".")
-                                  for p in out_dir.iterdir()):
-        # A directory holding only our own files without a manifest is a start that died before its
-        # first write of the manifest: it is safe to begin again there.
-        raise InputError(f"{out_dir} exists and is not a herringbone results directory; choose another --out",
-                         source=study.path)
+    existed = store.exists()
+    manifest = reuse_results_dir(store, study, out_dir, resume=resume, restart=restart)
+    if manifest is not None:
+        return store, manifest, plans
+    if not existed:
+        refuse_foreign_dir(out_dir, RUN_FILES, study.path)
     out_dir.mkdir(parents=True, exist_ok=True)
     resolved = study.resolved()
     store.write_text("study.yaml", "# resolved study: every default filled in\n"
@@ -96,11 +79,7 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
         return run_optimize(study, out_dir, resume=resume, restart=restart, stream=stream, study_text=study_text,
                             workers=workers, scheduler=scheduler)
     check_variants(study)               # every variant a valid gear set, before anything is written
-    if out_dir.exists() and not (out_dir / "manifest.json").exists() and any(
-            p.name not in _OWN_FILES and not p.name.startswith(".") for p in out_dir.iterdir()):
-        # checked before the lock file is made, so a foreign directory is left untouched
-        raise InputError(f"{out_dir} exists and is not a herringbone results directory; choose another --out",
-                         source=study.path)
+    refuse_foreign_dir(out_dir, RUN_FILES, study.path)
     with ResultsDir(out_dir).lock():
         return _run_locked(study, out_dir, resume=resume, restart=restart, workers=workers,
                            scheduler=scheduler, stream=stream, study_text=study_text)

@@ -1,5 +1,5 @@
-"""Progress of a long run on the terminal, and the Ctrl-C rule of every study run (shared by the chunked
-runner and the optimiser)."""
+"""What every study run shares: the progress line of a long run, the Ctrl-C rule (finish the chunk in
+flight), and the rules for reusing a results directory (resume, restart, a foreign directory refused)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,48 @@ import math
 import signal
 import sys
 import time
+from pathlib import Path
+
+from herringbone.errors import InputError
+from herringbone.results.store import LOCK_NAME, ResultsDir
+
+# The files a run writes at the top of its results directory before its first manifest.
+RUN_FILES = frozenset({"study.yaml", "study.source.yaml", "variants.parquet", "manifest.json", "chunks", LOCK_NAME})
+
+
+def refuse_foreign_dir(out_dir: Path, own_files, source) -> None:
+    """Refuse an existing ``out_dir`` that holds no manifest but files no run of this kind writes;
+    checked before the lock file is made, so a foreign directory is left untouched. A directory holding
+    only a run's own files without a manifest is a start that died before its first manifest: it is safe
+    to begin again there."""
+    if out_dir.exists() and not (out_dir / "manifest.json").exists() and any(
+            p.name not in own_files and not p.name.startswith(".") for p in out_dir.iterdir()):
+        raise InputError(f"{out_dir} exists and is not a herringbone results directory; choose another --out",
+                         source=source)
+
+
+def reuse_results_dir(store: ResultsDir, study, out_dir: Path, *, resume: bool, restart: bool) -> dict | None:
+    """The manifest of the run to resume in ``store``, or None to start afresh (``restart`` clears it).
+
+    Refused in one line: results of another study (or of this one before it changed), a complete run
+    without ``--resume``, an unfinished one without ``--resume`` or ``--restart``."""
+    if not store.exists():
+        return None
+    manifest = store.read_manifest()
+    if restart:
+        store.clear()
+        return None
+    if manifest.get("fingerprint") != study.fingerprint():
+        raise InputError(f"{out_dir} holds results of a different study (or of this study before it "
+                         f"changed); use --restart to start over there, or choose another --out",
+                         source=study.path)
+    if not resume:
+        if manifest.get("complete"):
+            raise InputError(f"{out_dir} already holds the complete results of this study; use --resume "
+                             f"(nothing to do) or --restart", source=study.path)
+        raise InputError(f"{out_dir} holds an unfinished run of this study; use --resume to continue it, "
+                         f"or --restart to start over", source=study.path)
+    return manifest
 
 
 class Progress:
