@@ -20,7 +20,8 @@ from herringbone.model.geometry import beta0_deg
 from herringbone.parameters.gearset import INTEGER_PARAMETERS, GearSet
 from herringbone.parameters.loading import gearset_from_mapping
 from herringbone.parameters.run_settings import FACTOR_SETTINGS, INTEGER_SETTINGS
-from herringbone.study.schema import Factor, Study, count_variants
+from herringbone.study.factors import Factor
+from herringbone.study.schema import Study, count_variants
 
 __all__ = ["SPECIAL_COLUMNS", "count_variants", "design_table", "resolve_row"]
 

@@ -28,6 +28,7 @@ from typing import Any
 from herringbone.errors import brief, nearest
 from herringbone.integrate.metrics import PER_MESH_METRICS, kind_columns, mesh_columns
 from herringbone.parameters.gearset import INTEGER_PARAMETERS, PARAMETER_NAMES
+from herringbone.study.factors import check_levels, parse_factor
 
 OPTIMIZE_KEYS = ("variables", "evaluate", "objectives", "constraints", "trials", "trials_per_round", "sampler")
 EVALUATE_KEYS = ("grid", "noise", "noise_samples")
@@ -177,7 +178,6 @@ def result_columns(gs) -> set[str]:
 
 
 def _variable(ctx, name: str, spec: Any, overrides: dict):
-    from herringbone.study.schema import _check_levels, _factor
 
     key = f"optimize.variables.{name}"
     if name not in PARAMETER_NAMES:
@@ -188,8 +188,8 @@ def _variable(ctx, name: str, spec: Any, overrides: dict):
         raise ctx.error(key, "the topology cannot be a design variable (run one study per topology)")
     if name in overrides:
         raise ctx.error(key, "also fixed under 'set': a parameter is either set or varied")
-    f = _factor(ctx, name, spec, prefix="optimize.variables")
-    _check_levels(ctx, f, spec, prefix="optimize.variables")
+    f = parse_factor(ctx, name, spec, prefix="optimize.variables")
+    check_levels(ctx, f, spec, prefix="optimize.variables")
     if name == "model" and "translational" in (f.levels or ()):
         raise ctx.error(key, "time integration is not available for model 'translational' yet")
     integer = name in INTEGER_PARAMETERS
@@ -248,7 +248,6 @@ def _items(ctx, value: Any, key: str) -> list:
 
 def parse_optimize(ctx, spec: Any, base_gs, overrides: dict) -> OptimizeSpec:
     """Validate the ``optimize`` block (``ctx`` is the schema's located-error context)."""
-    from herringbone.study.schema import _check_levels, _factor
 
     m = ctx.mapping(spec, "optimize", OPTIMIZE_KEYS)
     if "variables" not in m:
@@ -269,10 +268,10 @@ def parse_optimize(ctx, spec: Any, base_gs, overrides: dict) -> OptimizeSpec:
             raise ctx.error(key, "not a gear-set parameter" + (f" (did you mean '{hint}'?)" if hint else ""))
         if n in names or n in overrides:
             raise ctx.error(key, "also a design variable or under 'set'")
-        f = _factor(ctx, str(n), s, prefix="optimize.evaluate.grid")
+        f = parse_factor(ctx, str(n), s, prefix="optimize.evaluate.grid")
         if f.continuous:
             raise ctx.error(key, "a grid needs levels (a list, linspace or range)")
-        _check_levels(ctx, f, s, prefix="optimize.evaluate.grid")
+        check_levels(ctx, f, s, prefix="optimize.evaluate.grid")
         grid.append(f)
     noise_m = ctx.mapping(ev.get("noise") or {}, "optimize.evaluate.noise", None)
     noise = []
@@ -283,8 +282,8 @@ def parse_optimize(ctx, spec: Any, base_gs, overrides: dict) -> OptimizeSpec:
             raise ctx.error(key, "not a gear-set parameter" + (f" (did you mean '{hint}'?)" if hint else ""))
         if n in names or n in overrides or n in grid_m:
             raise ctx.error(key, "also a design variable, a grid factor or under 'set'")
-        f = _factor(ctx, str(n), s, prefix="optimize.evaluate.noise")
-        _check_levels(ctx, f, s, prefix="optimize.evaluate.noise")
+        f = parse_factor(ctx, str(n), s, prefix="optimize.evaluate.noise")
+        check_levels(ctx, f, s, prefix="optimize.evaluate.noise")
         noise.append(f)
     if noise:
         n_noise = ctx.integer(ev.get("noise_samples", 4), "optimize.evaluate.noise_samples", lo=1, hi=MAX_INNER)
