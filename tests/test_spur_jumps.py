@@ -76,6 +76,7 @@ def test_step_cuts_account_for_every_jump_once(spur_planetary):
     assert np.abs(found - np.sort(bases)).max() < JUMP_TOL / S * 10
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["pair_spur", "paper2016_spur"])
 def test_split_steps_keep_rk4_fourth_order_on_spur_sets(name, spur_pair, spur_planetary):
     """The end state after 36 mesh periods from rest: halving the step divides its error (against 2048
@@ -91,6 +92,7 @@ def test_split_steps_keep_rk4_fourth_order_on_spur_sets(name, spur_pair, spur_pl
     assert err[64] / err[128] > 12.0 and err[128] / err[256] > 12.0, err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["pair_impacts", "planetary_te"])
 def test_ensemble_equals_the_numpy_reference_at_equal_split_steps(case, spur_pair, spur_planetary):
     """The kernel and the reference take the same sub-steps and the same one-sided forces at the jumps:
@@ -129,6 +131,7 @@ def test_default_steps_give_converged_peaks_on_spur_sets(name, spur_pair, spur_p
     assert base.rows()[0]["regime"] == fine.rows()[0]["regime"]
 
 
+@pytest.mark.slow
 def test_shooting_on_a_spur_pair_matches_brute_force_and_its_monodromy_is_the_period_map_derivative(spur_pair):
     """Shooting restarts at the jumps: its orbit's peaks equal the ensemble's at equal steps, and its
     monodromy (tangents through the same sub-steps) equals a central finite difference of the discrete
@@ -153,6 +156,7 @@ def test_shooting_on_a_spur_pair_matches_brute_force_and_its_monodromy_is_the_pe
     assert np.abs(fd - mono[0]).max() < 1e-6 * np.abs(mono[0]).max()
 
 
+@pytest.mark.slow
 def test_reference_solver_splits_the_same_steps_through_run_settings(spur_pair):
     """A study's steps per period reach the splitting unchanged: a variant's own S
     (``dataclasses.replace``) gives the same result through the ensemble as the reference."""

@@ -17,6 +17,9 @@ from herringbone.parameters.gearset import SUPPORT_STIFFNESS_NAMES
 from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
 
+# Every test here compiles or runs a Taichi kernel.
+pytestmark = pytest.mark.slow
+
 # Short windows: the checks are of the integrators, not of a settled response.
 SHORT = RunSettings(transient_periods=4, record_periods=12)
 
@@ -98,7 +101,6 @@ def test_ensemble_within_half_a_percent_of_dop853_on_the_same_equations(ensemble
         assert _rel(row[k], ref[k]) < 5e-3, (k, row[k], ref[k])
 
 
-@pytest.mark.slow
 def test_paper_set_ensemble_within_half_a_percent_of_dop853(ensemble_short):
     """The paper set's translational model (23 coordinates, both flanks, elastic pins): the kernel's
     fixed RK4 at the default steps within 0.5 % of DOP853 at rtol 1e-10 in peak Kv and k_gamma_dyn."""
@@ -108,7 +110,6 @@ def test_paper_set_ensemble_within_half_a_percent_of_dop853(ensemble_short):
         assert _rel(row[k], ref[k]) < 5e-3, (k, row[k], ref[k])
 
 
-@pytest.mark.slow
 def test_every_support_rigid_gives_the_rotational_peak_kv_through_the_same_call():
     """docs/model.md section 8: every support rigid leaves the rotational model's coordinates and
     equations, so one ensemble call holding both (its own kernel shape each) gives the same peak Kv to
@@ -183,7 +184,6 @@ def test_full_mass_matrix_is_refused_by_the_ensemble_and_run_by_the_reference():
     assert ref["status"] == "ok" and np.isfinite(ref["kv_max_sp"]) and ref["kv_max_sp"] > 1.0
 
 
-@pytest.mark.slow
 def test_f32_with_two_rigid_body_modes_keeps_no_rigid_content_and_matches_the_reference():
     """A double-helical pair on elastic bearings with no axial support has two rigid-body modes (rotation
     and a common axial shift, (8.12)). In f32 the kernel re-applies the projector with both every mesh
