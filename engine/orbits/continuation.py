@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from herringbone.model.assembly import Model
-from herringbone.orbits.shooting import DEFAULT_TOL, ShootingBatch, floquet, orbit_metrics, orbit_row
+from herringbone.orbits.shooting import DEFAULT_TOL, ShootingBatch, floquet, orbit_columns
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
 
@@ -190,7 +190,7 @@ class _Stepper:
         iters = np.zeros(B, dtype=int)
         nr = self.batch.nr
         mono = np.full((B, nr, nr), np.nan)
-        stats = np.full((B, self.batch.shape.m, 4), np.nan)
+        stats = np.full((B, self.batch.shape.m, self.batch.stats_width), np.nan)
         models = [None] * B
         eye = np.eye(nr)
         ss = o.speed_scale_rpm
@@ -245,10 +245,9 @@ class _Stepper:
         return u, s, conv, iters, mono, stats, models
 
 
-def _point(stepper, b, idx, speed, u, mono, stats, model, period) -> Point:
+def _point(stepper, b, idx, speed, u, mono, stats, model, period, member) -> Point:
     fl = floquet(mono[None])
-    kvmax, kvmin, dpp = orbit_metrics(stats[None], [model])
-    row = orbit_row(model, kvmax[0], kvmin[0], dpp[0])
+    row = orbit_columns(model, stats, period * int(stepper.batch.S[stepper.members[member]]))
     row.update({"orbit_converged": True, "floquet_max_abs": float(fl.max_abs[0]),
                 "floquet_max_arg_deg": float(fl.max_arg_deg[0]), "stable": bool(fl.stable[0]),
                 "n_unstable": int(fl.n_unstable[0]), "trivial_multiplier_gap": float(fl.trivial_gap[0])})
@@ -288,7 +287,7 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
     active = conv.copy()
     for b in range(V):
         if conv[b]:
-            last[b] = _point(stepper, bids[b], 0, s[b], u[b], mono[b], stats[b], models[b], o.period)
+            last[b] = _point(stepper, bids[b], 0, s[b], u[b], mono[b], stats[b], models[b], o.period, b)
             res.points.append(last[b])
         else:
             res.ended[bids[b]] = "no orbit at the start speed"
@@ -344,7 +343,7 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
                                           "continuation)" if o.method == "natural"
                                           else "corrector failed at the minimum step")
                 continue
-            pt = _point(stepper, bids[b], int(count[b]), sn[c], un[c], mn[c], stn[c], mdl[c], o.period)
+            pt = _point(stepper, bids[b], int(count[b]), sn[c], un[c], mn[c], stn[c], mdl[c], o.period, b)
             count[b] += 1
             new_pts[b] = pt
             step[b] = min(step[b] * (1.3 if its[c] <= 3 else 1.0), o.max_step_rpm / ss)
@@ -414,7 +413,7 @@ def _locate(stepper: _Stepper, tasks, u_scale, o: ContinuationOptions) -> list:
             else:
                 hi[k] = mid[k]
             pt = _point(stepper, int(tasks[k][2].branch), tasks[k][2].index, s[k], u[k], mono[k], stats[k], mdl[k],
-                        o.period)
+                        o.period, int(branches[k]))
             pt.bifurcation, pt.special = kinds[k], True
             if kinds[k] == "period_doubling":
                 w_, V_ = np.linalg.eig(mono[k])

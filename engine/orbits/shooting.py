@@ -4,13 +4,20 @@ For many variants at once: Newton iterations on P^q(u) - u = 0, u the reduced st
 section t = n T_m (t = 0 the start of a tooth-pair cycle of mesh sp1L, as the ensemble's Poincare
 section), P the discrete period map of the same fixed-step RK4 (same steps per period, same stage
 times) as :func:`herringbone.integrate.ensemble.run_batch`, and its derivative (the monodromy) from the variational
-equations integrated in the same Taichi kernel (:mod:`herringbone.integrate.kernels.shooting`). The rigid mode is
-removed by the basis q = Phi y (Phi^T M Phi = I, Phi^T M phi = 0), so there are 2(n-1) states and no
-multiplier at +1 from the train's free rotation (checked: ``trivial_multiplier_gap``).
+equations integrated in the same Taichi kernel (:mod:`herringbone.integrate.kernels.shooting`). The rigid-body
+modes are removed by the basis q = Phi y (Phi^T M Phi = I, Phi^T M R = 0): the rotational model's one
+(the train's free rotation), the translational model's r of docs/model.md (8.12) (the rotation, and the
+axial shift when no body is held axially), so there are 2(n - r) states and no multiplier at +1 from a
+free motion (checked: ``trivial_multiplier_gap``).
 
 Units inside: the dimensionless form of (P12) (x = q / b_hat, tau = omega_0 t), and
 u = [Phi^T M x, Phi^T M x']. Linear solves on the host: ``numpy.linalg.solve`` on the stacked
-(V, 2(n-1), 2(n-1)) Jacobians.
+(V, 2(n-r), 2(n-r)) Jacobians.
+
+The translational model (docs/model.md section 8) runs with its own right-hand side (8.11) in the same
+kernel; its rows also carry the translational columns of (8.14), (8.19)-(8.22) over the orbit's samples
+(``k_gamma_dyn_sp``, ``bearing_force_max_n_<body>``, ...: :func:`orbit_columns`). It needs M diagonal,
+as the ensemble does.
 """
 
 from __future__ import annotations
@@ -21,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from herringbone.integrate.preparation import shape_key
+from herringbone.errors import InputError
+from herringbone.integrate.preparation import is_translational, shape_key
 from herringbone.model.assembly import Model, assemble
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
@@ -52,8 +60,10 @@ class ShootingBatch:
         if not self.models:
             raise ValueError("no variants")
         for mdl in self.models:
-            if getattr(mdl, "model_kind", "rotational") == "translational":
-                mdl.rigid_mode  # noqa: B018 - raises the InputError naming `model` (docs/model.md section 8)
+            if is_translational(mdl) and not mdl.mass_is_diagonal:
+                # docs/model.md section 8, "Time integration": the kernel's M^-1 is a diagonal
+                raise InputError("shooting needs a diagonal mass matrix; rigid pins on a floating carrier with "
+                                 "unequally spaced planets couple it", key="model")
         keys = {shape_key(m) for m in self.models}
         if len(keys) != 1:
             raise ValueError("a shooting batch needs variants of one topology shape (topology, planets, halves)")
@@ -70,11 +80,20 @@ class ShootingBatch:
                                      precision="f64", lyapunov=False)
         m0 = self.models[0]
         self.n = m0.n_coords
-        self.nr = 2 * (self.n - 1)
-        # The basis is per variant: it depends on the masses and on the rigid mode phi (so on the helix
+        self.translational = is_translational(m0)
+        self.n_rigid = int(m0.n_rigid) if self.translational else 1
+        self.k = self.n - self.n_rigid                       # reduced coordinates
+        self.nr = 2 * self.k
+        # The basis is per variant: it depends on the masses and on the rigid modes (so on the helix
         # angle); one topology shape fixes only its size.
-        self.Phi = np.array([m.basis for m in self.models])                    # (V, n, n-1)
-        self.R = np.array([m.basis.T * m.mass[None, :] for m in self.models])  # (V, n-1, n): Phi^T M
+        self.Phi = np.array([m.basis for m in self.models])                    # (V, n, n-r)
+        self.R = np.array([m.basis.T * m.mass[None, :] for m in self.models])  # (V, n-r, n): Phi^T M
+        from herringbone.integrate.kernels.shooting import N_SSTATS
+
+        # Kernel reductions per variant: (V, m, stats_width), the per-mesh SS_* columns, then (the
+        # translational model) the rows of KernelShape.tout_layout flattened into the remaining columns.
+        self.n_tout = self.shape.tout_layout["_size"][0] if self.translational else 0
+        self.stats_width = N_SSTATS + -(-self.n_tout // self.shape.m)
         self.pr, self.z_static = self._pack(self.models)
         self.S = np.array([r.steps_per_period for r in self.runs], dtype=np.int32)
 
@@ -124,7 +143,7 @@ class ShootingBatch:
 
     def to_full(self, u: np.ndarray, members=None) -> np.ndarray:
         """Full scaled states z = [Phi y, Phi y'] of reduced states u (see :meth:`to_reduced`)."""
-        k = self.n - 1
+        k = self.k
         u = np.asarray(u, dtype=float)
         if u.ndim == 1:
             P = self.Phi[0 if members is None else int(members)]
@@ -149,7 +168,7 @@ class ShootingBatch:
                   steps: np.ndarray | None = None, members: np.ndarray | None = None):
         """Integrate every variant over ``periods`` mesh periods from reduced states u (V, nr).
 
-        Returns (u_end, monodromy (V, nr, nr) or None, stats (V, m, 4), status (V,)). With
+        Returns (u_end, monodromy (V, nr, nr) or None, stats (V, m, ``stats_width``), status (V,)). With
         ``full_state`` the start is a full scaled physical state (V, 2n) instead. ``idx`` selects rows of
         the batch (of ``pr`` and of the bases); ``members`` names the batch variant of each row when
         ``pr`` holds rows of other parameters (a speed branch: same variant, same basis).
@@ -181,13 +200,20 @@ class ShootingBatch:
         pint[:, SP_TANGENTS] = nt
         tan = np.zeros((V, max(nt, 1), 2 * self.n))
         if tangents:
-            k = self.n - 1
+            k = self.k
             tan[:, :k, : self.n] = np.swapaxes(Phi, 1, 2)
             tan[:, k:, self.n:] = np.swapaxes(Phi, 1, 2)
         final = np.zeros((V, 2 * self.n))
-        stats = np.zeros((V, self.shape.m, N_SSTATS))
+        ss = np.zeros((V, self.shape.m, N_SSTATS))
         status = np.zeros(V, dtype=np.int32)
-        get_shooting_kernel(self.shape)(pr, pint, z0, tan, final, stats, status)
+        tout = np.zeros((V, max(self.n_tout, 1)))
+        get_shooting_kernel(self.shape)(pr, pint, z0, tan, final, ss, status, tout)
+        stats = np.zeros((V, self.shape.m, self.stats_width))
+        stats[:, :, :N_SSTATS] = ss
+        if self.n_tout:
+            flat = np.zeros((V, self.shape.m * (self.stats_width - N_SSTATS)))
+            flat[:, : self.n_tout] = tout[:, : self.n_tout]
+            stats[:, :, N_SSTATS:] = flat.reshape(V, self.shape.m, -1)
         u_end = self.to_reduced(final, mem)
         mono = None
         if tangents:
@@ -237,6 +263,7 @@ class ShootingResult:
     kv_max: np.ndarray               # (V, m) per mesh, over the orbit (samples at step starts)
     kv_min: np.ndarray
     dpp_um: np.ndarray               # (V, m) deflection peak-to-peak
+    stats: np.ndarray | None = None  # (V, m, batch.stats_width): the kernel's reductions over the orbit
 
     def __len__(self):
         return len(self.u)
@@ -246,8 +273,11 @@ class ShootingResult:
         out = []
         for v in range(len(self)):
             mdl = self.batch.models[v]
-            row = orbit_row(mdl, self.kv_max[v], self.kv_min[v], self.dpp_um[v])
             ok = bool(self.converged[v])
+            if self.stats is not None:
+                row = orbit_columns(mdl, self.stats[v], self.period * int(self.batch.S[v]), ok)
+            else:
+                row = orbit_row(mdl, self.kv_max[v], self.kv_min[v], self.dpp_um[v])
             row.update({"orbit_converged": ok, "orbit_period": self.period,
                         "orbit_iterations": int(self.iterations[v]), "orbit_residual": float(self.residual[v]),
                         "floquet_max_abs": float(self.floquet.max_abs[v]) if ok else math.nan,
@@ -278,6 +308,41 @@ def orbit_row(model: Model, kv_max: np.ndarray, kv_min: np.ndarray, dpp_um: np.n
     return row
 
 
+def orbit_columns(model, stats: np.ndarray, samples: int, ok: bool = True) -> dict:
+    """The result columns of one orbit from its kernel reductions ``stats`` (m, stats_width) over
+    ``samples`` step starts (q periods of S steps): :func:`orbit_row`, and for the translational model
+    the columns of docs/model.md (8.14), (8.19)-(8.22) over the orbit (NaN where not ``ok``), computed
+    as the ensemble computes them over its record window."""
+    from herringbone.integrate.kernels.shooting import N_SSTATS, SS_KV_SUM
+
+    kvmax, kvmin, dpp = orbit_metrics(stats[None], [model])
+    row = orbit_row(model, kvmax[0], kvmin[0], dpp[0])
+    if not is_translational(model):
+        return row
+    from herringbone.integrate.ensemble import kernel_shape_of
+    from herringbone.model.translational import translational_column_names, translational_columns
+
+    if not ok:
+        row.update(dict.fromkeys(translational_column_names(model), math.nan))
+        return row
+    lay = kernel_shape_of(model, n_terms=4, harmonics=1, subharmonics=1, precision="f64",
+                          lyapunov=False).tout_layout
+    tout = stats[:, N_SSTATS:].reshape(-1)
+
+    def part(name):
+        o, ln = lay[name]
+        return tout[o:o + ln]
+
+    L, w = model.length_scale_m, model.omega_ref
+    F_scale = L * w * w                                   # scaled force -> N
+    row.update(translational_columns(
+        model, group_max_kv=part("group"), kv_mean=stats[:, SS_KV_SUM] / samples,
+        support_max_n=part("sup") * F_scale, bearing_max_n=np.sqrt(part("bear")) * F_scale,
+        orbit_max_m=float(np.sqrt(part("orbit")[0]) * L) if lay["orbit"][1] else math.nan,
+        axial_max_m=part("ax_max") * L, axial_min_m=part("ax_min") * L))
+    return row
+
+
 def orbit_metrics(stats: np.ndarray, models: Sequence[Model]):
     """(kv_max, kv_min, dpp_um) per mesh from the shooting kernel's per-mesh reductions ``stats``."""
     from herringbone.integrate.kernels.shooting import SS_D_MAX, SS_D_MIN, SS_KV_MAX, SS_KV_MIN
@@ -300,7 +365,7 @@ def newton(batch: ShootingBatch, u0: np.ndarray, period: int, *, pr: np.ndarray 
     res = np.full(V, np.inf)
     detail = [""] * V
     mono = np.full((V, batch.nr, batch.nr), np.nan)
-    stats = np.full((V, batch.shape.m, 4), np.nan)
+    stats = np.full((V, batch.shape.m, batch.stats_width), np.nan)
     eye = np.eye(batch.nr)
     prr = batch.pr if pr is None else pr
     for it in range(max_iter + 1):
@@ -374,7 +439,7 @@ def shoot(items: Sequence[GearSet | Model] | ShootingBatch, period: int = 1, *, 
     kvmax, kvmin, dpp = orbit_metrics(stats, batch.models)
     return ShootingResult(batch=batch, period=int(period), u=u, converged=conv, iterations=iters, residual=res,
                           status_detail=detail, monodromy=mono, floquet=fl, kv_max=kvmax, kv_min=kvmin,
-                          dpp_um=dpp)
+                          dpp_um=dpp, stats=stats)
 
 
 def linear_multipliers(model: Model, periods: int = 1) -> np.ndarray:

@@ -23,8 +23,7 @@ from herringbone.orbits.shooting import (
     ShootingBatch,
     floquet,
     newton,
-    orbit_metrics,
-    orbit_row,
+    orbit_columns,
     shape_key,
     shoot,
 )
@@ -201,9 +200,8 @@ def _row_at_speed(batch, member, pts, specials, s, spacing, q):
     sub = SubBatch(batch, member, pr)
     u, conv, it, res, mono, stats, detail = newton(sub, u_start[None], q)
     fl = floquet(np.where(np.isfinite(mono), mono, 0.0))
-    kvmax, kvmin, dpp = orbit_metrics(stats, [model])
-    row = orbit_row(model, kvmax[0], kvmin[0], dpp[0]) if conv[0] else {}
     ok = bool(conv[0])
+    row = orbit_columns(model, stats[0], q * int(batch.S[member])) if ok else {}
     row.update({"orbit_converged": ok, "floquet_max_abs": float(fl.max_abs[0]) if ok else math.nan,
                 "floquet_max_arg_deg": float(fl.max_arg_deg[0]) if ok else math.nan,
                 "stable": bool(fl.stable[0]) if ok else False, "n_unstable": int(fl.n_unstable[0]) if ok else -1,

@@ -182,3 +182,96 @@ def mesh_functions(shape, real):
     return SimpleNamespace(mesh_force=mesh_force, interval2=interval2, non_finite=non_finite, non_finite64=non_finite64,
                            wave_ratio=wave_ratio, excitation=excitation, forces=forces, accel=accel, load=load,
                            interval=interval)
+
+
+def translational_functions(shape, real, lanes: int, param_lanes: int):
+    """The right-hand side of docs/model.md (8.11) and its variational form, lane-wise ``ti.func`` of
+    one translational kernel shape: the one statement of them for the ensemble kernel (variants in
+    lanes: ``lanes == param_lanes``) and the shooting kernel (its orbit: one lane; its tangents:
+    ``lanes`` vectors of one variant, ``param_lanes == 1``).
+
+    A state coordinate i of lane l is ``x[i * lanes + l]``; a parameter entry j of the lane's variant
+    ``p[j * param_lanes + pl]``; the stiffness, TE and TE rate of half-mesh mi are read at
+    ``kv[ko + mi * param_lanes + pl]`` (and ``ev``/``eo``, ``rv``/``ro``), so that the ensemble passes
+    its stage table with offsets and the shooting kernel its stage vectors.
+    """
+    m = shape.m
+    g_cols, g_off = shape.g_cols, shape.g_offsets
+    gc_cols, gc_off = shape.gc_cols, shape.gc_offsets
+    kpat = shape.k_entries
+    NKE = len(kpat)
+    W, PW = lanes, param_lanes
+    two_flank = two_flank_force_func(real)
+
+    @ti.func
+    def supports(acc: ti.template(), l, pl, xs: ti.template(), xds: ti.template(), ktv: ti.template(),
+                 ctv: ti.template()):
+        # docs/model.md (8.11): supports and twists as the sparse symmetric K_t, C_t.
+        for e in ti.static(range(NKE)):
+            i, j = ti.static(kpat[e][0], kpat[e][1])
+            acc[i] -= ktv[e * PW + pl] * xs[j * W + l] + ctv[e * PW + pl] * xds[j * W + l]
+            if ti.static(i != j):
+                acc[j] -= ktv[e * PW + pl] * xs[i * W + l] + ctv[e * PW + pl] * xds[i * W + l]
+
+    @ti.func
+    def rhs(acc: ti.template(), l, pl, xs: ti.template(), xds: ti.template(), kv: ti.template(), ko,
+            ev: ti.template(), eo, rv: ti.template(), ro, gval: ti.template(), gcval: ti.template(),
+            d0v: ti.template(), ktv: ti.template(), ctv: ti.template(), cm: ti.template(), b: ti.template(),
+            da: ti.template(), dcur: ti.template(), dccur: ti.template(), rcur: ti.template(),
+            Fcur: ti.template()):
+        # The forces of (8.11) into acc (which holds F_ext): supports and twists, then both flanks
+        # along their own rows with the pin-error offsets (8.10); the drive and coast deflections, the
+        # drive rate and the signed mesh force of each half-mesh into dcur, dccur, rcur, Fcur.
+        supports(acc, l, pl, xs, xds, ktv, ctv)
+        for mi in ti.static(range(m)):
+            d = d0v[mi * PW + pl] - ev[eo + mi * PW + pl]
+            r = -rv[ro + mi * PW + pl]
+            dc = d
+            rc = r
+            for j in ti.static(range(len(g_cols[mi]))):
+                d += gval[(g_off[mi] + j) * PW + pl] * xs[g_cols[mi][j] * W + l]
+                r += gval[(g_off[mi] + j) * PW + pl] * xds[g_cols[mi][j] * W + l]
+            for j in ti.static(range(len(gc_cols[mi]))):
+                dc += gcval[(gc_off[mi] + j) * PW + pl] * xs[gc_cols[mi][j] * W + l]
+                rc += gcval[(gc_off[mi] + j) * PW + pl] * xds[gc_cols[mi][j] * W + l]
+            fd, fc = two_flank(d, dc, r, rc, kv[ko + mi * PW + pl], b[pl], cm[mi * PW + pl], da[pl])
+            dcur[mi * PW + pl] = d
+            dccur[mi * PW + pl] = dc
+            rcur[mi * PW + pl] = r
+            Fcur[mi * PW + pl] = fd + fc
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * PW + pl] * fd
+            for j in ti.static(range(len(gc_cols[mi]))):
+                acc[gc_cols[mi][j]] -= gcval[(gc_off[mi] + j) * PW + pl] * fc
+
+    @ti.func
+    def tangent_rhs(acc: ti.template(), l, pl, vs: ti.template(), vds: ti.template(), kv: ti.template(), ko,
+                    on_d: ti.template(), on_c: ti.template(), gval: ti.template(), gcval: ti.template(),
+                    ktv: ti.template(), ctv: ti.template(), cm: ti.template(), da: ti.template()):
+        # The variational equations of (8.11) at the orbit's stage state: the derivative of (8.10) is
+        # k on the flank in contact (on_d: d_drive > b, on_c: d_coast < -b, 1.0 or 0.0), the damper where
+        # the law has it; piecewise linear, no saltation terms with mesh_damping: always.
+        supports(acc, l, pl, vs, vds, ktv, ctv)
+        for mi in ti.static(range(m)):
+            dd = ti.cast(0.0, real)
+            dr = ti.cast(0.0, real)
+            dcd = ti.cast(0.0, real)
+            dcr = ti.cast(0.0, real)
+            for j in ti.static(range(len(g_cols[mi]))):
+                dd += gval[(g_off[mi] + j) * PW + pl] * vs[g_cols[mi][j] * W + l]
+                dr += gval[(g_off[mi] + j) * PW + pl] * vds[g_cols[mi][j] * W + l]
+            for j in ti.static(range(len(gc_cols[mi]))):
+                dcd += gcval[(gc_off[mi] + j) * PW + pl] * vs[gc_cols[mi][j] * W + l]
+                dcr += gcval[(gc_off[mi] + j) * PW + pl] * vds[gc_cols[mi][j] * W + l]
+            k = kv[ko + mi * PW + pl]
+            od = on_d[mi * PW + pl]
+            oc = on_c[mi * PW + pl]
+            always = da[pl] != 0
+            dfd = od * k * dd + ti.select(always | (od > 0.5), cm[mi * PW + pl] * dr, ti.cast(0.0, real))
+            dfc = oc * k * dcd + ti.select((da[pl] == 0) & (oc > 0.5), cm[mi * PW + pl] * dcr, ti.cast(0.0, real))
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * PW + pl] * dfd
+            for j in ti.static(range(len(gc_cols[mi]))):
+                acc[gc_cols[mi][j]] -= gcval[(gc_off[mi] + j) * PW + pl] * dfc
+
+    return SimpleNamespace(supports=supports, rhs=rhs, tangent_rhs=tangent_rhs)

@@ -30,7 +30,15 @@ tangents restart at every jump with the new plateau, so the monodromy stays the 
 period map without saltation terms.
 
 Per-mesh reductions over the q periods, samples at the start of every step as :mod:`herringbone.integrate.metrics`:
-Kv max and min, deflection max and min.
+Kv max, min and sum, deflection max and min.
+
+The translational model (docs/model.md section 8; ``shape.translational``) takes the right-hand side of
+(8.11) and its variational form from :func:`herringbone.integrate.kernels.mechanics.translational_functions`,
+the functions the ensemble kernel integrates with: K_t and C_t by their nonzero entries, both flanks of
+(8.10) along their own rows with the pin-error offsets, the derivative k on the flank in contact. The
+tangents start on the reduced basis of every rigid-body mode (8.12), which get no force
+(G R = G_coast R = 0, K_t R = C_t R = 0). Its running reductions of (8.14), (8.19)-(8.22) go to a row
+of ``tout`` per variant, in the ensemble's layout (``KernelShape.tout_layout``).
 """
 
 
@@ -40,7 +48,7 @@ from functools import cache
 import taichi as ti
 
 from herringbone.integrate.jumps import JUMP_TOL
-from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, mesh_functions
+from herringbone.integrate.kernels.mechanics import SPUR_EPS_BETA, mesh_functions, translational_functions
 from herringbone.integrate.kernels.rk4 import KernelShape, param_layout
 
 TWO_PI = 2.0 * math.pi
@@ -49,8 +57,8 @@ TL = 4                       # tangent vectors per lane group (one 256-bit regis
 # pint columns
 SP_STEPS, SP_PERIODS, SP_TANGENTS = range(3)
 N_SPINT = 3
-N_SSTATS = 4
-(SS_KV_MAX, SS_KV_MIN, SS_D_MAX, SS_D_MIN) = range(N_SSTATS)
+N_SSTATS = 5
+(SS_KV_MAX, SS_KV_MIN, SS_D_MAX, SS_D_MIN, SS_KV_SUM) = range(N_SSTATS)
 BIG = 1e300
 
 
@@ -72,6 +80,19 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     wave_ratio = f.wave_ratio
     SPLIT = shape.split_jumps
     NJ = 2 * m
+    TR = shape.translational
+    if TR and SPLIT:
+        raise ValueError("the translational model does not split steps at stiffness jumps")
+    if TR:
+        tr_orbit = translational_functions(shape, real, 1, 1)
+        tr_tan = translational_functions(shape, real, TL, 1)
+    NKE = len(shape.k_entries)
+    NGC = sum(len(c) for c in shape.gc_cols)
+    NSUP = len(shape.sup_cols)
+    NSG = sum(len(c) for c in shape.sup_cols)
+    sup_cols, sup_off = shape.sup_cols, shape.sup_offsets
+    bpairs, groups, orbit, axial = shape.bearing_pairs, shape.groups, shape.orbit, shape.axial
+    TO = {k: v[0] for k, v in shape.tout_layout.items()}
 
     @ti.func
     def next_split(jph: ti.template(), r, S, a):
@@ -119,7 +140,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
             init: ti.types.ndarray(dtype=ti.f64, ndim=2), tan: ti.types.ndarray(dtype=ti.f64, ndim=3),
             final: ti.types.ndarray(dtype=ti.f64, ndim=2), stats: ti.types.ndarray(dtype=ti.f64, ndim=3),
-            status: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+            status: ti.types.ndarray(dtype=ti.i32, ndim=1), tout: ti.types.ndarray(dtype=ti.f64, ndim=2)):
         for v in range(pr.shape[0]):
             minv = load(pr, v, O["minv"], n)
             fext = load(pr, v, O["fext"], n)
@@ -142,6 +163,39 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             h = pr[v, O["h"]]
             f0 = pr[v, O["f0"]]
             bound_x = pr[v, O["bound_x"]]
+            bv = ti.Vector([ti.cast(b, real)])
+            dav = ti.Vector([damp_always])
+            # translational parameters (docs/model.md (8.11)); size 1 when unused
+            gcval = ti.Vector.zero(real, max(NGC, 1))
+            d0v = ti.Vector.zero(real, m)
+            ktv = ti.Vector.zero(real, max(NKE, 1))
+            ctv = ti.Vector.zero(real, max(NKE, 1))
+            supg = ti.Vector.zero(real, max(NSG, 1))
+            supk = ti.Vector.zero(real, max(NSUP, 1))
+            supc = ti.Vector.zero(real, max(NSUP, 1))
+            sups0 = ti.Vector.zero(real, max(NSUP, 1))
+            if ti.static(TR):
+                gcval = load(pr, v, O["gcval"], NGC)
+                d0v = load(pr, v, O["d0"], m)
+                ktv = load(pr, v, O["ktv"], NKE)
+                ctv = load(pr, v, O["ctv"], NKE)
+                for j in ti.static(range(NSG)):
+                    supg[j] = pr[v, O["sup_g"] + j]
+                for si in ti.static(range(NSUP)):
+                    supk[si] = pr[v, O["sup_k"] + si]
+                    supc[si] = pr[v, O["sup_c"] + si]
+                    sups0[si] = pr[v, O["sup_s0"] + si]
+                for gi in ti.static(range(len(groups))):
+                    tout[v, TO["group"] + gi] = -BIG
+                for si in ti.static(range(NSUP)):
+                    tout[v, TO["sup"] + si] = 0.0
+                for bi in ti.static(range(len(bpairs))):
+                    tout[v, TO["bear"] + bi] = 0.0
+                if ti.static(len(orbit) == 2):
+                    tout[v, TO["orbit"]] = 0.0
+                for k in ti.static(range(len(axial))):
+                    tout[v, TO["ax_max"] + k] = -BIG
+                    tout[v, TO["ax_min"] + k] = BIG
             S = pint[v, SP_STEPS]
             NSTEP = pint[v, SP_PERIODS] * S
             NTAN = pint[v, SP_TANGENTS]
@@ -171,6 +225,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 stats[v, mi, SS_KV_MIN] = BIG
                 stats[v, mi, SS_D_MAX] = -BIG
                 stats[v, mi, SS_D_MIN] = BIG
+                stats[v, mi, SS_KV_SUM] = 0.0
             st = STATUS_OK
             k0 = ti.Vector.zero(real, m)
             e0 = ti.Vector.zero(real, m)
@@ -181,6 +236,10 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             o1 = ti.Vector.zero(real, m)
             o2 = ti.Vector.zero(real, m)
             o3 = ti.Vector.zero(real, m)
+            c0 = ti.Vector.zero(real, m)              # coast-flank contact masks (translational)
+            c1 = ti.Vector.zero(real, m)
+            c2 = ti.Vector.zero(real, m)
+            c3 = ti.Vector.zero(real, m)
             kk = 0
             first = 1
             while kk < NSTEP:
@@ -230,10 +289,28 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             ks, es, eds = k0, e0, ed0
                         elif stage == 3:
                             ks, es, eds = k1, e1, ed1
-                        d1, _rate, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
-                        out1 = ti.Vector([ti.select(ti.abs(d1[mi]) > b, 1.0, 0.0) for mi in ti.static(range(m))])
+                        d1 = ti.Vector.zero(real, m)
+                        F1 = ti.Vector.zero(real, m)
+                        acc = ti.Vector.zero(real, n)
+                        out1 = ti.Vector.zero(real, m)
+                        outc = ti.Vector.zero(real, m)
+                        if ti.static(TR):
+                            dc1 = ti.Vector.zero(real, m)
+                            r1 = ti.Vector.zero(real, m)
+                            acc = fext
+                            tr_orbit.rhs(acc, 0, 0, xs, xds, ks, 0, es, 0, eds, 0, gval, gcval, d0v, ktv, ctv, cm,
+                                         bv, dav, d1, dc1, r1, F1)
+                            acc = acc * minv
+                            for mi in ti.static(range(m)):
+                                out1[mi] = ti.select(d1[mi] > b, 1.0, 0.0)
+                                outc[mi] = ti.select(dc1[mi] < -b, 1.0, 0.0)
+                        else:
+                            d1, _rate, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
+                            out1 = ti.Vector([ti.select(ti.abs(d1[mi]) > b, 1.0, 0.0) for mi in ti.static(range(m))])
+                            acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
                         if stage == 0:
                             o0 = out1
+                            c0 = outc
                             if sa == 0.0:                       # a sample: the start of a step
                                 for mi in ti.static(range(m)):
                                     kvv = F1[mi] / f0
@@ -241,13 +318,44 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                     stats[v, mi, SS_KV_MIN] = ti.min(stats[v, mi, SS_KV_MIN], kvv)
                                     stats[v, mi, SS_D_MAX] = ti.max(stats[v, mi, SS_D_MAX], d1[mi])
                                     stats[v, mi, SS_D_MIN] = ti.min(stats[v, mi, SS_D_MIN], d1[mi])
+                                    stats[v, mi, SS_KV_SUM] += kvv
+                                if ti.static(TR):
+                                    # docs/model.md (8.14), (8.19)-(8.22) at the step start, as the ensemble
+                                    for gi in ti.static(range(len(groups))):
+                                        sg = ti.cast(0.0, ti.f64)
+                                        for mi in ti.static(groups[gi]):
+                                            sg += F1[mi]
+                                        tout[v, TO["group"] + gi] = ti.max(tout[v, TO["group"] + gi], sg / f0)
+                                    fs = ti.Vector.zero(ti.f64, max(NSUP, 1))
+                                    for si in ti.static(range(NSUP)):
+                                        a_ = sups0[si]
+                                        ad = ti.cast(0.0, real)
+                                        for j in ti.static(range(len(sup_cols[si]))):
+                                            a_ += supg[sup_off[si] + j] * x[sup_cols[si][j]]
+                                            ad += supg[sup_off[si] + j] * xd[sup_cols[si][j]]
+                                        fs[si] = supk[si] * a_ + supc[si] * ad
+                                        tout[v, TO["sup"] + si] = ti.max(tout[v, TO["sup"] + si], ti.abs(fs[si]))
+                                    for bi in ti.static(range(len(bpairs))):
+                                        i, j = ti.static(bpairs[bi][0], bpairs[bi][1])
+                                        tout[v, TO["bear"] + bi] = ti.max(tout[v, TO["bear"] + bi],
+                                                                          fs[i] * fs[i] + fs[j] * fs[j])
+                                    if ti.static(len(orbit) == 2):
+                                        xo = x[orbit[0]]
+                                        yo = x[orbit[1]]
+                                        tout[v, TO["orbit"]] = ti.max(tout[v, TO["orbit"]], xo * xo + yo * yo)
+                                    for k in ti.static(range(len(axial))):
+                                        za = x[axial[k]]
+                                        tout[v, TO["ax_max"] + k] = ti.max(tout[v, TO["ax_max"] + k], za)
+                                        tout[v, TO["ax_min"] + k] = ti.min(tout[v, TO["ax_min"] + k], za)
                         elif stage == 1:
                             o1 = out1
+                            c1 = outc
                         elif stage == 2:
                             o2 = out1
+                            c2 = outc
                         else:
                             o3 = out1
-                        acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
+                            c3 = outc
                         wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
                         sum_x += wgt * xds
                         sum_v += wgt * acc
@@ -279,26 +387,33 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         for stage in range(4):
                             ks = kh
                             os = o1
+                            osc = c1
                             if stage == 0:
                                 ks = k0
                                 os = o0
+                                osc = c0
                             elif stage == 2:
                                 os = o2
+                                osc = c2
                             elif stage == 3:
                                 ks = k1
                                 os = o3
+                                osc = c3
                             wgt = ti.select((stage == 0) | (stage == 3), 1.0, 2.0)
                             cnext = ti.select(stage == 2, 1.0, 0.5) * hs
                             for l in range(TL):
                                 # Variational equations: h' = 1 outside the gap, 0 inside (docs/model.md (5.17)).
                                 acc = ti.Vector.zero(real, n)
+                                if ti.static(TR):
+                                    tr_tan.tangent_rhs(acc, l, 0, tvs, tvds, ks, 0, os, osc, gval, gcval, ktv, ctv, cm,
+                                                       dav)
                                 for p in ti.static(range(NP)):
                                     i, j = ti.static(pairs[p][0], pairs[p][1])
                                     fp = (kt[p] * (tvs[i * TL + l] - tvs[j * TL + l])
                                           + ct[p] * (tvds[i * TL + l] - tvds[j * TL + l]))
                                     acc[i] -= fp
                                     acc[j] += fp
-                                for mi in ti.static(range(m)):
+                                for mi in ti.static(range(0 if TR else m)):
                                     dd = ti.cast(0.0, real)
                                     dr = ti.cast(0.0, real)
                                     for j in ti.static(range(len(g_cols[mi]))):
