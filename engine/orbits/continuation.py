@@ -464,7 +464,7 @@ class SubBatch:
 
     def __init__(self, batch: ShootingBatch, member: int, pr: np.ndarray):
         self._b, self.pr, self.member = batch, pr, member
-        self.nr, self.shape = batch.nr, batch.shape
+        self.nr, self.shape, self.stats_width = batch.nr, batch.shape, batch.stats_width
         self.S = np.full(pr.shape[0], batch.S[member], dtype=np.int32)
 
     def integrate(self, u, periods, *, tangents=True, pr=None, idx=None):

@@ -83,9 +83,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     TR = shape.translational
     if TR and SPLIT:
         raise ValueError("the translational model does not split steps at stiffness jumps")
-    if TR:
-        tr_orbit = translational_functions(shape, real, 1, 1)
-        tr_tan = translational_functions(shape, real, TL, 1)
+    tr_orbit = translational_functions(shape, real, 1, 1) if TR else None
+    tr_tan = translational_functions(shape, real, TL, 1) if TR else None
     NKE = len(shape.k_entries)
     NGC = sum(len(c) for c in shape.gc_cols)
     NSUP = len(shape.sup_cols)
