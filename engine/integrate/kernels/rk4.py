@@ -62,7 +62,7 @@ from herringbone.integrate.kernels.mechanics import (  # noqa: F401 - SPUR_EPS_B
     SPUR_EPS_BETA,
     TWO_PI,
     mesh_functions,
-    two_flank_force_func,
+    translational_functions,
 )
 
 STATUS_OK, STATUS_DIVERGED = 0, 1
@@ -262,8 +262,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     TR = shape.translational
     if TR and LYAP:
         raise ValueError("the Lyapunov tangent is not available for the translational model")
-    two_flank = two_flank_force_func(real)
-    gc_cols, gc_off = shape.gc_cols, shape.gc_offsets
+    # The translational right-hand side, shared with the shooting kernel (variants in lanes)
+    tr_rhs = translational_functions(shape, real, W, W).rhs if TR else None
+    gc_cols = shape.gc_cols
     kpat = shape.k_entries
     NKE = len(kpat)
     sup_cols, sup_off = shape.sup_cols, shape.sup_offsets
@@ -709,31 +710,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             if ti.static(TR):
                                 # docs/model.md (8.11): supports and twists as the sparse symmetric K_t,
                                 # C_t; both flanks along their own rows, with the pin-error offsets.
-                                for e in ti.static(range(NKE)):
-                                    i, j = ti.static(kpat[e][0], kpat[e][1])
-                                    acc[i] -= ktv[e * W + l] * xs[j * W + l] + ctv[e * W + l] * xds[j * W + l]
-                                    if ti.static(i != j):
-                                        acc[j] -= ktv[e * W + l] * xs[i * W + l] + ctv[e * W + l] * xds[i * W + l]
-                                for mi in ti.static(range(m)):
-                                    d = d0v[mi * W + l] - kb[po + MW + mi * W + l]
-                                    r = -kb[po + 2 * MW + mi * W + l]
-                                    dc = d
-                                    rc = r
-                                    for j in ti.static(range(len(g_cols[mi]))):
-                                        d += gval[(g_off[mi] + j) * W + l] * xs[g_cols[mi][j] * W + l]
-                                        r += gval[(g_off[mi] + j) * W + l] * xds[g_cols[mi][j] * W + l]
-                                    for j in ti.static(range(len(gc_cols[mi]))):
-                                        dc += gcval[(gc_off[mi] + j) * W + l] * xs[gc_cols[mi][j] * W + l]
-                                        rc += gcval[(gc_off[mi] + j) * W + l] * xds[gc_cols[mi][j] * W + l]
-                                    fd, fc = two_flank(d, dc, r, rc, kb[po + mi * W + l], b[l], cm[mi * W + l], da[l])
-                                    dcur[mi * W + l] = d
-                                    dccur[mi * W + l] = dc
-                                    rcur[mi * W + l] = r
-                                    Fcur[mi * W + l] = fd + fc
-                                    for j in ti.static(range(len(g_cols[mi]))):
-                                        acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * fd
-                                    for j in ti.static(range(len(gc_cols[mi]))):
-                                        acc[gc_cols[mi][j]] -= gcval[(gc_off[mi] + j) * W + l] * fc
+                                tr_rhs(acc, l, l, xs, xds, kb, po, kb, po + MW, kb, po + 2 * MW, gval, gcval, d0v,
+                                       ktv, ctv, cm, b, da, dcur, dccur, rcur, Fcur)
                             for p in ti.static(range(NP)):
                                 i, j = ti.static(pairs[p][0], pairs[p][1])
                                 fp = (kt[p * W + l] * (xs[i * W + l] - xs[j * W + l])
