@@ -517,13 +517,16 @@ def test_a_study_that_would_integrate_the_translational_model_is_refused_before_
     assert not out.exists()
 
 
-def test_shooting_refuses_the_translational_model_naming_model():
-    """Shooting and continuation carry the rotational model's one rigid mode and single-flank law, so a
-    translational model is refused with an InputError naming ``model`` (time integration runs it:
-    tests/test_translational_dynamics.py)."""
+def test_shooting_refuses_a_full_mass_matrix_naming_model():
+    """Shooting runs the translational model (tests/test_translational_orbits.py) with the kernel's
+    diagonal M^-1, as the ensemble does; rigid pins on an elastic carrier with unequally spaced planets
+    make M full, and such a variant is refused with an InputError naming ``model``."""
     from herringbone.errors import InputError
     from herringbone.orbits.shooting import ShootingBatch
 
-    with pytest.raises(InputError) as ei:
-        ShootingBatch([load_gearset("lin_parker_1999")])
+    angles = [0.0, 360.0 * 45 / 132, 360.0 * 90 / 132]        # (z_s + z_r) psi / 360 integer
+    gs = load_gearset("paper2016", {"model": "translational", "bearing_stiffness_planet_n_m": "rigid",
+                                    "planet_angles_deg": angles})
+    with pytest.raises(InputError, match="diagonal") as ei:
+        ShootingBatch([gs])
     assert ei.value.key == "model"
