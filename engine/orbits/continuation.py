@@ -1,6 +1,8 @@
 """Continuation of periodic orbits in speed, for a batch of branches in lock step (docs/model.md section 5).
 
-Each branch is one variant (a gear set; its ``speed_rpm`` is the parameter) and one orbit period q.
+Each branch is one variant (a gear set; its ``speed_rpm`` is the parameter) and one orbit period q;
+the rotational and the translational model (docs/model.md section 8) alike, each branch reduced with
+its own basis of its rigid-body modes (:class:`herringbone.orbits.shooting.ShootingBatch`).
 Every continuation step predicts and corrects all active branches at once: one batched shooting
 integration (orbit + monodromy, :mod:`herringbone.integrate.kernels.shooting`) per Newton iteration for all branches,
 plus one batched integration without tangents at speed + eps for d(P^q)/d(speed).

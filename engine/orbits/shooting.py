@@ -423,6 +423,9 @@ def shoot(items: Sequence[GearSet | Model] | ShootingBatch, period: int = 1, *, 
         if initial_states is not None:
             for v, st in enumerate(initial_states):
                 if st is not None:
+                    if any(np.shape(a) != (batch.n,) for a in st):
+                        raise ValueError(f"initial state of variant {v}: shapes {[np.shape(a) for a in st]}, "
+                                         f"the model has {batch.n} coordinates")
                     P = batch.models[v].projector
                     L, w = batch.models[v].length_scale_m, batch.models[v].omega_ref
                     z[v] = np.concatenate([P @ st[0] / L, P @ st[1] / (L * w)])

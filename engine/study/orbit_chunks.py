@@ -44,7 +44,9 @@ def run_orbit_chunk(study, indices: list[int], gearsets: list, cols: list[dict],
     shooting: a periodic orbit of period ``solver.period_q`` per variant (Newton after a warm-up of
     ``transient_periods`` (default 100) mesh periods from the static state or, in a sweep, from the
     neighbour's orbit); rows carry orbit_converged, floquet_max_abs, floquet_max_arg_deg, stable,
-    n_unstable, bifurcation (none), orbit_amplitude_um and the peak Kv per kind.
+    n_unstable, bifurcation (none), orbit_amplitude_um and the peak Kv per kind; translational variants
+    also the columns of docs/model.md (8.14), (8.19)-(8.22) over the orbit (k_gamma_dyn_*,
+    bearing_force_max_n_*, ...).
 
     continuation: the chunk holds whole branches (the runner plans it so): per branch (one combination of
     the other factors) pseudo-arclength continuation over the swept speed range, starting at the first
