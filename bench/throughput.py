@@ -12,6 +12,10 @@ Peers:
   numba-sparse  the same, on the engine's own formulation: physical coordinates, diagonal M, sparse G.
   numpy         vectorised across variants, sparse formulation.
   scipy         solve_ivp (DOP853, rtol 1e-8) in a loop, the reference right-hand side.
+  numba-translational  the translational model (docs/model.md section 8) in the engine's formulation
+                (physical coordinates, sparse K_t / C_t entries, drive and coast rows, the two-flank law,
+                the load-sharing, support, bearing, orbit and axial reductions): bench/translational_peer.py,
+                beside the engine's translational kernel on the same variants (taichi-translational).
   jax           the sparse formulation in JAX (float64, vmap over variants, lax.fori_loop over steps,
                 jit); skipped with a note when jax is not installed (pip install 'herringbone[bench]').
 
@@ -21,8 +25,9 @@ the engine's kernel time inside the same call and numba-sparse's kernel alone on
 
 Usage: python bench/throughput.py [--quick] [--variants 256 1024 ...] [--e2e-variants 1024]
 The last line is: taichi_vs_numba=R taichi_vs_numpy=R taichi_vs_scipy=R fma_fraction=F e2e_vs_numba=R
-taichi_vs_jax=R (taichi_vs_numba against numba-dense, e2e_vs_numba against numba-sparse, the faster
-numba peer).
+taichi_vs_jax=R translational_vs_numba=R fma_fraction_translational=F (taichi_vs_numba against
+numba-dense, e2e_vs_numba against numba-sparse, the faster numba peer; the translational pair at the
+first variant count, its fraction at the last).
 """
 
 from __future__ import annotations
@@ -920,7 +925,7 @@ def main(argv=None) -> None:
     ncores = os.cpu_count() or 1
 
     from herringbone.integrate.ensemble import ensure_taichi, integrate_rows, run_batch, worker_slots
-    from herringbone.integrate.kernels.rk4 import LANES, N_PINT, get_kernel
+    from herringbone.integrate.kernels.rk4 import LANES, N_PINT, get_kernel, shape_lanes
     from herringbone.parameters.run_settings import RunSettings
 
     ensure_taichi()
@@ -964,7 +969,19 @@ def main(argv=None) -> None:
           f"table {stiff_flops(shape, S, T, P):.0f} of them, filled per variant by the peers, per slot by the "
           f"engine here)", flush=True)
 
-    ratio, fma_fraction = {}, float("nan")
+    from translational_peer import build_numba_translational, make_translational_variants, translational_out_arrays
+
+    models_tr, shape_tr, pr_tr, z0_tr = make_translational_variants(8, S, T, P, L_HARM, Q_SUB)
+    t0 = time.perf_counter()
+    run_tr = build_numba_translational(shape_tr, L_HARM, Q_SUB)
+    run_tr(pr_tr, z0_tr, S, 1, P, *translational_out_arrays(shape_tr, 8, P, S, L_HARM, Q_SUB))
+    t_nb_tr = time.perf_counter() - t0
+    fl_tr = flops_translational(shape_tr, S, T, P)
+    print(f"# translational model (paper2016, model: translational): {shape_tr.n} coordinates, {shape_tr.m} "
+          f"half-meshes, {len(shape_tr.k_entries)} K_t/C_t entries, {len(shape_tr.sup_cols)} supports; "
+          f"FLOPs per RK4 step {fl_tr:.0f}; f64 lanes per pack {shape_lanes(shape_tr)}", flush=True)
+
+    ratio, fma_fraction, fma_fraction_tr = {}, float("nan"), float("nan")
     for V in counts:
         models, st, shape, pr, z0 = make_variants(V, S, T, P)
         kernel = get_kernel(shape)
@@ -1001,6 +1018,31 @@ def main(argv=None) -> None:
             r = V * steps / wall
             rows.append((name, V, tc, wall, cpu, r, rate_ti / r, rel_agreement(oo[0][:, :, 0], kv_ti), r * fl))
             ratio.setdefault(name, rate_ti / r)
+        # The translational model (docs/model.md section 8) against its own numba peer, same variants.
+        models_tr, shape_tr, pr_tr, z0_tr = make_translational_variants(V, S, T, P, L_HARM, Q_SUB)
+        kernel_tr = get_kernel(shape_tr)
+        wall, cpu, o_tr = timed(lambda: integrate_rows(kernel_tr, shape_tr, pr_tr, pint, z0_tr, record_periods=P),
+                                reps)
+        kv_tr = o_tr["stats"][:, :, 0]
+        rate_tr = V * steps / wall
+        fl_ti_tr = fl_tr - stiff_flops(shape_tr, S, T, P) * (1.0 - min(1.0, worker_slots() / V))
+        rows.append(("taichi-translational", V, cold, wall, cpu, rate_tr, 1.0, 0.0, rate_tr * fl_ti_tr))
+        fma_fraction_tr = rate_tr * fl_ti_tr / peak
+
+        def nb_tr():
+            oo = translational_out_arrays(shape_tr, V, P, S, L_HARM, Q_SUB)
+            run_tr(pr_tr, z0_tr, S, T, P, *oo)
+            return oo
+        wall, cpu, oo = timed(nb_tr, reps)
+        r = V * steps / wall
+        # kv_max, the planet groups' load maxima and the bearing resultants (supports along unloaded
+        # directions and the axial extremes of the paper's symmetric halves sit at round-off, where a
+        # relative difference means nothing)
+        cols = [shape_tr.tout_layout[k] for k in ("group", "bear")]
+        sel = np.concatenate([np.arange(o, o + ln) for o, ln in cols])
+        agr = max(rel_agreement(oo[0][:, :, 0], kv_tr), rel_agreement(oo[4][:, sel], o_tr["tout"][:, sel]))
+        rows.append(("numba-translational", V, t_nb_tr, wall, cpu, r, rate_tr / r, agr, r * fl_tr))
+        ratio.setdefault("numba-translational", rate_tr / r)
         if jax_ok and V <= jax_max:
             t0 = time.perf_counter()
             run_jax = build_jax(shape, S, T, P)
@@ -1038,6 +1080,7 @@ def main(argv=None) -> None:
     print(f"# scalar f64 FMA peak after the runs: {peak_end / 1e9:.2f} GFLOP/s; used: the larger", flush=True)
     if peak_end > peak:
         fma_fraction *= peak / peak_end
+        fma_fraction_tr *= peak / peak_end
         peak = peak_end
     print()
     print(f"load average at end {os.getloadavg()[0]:.1f}")
@@ -1061,7 +1104,8 @@ def main(argv=None) -> None:
     jx = f"{ratio['jax']:.1f}" if "jax" in ratio else "skipped"
     print(f"taichi_vs_numba={ratio['numba-dense']:.2f} taichi_vs_numpy={ratio['numpy']:.1f} "
           f"taichi_vs_scipy={ratio['scipy']:.0f} fma_fraction={fma_fraction:.2f} "
-          f"e2e_vs_numba={e2e_vs_numba:.2f} taichi_vs_jax={jx}")
+          f"e2e_vs_numba={e2e_vs_numba:.2f} taichi_vs_jax={jx} "
+          f"translational_vs_numba={ratio['numba-translational']:.2f} fma_fraction_translational={fma_fraction_tr:.2f}")
 
 
 def cpu_model() -> str:

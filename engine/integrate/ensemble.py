@@ -278,18 +278,18 @@ def ktab_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]
     """The kernel's work table of stiffness, TE and TE rate at the 2 S + 1 stage times of one mesh
     period, one row of (2 S + 1) x 3 x meshes x lanes numbers per worker slot, refilled for a pack
     unless its lanes repeat the table parameters of the slot's previous pack."""
-    from herringbone.integrate.kernels.rk4 import lanes_for
+    from herringbone.integrate.kernels.rk4 import shape_lanes
 
-    return (slots, 2 * int(steps_per_period) + 1, 3 * shape.m * lanes_for(shape.precision))
+    return (slots, 2 * int(steps_per_period) + 1, 3 * shape.m * shape_lanes(shape))
 
 
 def fold_shape(shape, slots: int, steps_per_period: int) -> tuple[int, int, int]:
     """The kernel's folded Fourier sums: for q = 1..Q the sums of delta - static per residue of the
     sample index modulo q S, S Q (Q + 1) / 2 x meshes x lanes numbers per worker slot."""
-    from herringbone.integrate.kernels.rk4 import lanes_for
+    from herringbone.integrate.kernels.rk4 import shape_lanes
 
     Q = shape.subharmonics
-    return (slots, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m * lanes_for(shape.precision))
+    return (slots, max(int(steps_per_period) * Q * (Q + 1) // 2, 1), shape.m * shape_lanes(shape))
 
 
 _SCRATCH = threading.local()
@@ -380,7 +380,7 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
         PI_SERIES_SLOT,
         PI_STEPS,
         PI_TRANSIENT,
-        lanes_for,
+        shape_lanes,
     )
 
     V = pr.shape[0]
@@ -392,7 +392,7 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
                tout=np.zeros((V, max(shape.tout_layout["_size"][0], 1))))
     if not V:
         return out
-    packs = lane_packs(pint, lanes_for(shape.precision))
+    packs = lane_packs(pint, shape_lanes(shape))
     src = np.where(packs >= 0, packs, packs[:, :1])             # padding lanes repeat the pack's first row
     pr3 = np.ascontiguousarray(pr[src].transpose(0, 2, 1))
     init3 = np.ascontiguousarray(init[src].transpose(0, 2, 1))

@@ -100,9 +100,24 @@ def host_lanes(flags: set[str] | None = None) -> int:
 LANES = host_lanes()         # variants per pack in f64 (chosen once per process)
 
 
-def lanes_for(precision: str) -> int:
-    """Variants per pack: LANES in f64, twice as many in f32 (the same register width)."""
-    return 2 * LANES if precision == "f32" else LANES
+TRANSLATIONAL_LANES = 1       # f64 lanes of the translational kernel unless HERRINGBONE_LANES is set
+
+
+def lanes_for(precision: str, translational: bool = False) -> int:
+    """Variants per pack: LANES in f64, twice as many in f32 (the same register width).
+
+    The translational kernel packs TRANSLATIONAL_LANES (twice as many in f32) on every host unless
+    ``HERRINGBONE_LANES`` says otherwise: its state (about 23 coordinates, six copies of them per lane
+    in RK4) and its stage table (9 numbers per half-mesh and lane) no longer fit the registers with four
+    lanes, and the spilled code ran 3.3-5.6x slower than one lane on an AMD EPYC (Zen 3, 1024 variants of
+    the paper's set, bench/throughput.py), where the rotational kernel gains from four."""
+    lanes = LANES if not translational or os.environ.get(LANES_ENV, "").strip() else TRANSLATIONAL_LANES
+    return 2 * lanes if precision == "f32" else lanes
+
+
+def shape_lanes(shape) -> int:
+    """Variants per pack of a kernel shape (:func:`lanes_for` of its precision and model)."""
+    return lanes_for(shape.precision, bool(getattr(shape, "translational", False)))
 N_STATS = 9                  # per-mesh running reductions, see STAT_*
 (STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
  STAT_SEP_SUM, STAT_BACK_SUM) = range(N_STATS)
@@ -244,7 +259,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     SPLIT = shape.split_jumps
     NJ = 2 * m                 # jump candidates per lane: two per half-mesh (docs/model.md (5.21))
     LH, QH = shape.harmonics, shape.subharmonics
-    W = lanes_for(shape.precision)
+    W = shape_lanes(shape)
     MW = m * W                 # one number per half-mesh and lane
     NS = N_STATS
     pairs = shape.pairs
