@@ -8,22 +8,30 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import importlib
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from herringbone.errors import InputError, RunFailure
+from herringbone.integrate.reference import resolve_for
+from herringbone.model.assembly import assemble
+from herringbone.model.derived import derived_quantities
+from herringbone.model.modes import campbell, modal_analysis, mode_groups
+from herringbone.model.translational import static_load_sharing
+from herringbone.parameters.loading import load_gearset, parse_override
+from herringbone.parameters.run_settings import RunSettings
+from herringbone.sinks.figures import sinusoid_twin, stiffness_figure
 
 EXIT_INPUT = 2
 EXIT_RUN_FAILED = 1              # a run stopped by something other than its input (finished chunks kept)
 
 
 def _gearset(args):
-    from herringbone.parameters.loading import load_gearset, parse_override
-
     overrides = dict(parse_override(s) for s in (args.set or []))
     speed = getattr(args, "speed_rpm", None)
     if speed is not None:
@@ -76,17 +84,11 @@ def _jsonable(obj):
 
 # ------------------------------------------------------------------------------------------ inspect
 def cmd_inspect(args) -> int:
-    from herringbone.model.derived import derived_quantities
-
     gs = _gearset(args)
     d = derived_quantities(gs)
     if gs.is_translational:
         d.update(_translational_quantities(gs))
     if args.json:
-        from herringbone.integrate.reference import resolve_for
-        from herringbone.model.assembly import assemble
-        from herringbone.parameters.run_settings import RunSettings
-
         out = dict(d)
         # The full resolved parameter set: every gear-set name and the run settings of docs/model.md section 7, the
         # latter with their defaults resolved for this set at its speed (transient, steps per period).
@@ -118,8 +120,6 @@ def cmd_inspect(args) -> int:
 
 def _translational_quantities(gs) -> dict:
     """What ``inspect`` adds for ``model: translational`` (docs/model.md, "Translational model")."""
-    from herringbone.model.assembly import assemble
-    from herringbone.model.translational import static_load_sharing
 
     model = assemble(gs)
     rigid = ", ".join(model.rigid_mode_names)
@@ -141,9 +141,6 @@ def _translational_quantities(gs) -> dict:
 
 # ---------------------------------------------------------------------------------------- stiffness
 def cmd_stiffness(args) -> int:
-    from herringbone.model.assembly import assemble
-    from herringbone.sinks.figures import sinusoid_twin, stiffness_figure
-
     gs = _gearset(args)
     model = assemble(gs)
     periods = args.periods
@@ -177,9 +174,6 @@ def cmd_stiffness(args) -> int:
 
 # -------------------------------------------------------------------------------------------- modes
 def cmd_modes(args) -> int:
-    from herringbone.model.assembly import assemble
-    from herringbone.model.modes import campbell, modal_analysis, mode_groups
-
     gs = _gearset(args)
     model = assemble(gs)
     modes = modal_analysis(model)
@@ -247,8 +241,6 @@ _COMMAND_MODULES = ("herringbone.study.cli", "herringbone.sinks.rerun_cli", "her
 
 
 def _add_optional_commands(sub) -> None:
-    import importlib
-
     for name in _COMMAND_MODULES:
         try:
             mod = importlib.import_module(name)
@@ -275,7 +267,6 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         # Output piped into a reader that stopped early (head, less): not an error of ours.
-        import os
 
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

@@ -11,6 +11,8 @@ exits with status 1.
 
 from __future__ import annotations
 
+import difflib
+
 
 class RunFailure(RuntimeError):
     """A run stopped by a failure that is not the user's input; what was computed before it is kept."""
@@ -66,7 +68,5 @@ def brief(value, limit: int = 60) -> str:
 
 def nearest(name: str, candidates) -> str | None:
     """The candidate closest to a misspelt name, if any is close."""
-    import difflib
-
     got = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
     return got[0] if got else None

@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from herringbone.model.assembly import assemble, mesh_frequency_per_rpm_hz
+from herringbone.model.assembly import assemble
+from herringbone.model.geometry import mesh_frequency_per_rpm_hz
 from herringbone.model.modes import campbell, harmonic_excites, modal_analysis, mode_groups
 from herringbone.parameters.loading import load_gearset
 

@@ -30,10 +30,12 @@ from __future__ import annotations
 import math
 import os
 import threading
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pandas as pd
 
 from herringbone.integrate.jumps import has_jumps
 from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
@@ -46,9 +48,11 @@ from herringbone.integrate.preparation import (
     translational_pattern,
     twist_pairs,
 )
+from herringbone.integrate.taichi_trace import shorten_source_info
 from herringbone.model.assembly import Model, assemble
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
 from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
+from herringbone.model.translational import translational_column_names, translational_columns
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import DEFAULT_MEMORY_BUDGET_MB, ResolvedRun, RunSettings, resolve_run
 
@@ -86,8 +90,6 @@ def ensure_taichi(threads: int | None = None) -> None:
         if _TI_READY:
             return
         import taichi as ti
-
-        from herringbone.integrate.taichi_trace import shorten_source_info
 
         shorten_source_info()
         kw = dict(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, fast_math=True,
@@ -437,7 +439,6 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
       False prepares every variant on its own (the same numbers, bit for bit, only slower).
     """
     ensure_taichi(threads)
-    import time
 
     from herringbone.integrate.kernels.rk4 import (
         N_PINT,
@@ -504,8 +505,6 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     refused = {}
     for v, (mdl, run) in enumerate(zip(models, runs)):
         if is_translational(mdl):
-            from herringbone.model.translational import translational_column_names
-
             extra[v] = dict.fromkeys(translational_column_names(mdl), math.nan)
             # docs/model.md section 8, "Time integration": what the kernel does not carry
             if not mdl.mass_is_diagonal:
@@ -563,8 +562,6 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
 
 def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, per_mesh, pdefl, prate, harm_out,
                fq, fqd, status, detail, div_t, lyap, series, timings, consts, prep=None, extra=None):
-    import time
-
     C = consts
     t_prep = time.perf_counter()
     Vc = len(idx)
@@ -653,8 +650,6 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
     if shape.lyapunov:
         lyap[v_ok] = ly[c_ok] / (P_v[c_ok] * T_m[c_ok])
     if shape.translational and extra is not None:
-        from herringbone.model.translational import translational_columns
-
         tl = {k: v for k, v in shape.tout_layout.items() if k != "_size"}
         tout = raw["tout"]
 
@@ -695,10 +690,6 @@ def convergence_check(items: Sequence[GearSet | Model],
     Returns a pandas DataFrame, one row per variant: steps_per_period, steps_refined, kv_max (worst
     mesh) at both, and rel_change = max over meshes |kv_max_fine - kv_max| / |kv_max_fine|.
     """
-    from dataclasses import replace
-
-    import pandas as pd
-
     coarse = run_batch(items, settings)
     base = [settings or RunSettings()] * len(coarse) if isinstance(settings, RunSettings) or settings is None \
         else list(settings)

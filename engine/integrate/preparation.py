@@ -33,8 +33,11 @@ import numpy as np
 
 from herringbone.integrate.jumps import has_jumps
 from herringbone.integrate.packing import DIVERGENCE_FACTOR, structural_row
-from herringbone.model.assembly import Model, assemble, static_solution
+from herringbone.model.assembly import UM, Model, assemble, mesh_frequency_rad_s, static_solution
+from herringbone.model.geometry import check_gearset
+from herringbone.model.modes import spectrum
 from herringbone.parameters.gearset import GearSet
+from herringbone.parameters.run_settings import resolve_run
 
 # The GearSet fields that herringbone.model.geometry reads (tests/test_ensemble.py checks the list by
 # recording which attributes check_gearset touches).
@@ -91,8 +94,6 @@ class GeometryCache:
         self._geo: dict = {}
 
     def __call__(self, gs: GearSet):
-        from herringbone.model.geometry import check_gearset
-
         key = geometry_key(gs)
         geo = self._geo.get(key)
         if geo is None:
@@ -119,8 +120,6 @@ class ModelCache:
         self._base: dict = {}
 
     def __call__(self, gs: GearSet) -> Model:
-        from herringbone.model.assembly import UM, mesh_frequency_rad_s
-
         key = tuple(getattr(gs, f) for f in _STRUCTURE_FIELDS)
         base = self._base.get(key)
         if base is None:
@@ -160,8 +159,6 @@ def structure_key(model: Model) -> tuple:
 def _decay_and_fmax(model: Model) -> tuple[float, float]:
     """(highest natural frequency in Hz, slowest modal decay in 1/s) as resolve_for takes them from
     modal_analysis and slowest_decay_rate, without the mode labels."""
-    from herringbone.model.modes import spectrum
-
     freqs, zetas, _ = spectrum(model)
     f = [float(x) for x in freqs]
     z = [float(x) for x in zetas]
@@ -185,8 +182,6 @@ class Preparation:
     # ------------------------------------------------------------------ run settings
     def resolve(self, settings_list) -> list:
         """resolve_for of every variant, one modal analysis per distinct structure."""
-        from herringbone.parameters.run_settings import resolve_run
-
         runs = []
         for mdl, sk, st in zip(self.models, self.skeys, settings_list):
             spec = self._spectral.get(sk)

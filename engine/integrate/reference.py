@@ -32,6 +32,7 @@ from herringbone.integrate.metrics import (
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.model.mesh_force import mesh_force
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
+from herringbone.model.translational import record_reductions, translational_column_names, translational_columns
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import ResolvedRun, RunSettings, resolve_run
 
@@ -274,8 +275,6 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
     period = detect_period(pdefl, prate, run.period_tol, run.period_max, omega_m=model.omega_m)
     row = _row(model, run, per_mesh, period, "ok", "")
     if tr:
-        from herringbone.model.translational import record_reductions, translational_columns
-
         row.update(translational_columns(model, **record_reductions(model, q[:-1], qd[:-1], kv)))
     series = {}
     if keep_series:
@@ -314,8 +313,6 @@ def _failed(model: Model, run: ResolvedRun, status: str, detail: str) -> Referen
                                          "sep_frac", "back_frac")}
     row = _row(model, run, per_mesh, 0, status, detail)
     if _is_translational(model):
-        from herringbone.model.translational import translational_column_names
-
         row.update(dict.fromkeys(translational_column_names(model), math.nan))
     P = run.record_periods
     return ReferenceResult(row=row, per_mesh=per_mesh, poincare_defl_um=np.full((P, model.n_meshes), np.nan),

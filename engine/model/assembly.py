@@ -20,44 +20,16 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import null_space
 
-from herringbone.model.geometry import Geometry, check_gearset
+from herringbone.model.geometry import Geometry, check_gearset, mesh_frequency_rad_s
 from herringbone.model.mesh_force import mesh_force
 from herringbone.model.phasing import Phasing, mesh_sides, phasing
-from herringbone.model.stiffness import Waveform, make_waveform
+from herringbone.model.stiffness import Waveform, iso_mesh_stiffness_n_m, make_waveform
 from herringbone.model.translational import assemble_translational, static_solution_translational
 from herringbone.parameters.gearset import GearSet
 
 MM = 1e-3
 UM = 1e-6
 GN = 1e9
-
-
-def mesh_frequency_rad_s(gs: GearSet) -> float:
-    """omega_m: one mesh frequency shared by both kinds (ring fixed, sun input; docs/model.md (2.8))."""
-    omega_in = 2.0 * math.pi * gs.speed_rpm / 60.0
-    if gs.is_planetary:
-        omega_c = omega_in * gs.z_sun / (gs.z_sun + gs.z_ring)
-        return gs.z_sun * (omega_in - omega_c)
-    return gs.z_pinion * omega_in
-
-
-def mesh_frequency_per_rpm_hz(gs: GearSet) -> float:
-    """f_m / n: mesh frequency in Hz per r/min of input speed."""
-    if gs.is_planetary:
-        return gs.z_sun * gs.z_ring / (gs.z_sun + gs.z_ring) / 60.0
-    return gs.z_pinion / 60.0
-
-
-def iso_mesh_stiffness_n_m(gs: GearSet, eps_alpha: float, beta_b: float) -> float:
-    """ISO 6336-1 estimate of the mean stiffness of one half-mesh, along the normal (N/m).
-
-    c_gamma_alpha = c' (0.75 eps_alpha + 0.25) in N/(mm um) per unit face width refers to the
-    transverse plane (force and deflection along the transverse line of action). The model's forces
-    and deflections are along the normal (delta = cos(beta_b) (...)), so k_n = k_t / cos^2(beta_b).
-    """
-    c_gamma = gs.iso_single_stiffness_n_mm_um * (0.75 * eps_alpha + 0.25)
-    k_t = c_gamma * gs.face_width_mm * 1e6   # N/um -> N/m
-    return k_t / math.cos(beta_b) ** 2
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import math
 
-from herringbone.model.assembly import Model, assemble, mesh_frequency_per_rpm_hz
+from herringbone.model.assembly import Model, assemble
+from herringbone.model.geometry import mesh_frequency_per_rpm_hz
 from herringbone.model.stiffness import default_sinusoid_ratio, tw_extremes, tw_first_harmonic_phase
 from herringbone.parameters.gearset import GearSet
 

@@ -272,3 +272,19 @@ def check_gearset(gs: GearSet) -> Geometry:
                     f"total contact ratio eps_alpha{sfx} + eps_beta = {total:.4f} is below 1")
             raise InputError(f"{what} (the mesh would lose contact between tooth pairs)", key="addendum_coef")
     return geo
+
+
+def mesh_frequency_rad_s(gs: GearSet) -> float:
+    """omega_m: one mesh frequency shared by both kinds (ring fixed, sun input; docs/model.md (2.8))."""
+    omega_in = 2.0 * math.pi * gs.speed_rpm / 60.0
+    if gs.is_planetary:
+        omega_c = omega_in * gs.z_sun / (gs.z_sun + gs.z_ring)
+        return gs.z_sun * (omega_in - omega_c)
+    return gs.z_pinion * omega_in
+
+
+def mesh_frequency_per_rpm_hz(gs: GearSet) -> float:
+    """f_m / n: mesh frequency in Hz per r/min of input speed."""
+    if gs.is_planetary:
+        return gs.z_sun * gs.z_ring / (gs.z_sun + gs.z_ring) / 60.0
+    return gs.z_pinion / 60.0

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eig, eigh
 
-from herringbone.model.assembly import Model, mesh_frequency_per_rpm_hz
+from herringbone.model.assembly import Model
+from herringbone.model.geometry import mesh_frequency_per_rpm_hz
 
 MULTIPLICITY_REL_TOL = 1e-6
 

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from herringbone.parameters.gearset import GearSet
+
 SPUR_EPS_BETA = 1e-12  # below this overlap ratio the helical formula is replaced by its spur limit
 
 
@@ -168,3 +170,15 @@ def make_waveform(waveform: str, ea: float, eb: float, ratio: float | None, sinu
     r = default_sinusoid_ratio(ea, eb) if ratio is None else float(ratio)
     phase = tw_first_harmonic_phase(ea, eb) if sinusoid_phase == "aligned" else 0.5 * np.pi
     return Waveform(ea, eb, 1, r, phase)
+
+
+def iso_mesh_stiffness_n_m(gs: GearSet, eps_alpha: float, beta_b: float) -> float:
+    """ISO 6336-1 estimate of the mean stiffness of one half-mesh, along the normal (N/m).
+
+    c_gamma_alpha = c' (0.75 eps_alpha + 0.25) in N/(mm um) per unit face width refers to the
+    transverse plane (force and deflection along the transverse line of action). The model's forces
+    and deflections are along the normal (delta = cos(beta_b) (...)), so k_n = k_t / cos^2(beta_b).
+    """
+    c_gamma = gs.iso_single_stiffness_n_mm_um * (0.75 * eps_alpha + 0.25)
+    k_t = c_gamma * gs.face_width_mm * 1e6   # N/um -> N/m
+    return k_t / math.cos(beta_b) ** 2

@@ -24,10 +24,10 @@ import numpy as np
 from scipy.linalg import cholesky, null_space, solve_triangular
 
 from herringbone.errors import InputError
-from herringbone.model.geometry import Geometry, geometry
+from herringbone.model.geometry import Geometry, geometry, mesh_frequency_rad_s
 from herringbone.model.mesh_force import two_flank_mesh_force
 from herringbone.model.phasing import Phasing, mesh_sides, phasing
-from herringbone.model.stiffness import Waveform, make_waveform
+from herringbone.model.stiffness import Waveform, iso_mesh_stiffness_n_m, make_waveform
 from herringbone.parameters.gearset import GearSet
 
 MM = 1e-3
@@ -421,8 +421,6 @@ HANDS = {"L": +1, "R": -1}
 
 def assemble_translational(gs: GearSet, geo: Geometry | None = None) -> TranslationalModel:
     """Assemble the translational model of a planetary set (docs/model.md (8.1)-(8.12))."""
-    from herringbone.model.assembly import iso_mesh_stiffness_n_m, mesh_frequency_rad_s
-
     if not gs.is_planetary:
         return assemble_pair_translational(gs, geo)
     geo = geo or geometry(gs)
@@ -678,8 +676,6 @@ def assemble_pair_translational(gs: GearSet, geo: Geometry | None = None) -> Tra
     cos alpha) the drive line of action: delta^j = cos(beta_b) ((r_1 - r_2) . n + u_1^j - u_2^j)
     - h^j sin(beta_b) (z_1 - z_2) - e^j(t); the coast line mirrors n (alpha -> -alpha).
     """
-    from herringbone.model.assembly import iso_mesh_stiffness_n_m, mesh_frequency_rad_s
-
     geo = geo or geometry(gs)
     ph = phasing(gs, geo)
     tr = geo.transverse
@@ -808,11 +804,10 @@ def static_solution_translational(model: TranslationalModel) -> np.ndarray:
     return Phi @ np.linalg.solve(K_red, Phi.T @ rhs)
 
 
-def static_mesh_forces(model, q: np.ndarray | None = None) -> np.ndarray:
-    """Drive-flank force of every half-mesh in the static state (mean stiffness, in contact), N."""
-    from herringbone.model.assembly import static_solution
-
-    q = static_solution(model) if q is None else q
+def static_mesh_forces(model: TranslationalModel, q: np.ndarray | None = None) -> np.ndarray:
+    """Drive-flank force of every half-mesh in the static state q (default: docs/model.md (8.13), mean
+    stiffness, in contact), N."""
+    q = static_solution_translational(model) if q is None else q
     d0 = getattr(model, "delta0", 0.0)
     return model.k_mean * (model.G @ q + d0 - model.backlash_m)
 
