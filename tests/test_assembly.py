@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from herringbone.model.assembly import assemble, static_solution
+from herringbone.model.derived import derived_quantities, summary_columns
 from herringbone.parameters.loading import load_gearset
 
 VARIANTS = {
@@ -219,3 +220,18 @@ def test_iso_mesh_stiffness_estimate(paper):
         assert m.k_mean[j] == pytest.approx(k_t / cb ** 2, rel=1e-12)
     # of the order of the paper's 0.32 / 0.45 GN/m for this 20 mm half
     assert 0.2e9 < m.k_mean.min() < m.k_mean.max() < 0.6e9
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("paper2016", {}), ("paper2016", {"helix_angle_deg": 32.0, "n_planets": 4}), ("pair_spur", {}),
+    ("pair_helical", {"halves": 1}), ("lin_parker_1999", {}), ("paper2016", {"model": "translational"}),
+])
+def test_result_row_columns_are_the_derived_quantities_of_the_set(name, overrides):
+    """A result row's derived columns (summary_columns, computed on their own for speed) carry exactly
+    the values ``herringbone inspect`` reports under the same names (derived_quantities)."""
+    model = assemble(load_gearset(name, overrides))
+    row = summary_columns(model)
+    full = derived_quantities(model)
+    assert list(row) == [k for k in row if k in full]
+    assert row == {k: full[k] for k in row}
+    assert {"beta_b_deg", "eps_beta", "mesh_frequency_hz", "static_force_n", "dof"} <= set(row)

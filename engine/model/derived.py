@@ -85,16 +85,25 @@ def derived_quantities(gs: GearSet | Model) -> dict:
 
 
 def summary_columns(model: Model) -> dict:
-    """The derived scalar columns of a result row (docs/model.md section 7)."""
-    d = derived_quantities(model)
-    keys = ["beta_b_deg", "eps_beta", "mesh_frequency_hz"]
-    for kind in model.kinds:
+    """The derived scalar columns of a result row (docs/model.md section 7): the values
+    :func:`derived_quantities` gives under the same names, computed alone (a result row needs a dozen of
+    its sixty entries, and a study makes one row per variant)."""
+    geo = model.geometry
+    out = {"beta_b_deg": math.degrees(geo.transverse.beta_b),
+           "eps_beta": next(iter(geo.meshes.values())).eps_beta,
+           "mesh_frequency_hz": model.omega_m / (2.0 * math.pi)}
+    for k, kind in enumerate(model.kinds):
+        mg = geo.meshes[kind]
         s = _sfx(kind)
-        keys += [f"eps_alpha{s}", f"beta0_deg{s}", f"beta0_paper_deg{s}", f"case{s}", f"sw_phase_deg{s}",
-                 f"k_peak{s}_gn_m"]
-    out = {k: d[k] for k in keys}
-    out["static_force_n"] = d["static_force_n"]
-    out["dof"] = d["dof"]
+        km = float(model.k_mean[model.kind_index == k][0])
+        out[f"eps_alpha{s}"] = mg.eps_alpha
+        out[f"beta0_deg{s}"] = mg.beta0_deg
+        out[f"beta0_paper_deg{s}"] = mg.beta0_paper_deg
+        out[f"case{s}"] = mg.case
+        out[f"sw_phase_deg{s}"] = math.degrees(tw_first_harmonic_phase(mg.eps_alpha, mg.eps_beta))
+        out[f"k_peak{s}_gn_m"] = tw_extremes(mg.eps_alpha, mg.eps_beta)[1] * km / 1e9
+    out["static_force_n"] = model.F0
+    out["dof"] = model.n_dof
     return out
 
 

@@ -72,13 +72,18 @@ def spectrum(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(natural frequencies in Hz, damping ratios, undamped reduced mode shapes Y), sorted by frequency:
     the numbers of :func:`modal_analysis` without its labels (what the run settings need, docs/model.md section 5)."""
     K_red, C_red = model.reduced_matrices()
-    lam, Y = eigh(K_red)
+    # The matrices are built from checked finite parameters: LAPACK's own result is the same without
+    # scipy's finite scan, which cost as much as the decomposition at this size.
+    lam, Y = eigh(K_red, check_finite=False)
     lam = np.maximum(lam, 0.0)
     omega = np.sqrt(lam)
     # Damping ratios from the damped state matrix, matched to the undamped modes by frequency.
     n = K_red.shape[0]
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K_red, -C_red]])
-    ev = eig(A, right=False)
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -K_red
+    A[n:, n:] = -C_red
+    ev = eig(A, right=False, check_finite=False)
     ev = ev[np.imag(ev) > 0]
     zetas = np.empty(n)
     for j in range(n):

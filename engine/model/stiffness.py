@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -141,8 +142,11 @@ class Waveform:
         return np.ones_like(u)
 
 
+@lru_cache(maxsize=4096)
 def tw_extremes(ea: float, eb: float) -> tuple[float, float]:
-    """Exact min and max of the trapezoid k/k_m: it is piecewise linear, so they sit at breakpoints."""
+    """Exact min and max of the trapezoid k/k_m: it is piecewise linear, so they sit at breakpoints
+    (cached: a function of two numbers that the derived columns, the default sinusoid and the report
+    ask for again)."""
     bp = breakpoints(ea, eb)
     eps = 1e-12
     pts = np.concatenate([bp, (bp + eps) % 1.0, (bp - eps) % 1.0])
@@ -150,8 +154,9 @@ def tw_extremes(ea: float, eb: float) -> tuple[float, float]:
     return float(vals.min()), float(vals.max())
 
 
+@lru_cache(maxsize=4096)
 def tw_first_harmonic_phase(ea: float, eb: float) -> float:
-    """phi_1 in radians, in [0, 2 pi): TW = k_m (1 + a_1 cos(2 pi u - phi_1) + ...)."""
+    """phi_1 in radians, in [0, 2 pi): TW = k_m (1 + a_1 cos(2 pi u - phi_1) + ...) (cached)."""
     c1 = harmonic_coefficients(ea, eb, np.array([1.0]))[0]
     return float((-np.angle(c1)) % (2.0 * np.pi))
 
