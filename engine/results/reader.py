@@ -15,7 +15,7 @@ import pandas as pd
 import yaml
 
 from herringbone.errors import InputError
-from herringbone.results.store import ResultsDir
+from herringbone.results.store import ResultsDir, translational_columns
 
 
 @dataclass
@@ -46,6 +46,19 @@ class Results:
     def mesh_names(self) -> list[str]:
         cols = [c for c in self.summary.columns if c.startswith("kv_max_") and c[7:] not in ("sp", "rp")]
         return [c[7:] for c in cols]
+
+    def translational_columns(self) -> list[str]:
+        """The columns of model: translational rows (docs/results.md): load sharing, bearing forces, sun
+        orbit, axial motion; NaN in the rows of rotational variants."""
+        return self.manifest.get("translational_columns") or translational_columns(self.summary.columns)
+
+    def translational_rows(self):
+        """The summary rows of model: translational variants (every row of a translational study)."""
+        s = self.summary
+        if "model" in s:
+            return s[s["model"] == "translational"]
+        base = (self.study.get("base_parameters") or {}).get("model", "rotational")
+        return s if base == "translational" else s.iloc[0:0]
 
     def row(self, variant: int) -> dict:
         s = self.summary

@@ -47,6 +47,15 @@ CHUNK_SUMMARY = re.compile(r"^(\d{6})\.parquet$")     # NNNNNN.parquet only, nev
 ORBIT_TABLES = ("branches", "special_points")     # per-chunk tables of continuation studies
 CHUNK_TABLES = (*ORBIT_TABLES, "trials")          # and the trial table of an optimisation round
 LOCK_NAME = ".lock"
+# The result columns of model: translational rows (docs/model.md (8.14), (8.19)-(8.22)); the support,
+# bearing and axial names follow the supports each variant has, so they are known by their prefixes.
+TRANSLATIONAL_COLUMNS = ("k_gamma_sp", "k_gamma_rp", "k_gamma_dyn_sp", "k_gamma_dyn_rp", "sun_orbit_um")
+TRANSLATIONAL_PREFIXES = ("support_force_max_n_", "bearing_force_max_n_", "axial_pp_um_")
+
+
+def translational_columns(columns) -> list[str]:
+    """The translational result columns among ``columns``, in their order."""
+    return [c for c in columns if c in TRANSLATIONAL_COLUMNS or c.startswith(TRANSLATIONAL_PREFIXES)]
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

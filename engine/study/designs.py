@@ -17,10 +17,10 @@ from scipy.stats import qmc
 
 from herringbone.errors import InputError
 from herringbone.model.geometry import beta0_deg
-from herringbone.parameters.gearset import INTEGER_PARAMETERS, GearSet
+from herringbone.parameters.gearset import INTEGER_PARAMETERS, PIN_ERROR_NAMES, GearSet
 from herringbone.parameters.loading import gearset_from_mapping
 from herringbone.parameters.run_settings import FACTOR_SETTINGS, INTEGER_SETTINGS
-from herringbone.study.factors import Factor
+from herringbone.study.factors import Factor, pin_error_list
 from herringbone.study.schema import Study, count_variants
 
 __all__ = ["SPECIAL_COLUMNS", "count_variants", "design_table", "resolve_row"]
@@ -99,6 +99,7 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
     params = dict(study.base)
     named = {}
     extra = {}
+    one_planet = {f.name: f for f in study.factors if f.planet is not None}
     for k, v in row.items():
         if k in SPECIAL_COLUMNS or k in FACTOR_SETTINGS:
             extra[k] = v
@@ -108,6 +109,11 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
             continue
         params[k] = v
     try:
+        for k, f in one_planet.items():
+            n = params.get("n_planets") or 0
+            if f.planet > n:
+                raise InputError(f"planet {f.planet} does not exist (n_planets = {n})", key=k)
+            params[k] = pin_error_list(f, row[k], n)
         if named:
             probe = gearset_from_mapping({**params, "helix_angle_deg": 0.0}, check_physics=False)
             label = named["helix_angle_deg"]
@@ -127,6 +133,12 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
         if k in SPECIAL_COLUMNS or k in FACTOR_SETTINGS:
             continue
         cols[k] = getattr(gs, k)
+        if k in PIN_ERROR_NAMES:
+            # a list per variant, as text (one hashable, parquet-friendly column); the one-planet form
+            # also keeps its level, the error of that planet, as a number
+            cols[k] = ", ".join(f"{e:g}" for e in cols[k])
+            if k in one_planet:
+                cols[f"{k}_level"] = float(row[k])
     if named:
         cols["helix_angle_level"] = named["helix_angle_deg"]
     elif "helix_angle_deg" in row:

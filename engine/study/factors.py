@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from herringbone.errors import InputError, brief, lookup_line, nearest
-from herringbone.parameters.gearset import INTEGER_PARAMETERS, PARAMETER_NAMES, check_value
+from herringbone.parameters.gearset import INTEGER_PARAMETERS, PARAMETER_NAMES, PIN_ERROR_NAMES, check_value
 from herringbone.parameters.run_settings import FACTOR_SETTINGS, INTEGER_SETTINGS, coerce_setting
 
 NAMED_HELIX = ("beta0_sp", "beta0_rp", "beta0")
@@ -27,6 +27,9 @@ class Factor:
     high: float | None = None
     log: bool = False
     spec: Any = None                            # the generator as written ({linspace: ...}), if any
+    # Pin errors in the one-planet form {planet: n, values: [...]}: the levels are that planet's error
+    # (um), every other planet's is zero (per-variant lists of n_planets values, see pin_error_list).
+    planet: int | None = None
 
     @property
     def continuous(self) -> bool:
@@ -97,8 +100,50 @@ def type_name(v: Any) -> str:
             bool: "a boolean", type(None): "nothing"}.get(type(v), type(v).__name__)
 
 
-def parse_factor(ctx: Ctx, name: str, spec: Any, prefix: str = "factors") -> Factor:
+def pin_error_list(f: Factor, level: float, n_planets: int) -> tuple[float, ...]:
+    """The per-planet pin-error list of a one-planet level: ``level`` on planet ``f.planet``, 0 elsewhere."""
+    return tuple(float(level) if j == f.planet - 1 else 0.0 for j in range(n_planets))
+
+
+def _parse_pin_error(ctx: Ctx, name: str, spec: Any, prefix: str) -> Factor:
+    """A pin-error factor: a list of per-planet lists, or {planet: n, <generator or values>: ...}."""
     key = f"{prefix}.{name}"
+    if isinstance(spec, dict) and "planet" in spec:
+        planet = ctx.integer(spec["planet"], f"{key}.planet", lo=1, hi=32)
+        rest = {k: v for k, v in spec.items() if k != "planet"}
+        if len(rest) != 1:
+            raise ctx.error(key, "expected planet and one of values, linspace, range, uniform "
+                            "(e.g. {planet: 1, values: [0, 10, 25]})")
+        (kind, _), = rest.items()
+        if kind == "logspace" or kind == "loguniform":
+            raise ctx.error(f"{key}.{kind}", "a pin error may be zero or negative: use values, linspace, "
+                            "range or uniform")
+        f = parse_factor(ctx, name, rest, prefix, plain=True)
+        vals = f.levels if f.levels is not None else ()
+        for i, v in enumerate(vals):
+            ctx.number(v, f"{key}.{kind}" + (f"[{i}]" if kind == "values" else ""))
+        return Factor(name=name, levels=f.levels, low=f.low, high=f.high, spec=dict(spec), planet=planet)
+    if isinstance(spec, list):
+        if not spec:
+            raise ctx.error(key, "empty list of levels")
+        levels = []
+        for i, v in enumerate(spec):
+            if not isinstance(v, list):
+                raise ctx.error(f"{key}[{i}]", f"expected a list of one error per planet (um), got "
+                                f"{type_name(v)}; for one planet write {{planet: 1, values: [...]}}")
+            try:
+                levels.append(check_value(name, v))
+            except InputError as exc:
+                raise ctx.error(f"{key}[{i}]" + exc.key[len(name):], exc.problem) from None
+        return Factor(name=name, levels=tuple(levels))
+    raise ctx.error(key, "expected a list of per-planet lists ([[20, 0, 0], [50, 0, 0]]) or "
+                    "{planet: 1, values: [0, 20, 50]}")
+
+
+def parse_factor(ctx: Ctx, name: str, spec: Any, prefix: str = "factors", plain: bool = False) -> Factor:
+    key = f"{prefix}.{name}"
+    if name in PIN_ERROR_NAMES and not plain:
+        return _parse_pin_error(ctx, name, spec, prefix)
     if name not in PARAMETER_NAMES and name not in FACTOR_EXTRA:
         hint = nearest(name, tuple(PARAMETER_NAMES) + FACTOR_EXTRA)
         raise ctx.error(key, "unknown factor: not a gear-set parameter"
@@ -131,7 +176,7 @@ def parse_factor(ctx: Ctx, name: str, spec: Any, prefix: str = "factors") -> Fac
         if kind == "values":
             if not isinstance(arg, list):
                 raise ctx.error(k2, "expected a list")
-            return parse_factor(ctx, name, arg, prefix)
+            return parse_factor(ctx, name, arg, prefix, plain)
         if not isinstance(arg, list):
             raise ctx.error(k2, f"expected a list, got {type_name(arg)}")
         if kind in ("linspace", "logspace"):
@@ -191,6 +236,8 @@ def check_levels(ctx: Ctx, f: Factor, spec: Any, prefix: str = "factors") -> Non
                 raise ctx.error(f"{prefix}.{f.name}" + (f"[{i}]" if isinstance(spec, list) else ""),
                                 exc.problem) from None
         return
+    if f.name in PIN_ERROR_NAMES:
+        return                             # checked whole by _parse_pin_error (lengths by the schema)
     if f.levels is None or not isinstance(spec, list):
         # generated levels lie between the endpoints: those decide the range; integers need every level
         vals = list(f.levels) if (f.levels is not None and f.name in INTEGER_PARAMETERS) else \

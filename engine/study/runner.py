@@ -12,7 +12,7 @@ import yaml
 
 from herringbone.errors import InputError
 from herringbone.integrate.ensemble import convergence_check
-from herringbone.results.store import ORBIT_TABLES, ResultsDir, new_manifest
+from herringbone.results.store import ORBIT_TABLES, ResultsDir, new_manifest, translational_columns
 from herringbone.study.designs import count_variants, design_table
 from herringbone.study.execute import run_chunk, run_settings_for, variant
 from herringbone.study.optimize import run_optimize
@@ -34,6 +34,13 @@ def check_variants(study: Study) -> None:
             raise exc.located(lines=study.lines) from None
 
 
+def _cell(v):
+    """A design-table value as variants.parquet holds it: lists (a per-planet pin error) as text."""
+    if isinstance(v, tuple):
+        v = list(v)
+    return str(v) if isinstance(v, (list, dict)) else v
+
+
 def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool,
             study_text: str) -> tuple[ResultsDir, dict, list[ChunkPlan]]:
     store = ResultsDir(out_dir)
@@ -50,8 +57,7 @@ def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool,
     store.write_text("study.yaml", "# resolved study: every default filled in\n"
                      + yaml.safe_dump(resolved, sort_keys=False))
     store.write_text("study.source.yaml", study_text)
-    table = pd.DataFrame.from_records([{"variant": i, **{k: (v if not isinstance(v, (list, dict)) else str(v))
-                                                          for k, v in r.items()}}
+    table = pd.DataFrame.from_records([{"variant": i, **{k: _cell(v) for k, v in r.items()}}
                                        for i, r in enumerate(design_table(study))])
     for c in table.columns:             # levels mixing numbers and names (helix_angle_deg: [16, beta0_sp])
         if table[c].dtype == object and table[c].map(type).nunique() > 1:
@@ -101,6 +107,11 @@ def _run_locked(study: Study, out_dir: Path, *, resume: bool, restart: bool, wor
 
     def n_coords_of(v: int) -> int:
         gs, _ = variant(study, v)
+        if gs.is_translational:
+            # the supports decide which coordinates exist (docs/model.md section 8): the model counts them
+            from herringbone.model.assembly import assemble
+
+            return assemble(gs).n_coords
         if gs.is_planetary:
             return gs.halves * (gs.n_planets + 1) + 1
         return 2 * gs.halves
@@ -147,6 +158,12 @@ def finalize(study: Study, store: ResultsDir, manifest: dict, plans: list[ChunkP
                           "failed": int(counts.get("failed", 0))}
     manifest["complete"] = True
     manifest["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    tr_cols = translational_columns(summary.columns)
+    if tr_cols or "model" in summary:
+        # which rows are which model, and the columns only translational rows have (NaN elsewhere)
+        kinds = summary["model"] if "model" in summary else pd.Series(["translational"] * len(summary))
+        manifest["models"] = {str(k): int(v) for k, v in kinds.value_counts().sort_index().items()}
+        manifest["translational_columns"] = tr_cols
     notes = sorted({d for d in summary.get("status_detail", pd.Series(dtype=str)).dropna() if d})
     manifest["notes"] = notes[:20]
     if study.design.kind == "sensitivity":

@@ -16,7 +16,7 @@ from typing import Any
 
 from herringbone.errors import InputError, brief, nearest
 from herringbone.integrate.metrics import PER_KIND_METRICS
-from herringbone.parameters.gearset import PARAMETER_NAMES
+from herringbone.parameters.gearset import PARAMETER_NAMES, PIN_ERROR_NAMES
 from herringbone.parameters.loading import gearset_from_mapping, gearset_mapping
 from herringbone.parameters.run_settings import (
     RunSettings,
@@ -305,14 +305,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         check_levels(ctx, f, fspec[f.name])
 
     design = _design(ctx, top.get("design"), factors)
-    # Studies (their stores, reports and recordings) do not carry the translational model yet; it
-    # integrates through engine.simulate and run_batch (docs/model.md section 8).
-    if base_gs.is_translational and not any(f.name == "model" for f in factors):
-        raise ctx.error("set.model" if "model" in overrides else "gearset",
-                        "studies do not run model 'translational' yet (engine.simulate does)")
-    for f in factors:
-        if f.name == "model" and "translational" in f.levels:
-            raise ctx.error("factors.model", "studies do not run model 'translational' yet (engine.simulate does)")
+    check_pin_error_lengths(ctx, base_gs, factors, fspec)
 
     # --- solver
     # The solver block and outputs.harmonics / subharmonics: checked by the RunSettings declarations.
@@ -330,6 +323,7 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         raise ctx.error("solver.initial_state", "'previous' is what a sweep does point by point; "
                         "use static or zero, and 'sweep:' to start each point from its neighbour")
     solver = RunSettings(**kw)
+    refuse_translational_orbits(ctx, base_gs, factors, solver, overrides)
 
     # --- sweep
     sweep = None
@@ -412,6 +406,42 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
             if not _known_output(o, base_gs.is_planetary):
                 raise ctx.error(f"design.sensitivity.outputs[{i}]", f"unknown result column {brief(o)}")
     return study
+
+
+# Shooting and continuation (engine/orbits) do not solve the translational model yet: studies whose
+# solver.method is one of these refuse it here, and only here, so that lifting it is one deletion.
+ORBIT_METHODS_WITHOUT_TRANSLATIONAL = ("shooting", "continuation")
+
+
+def refuse_translational_orbits(ctx: Ctx, base_gs, factors: tuple[Factor, ...], solver: RunSettings,
+                                overrides: dict) -> None:
+    if solver.method not in ORBIT_METHODS_WITHOUT_TRANSLATIONAL:
+        return
+    why = (f"solver.method {solver.method} does not solve model 'translational' yet; "
+           "use method: integrate for this model")
+    for f in factors:
+        if f.name == "model" and "translational" in (f.levels or ()):
+            raise ctx.error("factors.model", why)
+    if base_gs.is_translational and not any(f.name == "model" for f in factors):
+        raise ctx.error("set.model" if "model" in overrides else "gearset", why)
+
+
+def check_pin_error_lengths(ctx: Ctx, base_gs, factors: tuple[Factor, ...], fspec: dict) -> None:
+    """Per-planet pin-error levels written as lists need one value per planet: checked here, at the
+    level's own line, when the number of planets is fixed (a factor n_planets is checked per variant)."""
+    if any(f.name == "n_planets" for f in factors) or not base_gs.is_planetary:
+        return
+    n = base_gs.n_planets
+    for f in factors:
+        if f.name not in PIN_ERROR_NAMES or f.planet is not None or f.levels is None:
+            continue
+        for i, lev in enumerate(f.levels):
+            if isinstance(lev, tuple) and len(lev) != n:
+                key = f"factors.{f.name}" + (f"[{i}]" if isinstance(fspec.get(f.name), list) else "")
+                raise ctx.error(key, f"expected {n} values (one per planet, n_planets = {n}), got {len(lev)}")
+    for f in factors:
+        if f.planet is not None and f.planet > n:
+            raise ctx.error(f"factors.{f.name}.planet", f"planet {f.planet} does not exist (n_planets = {n})")
 
 
 def _known_output(name: str, planetary: bool) -> bool:

@@ -1,0 +1,226 @@
+"""Studies of the translational model (docs/studies.md, "The translational model in a study"; docs/model.md
+section 8): input checks at the file's line, a study mixing both models whose rotational rows are those of a
+rotational study bit for bit and whose translational rows are engine.simulate's, the static load-sharing
+rule of a floating sun with three planets, the result columns and the report's load-sharing figures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from study_helpers import cli, run_inprocess, write_study
+
+import herringbone.results as results
+from herringbone.integrate.simulate import simulate
+
+# One short window for every kernel test here: the checks compare runs, they need no settled response.
+SOLVER = {"steps_per_period": 64, "transient_periods": 20, "record_periods": 12}
+
+
+def _study(name: str, factors: dict, **extra) -> dict:
+    return {"schema": 1, "name": name, "gearset": "paper2016", "factors": factors, "solver": dict(SOLVER), **extra}
+
+
+# ------------------------------------------------------------------ input checks (no kernel)
+BAD = [
+    ("pin_list_length", {"set": {"model": "translational"}},
+     {"planet_pin_error_tangential_um": [[0, 0, 0], [20, 0]]},
+     "factors.planet_pin_error_tangential_um[1]: expected 3 values"),
+    ("pin_list_not_a_list", {"set": {"model": "translational"}},
+     {"planet_pin_error_radial_um": [0, 20]},
+     "factors.planet_pin_error_radial_um[0]: expected a list of one error per planet"),
+    ("pin_planet_missing", {"set": {"model": "translational"}},
+     {"planet_pin_error_tangential_um": {"planet": 4, "values": [0, 20]}},
+     "factors.planet_pin_error_tangential_um.planet: planet 4 does not exist (n_planets = 3)"),
+    ("pin_planet_missing_for_one_n", {"set": {"model": "translational"}},
+     {"n_planets": [4, 3], "planet_pin_error_tangential_um": {"planet": 4, "values": [10]}},
+     "planet 4 does not exist (n_planets = 3)"),
+    ("negative_stiffness", {"set": {"model": "translational"}},
+     {"bearing_stiffness_sun_n_m": [0, -1.0e9]},
+     "factors.bearing_stiffness_sun_n_m[1]: a support stiffness must be >= 0"),
+    ("pin_error_with_rotational", {},
+     {"planet_pin_error_tangential_um": {"planet": 1, "values": [0, 20]}},
+     "used only by model: translational"),
+    ("shooting_refuses_translational_factor", {"solver": {"method": "shooting"}},
+     {"model": ["rotational", "translational"]},
+     "factors.model: solver.method shooting does not solve model 'translational'"),
+    ("continuation_refuses_translational_base",
+     {"set": {"model": "translational"}, "solver": {"method": "continuation"}, "sweep": "up"},
+     {"speed_rpm": [6000, 7000]},
+     "set.model: solver.method continuation does not solve model 'translational'"),
+]
+
+
+def _bad_study(tmp_path, name, extra, factors):
+    d = _study(name, factors)
+    for k, v in extra.items():
+        if k == "solver":
+            d["solver"].update(v)
+        else:
+            d[k] = v
+    return write_study(tmp_path / "bad.yaml", d)
+
+
+# through the console script: these four (one per kind of check); the rest in-process, the same path
+CLI_CASES = ("pin_list_length", "negative_stiffness", "pin_error_with_rotational",
+             "shooting_refuses_translational_factor")
+
+
+@pytest.mark.parametrize("name, extra, factors, expect", [b for b in BAD if b[0] in CLI_CASES],
+                         ids=[b[0] for b in BAD if b[0] in CLI_CASES])
+def test_bad_translational_study_input_is_one_located_line_and_exit_2(tmp_path, name, extra, factors, expect):
+    """A faulty study of the translational model stops before anything runs: one line naming the file,
+    the line of the offending key, its key path and the problem, exit status 2, no traceback."""
+    path = _bad_study(tmp_path, name, extra, factors)
+    r = cli("run", path, "--out", tmp_path / "out")
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("[Taichi]")]
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"herringbone: error: {path}:"), lines[0]
+    assert expect in lines[0], lines[0]
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name, extra, factors, expect", [b for b in BAD if b[0] not in CLI_CASES],
+                         ids=[b[0] for b in BAD if b[0] not in CLI_CASES])
+def test_bad_translational_study_input_names_file_line_and_key(tmp_path, name, extra, factors, expect):
+    """The same checks as the console script runs (loading, then every variant), without a process:
+    an InputError whose one line starts with the file and the line number of the key."""
+    from herringbone.errors import InputError
+    from herringbone.study.runner import check_variants
+    from herringbone.study.schema import load_study
+
+    path = _bad_study(tmp_path, name, extra, factors)
+    with pytest.raises(InputError) as exc:
+        check_variants(load_study(path))
+    text = str(exc.value)
+    assert "\n" not in text
+    assert text.startswith(f"{path}:") and text.split(":")[1].isdigit(), text
+    assert expect in text, text
+
+
+def test_pin_error_factor_follows_the_number_of_planets():
+    """The one-planet form puts the level on that planet and zero on the others for each variant's own
+    number of planets; the explicit form keeps each level's list."""
+    from herringbone.study.designs import resolve_row
+    from herringbone.study.schema import study_from_mapping
+
+    st = study_from_mapping(_study("p", {"planet_pin_error_tangential_um": {"planet": 2, "values": [0, 30]},
+                                         "n_planets": [3, 4]}, set={"model": "translational"}))
+    from herringbone.study.designs import design_table
+
+    rows = design_table(st)
+    got = [resolve_row(st, r, i) for i, r in enumerate(rows)]
+    assert [g.planet_pin_error_tangential_um for g, _ in got] == [
+        (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), (0.0, 30.0, 0.0), (0.0, 30.0, 0.0, 0.0)]
+    assert [c["planet_pin_error_tangential_um_level"] for _, c in got] == [0.0, 0.0, 30.0, 30.0]
+    assert got[3][1]["planet_pin_error_tangential_um"] == "0, 30, 0, 0"
+    st2 = study_from_mapping(_study("q", {"planet_pin_error_radial_um": [[5, 0, 0], [0, 0, -5]]},
+                                    set={"model": "translational"}))
+    g2 = [resolve_row(st2, r, i)[0].planet_pin_error_radial_um for i, r in enumerate(design_table(st2))]
+    assert g2 == [(5.0, 0.0, 0.0), (0.0, 0.0, -5.0)]
+
+
+# ------------------------------------------------------------------ runs (Taichi kernels)
+SPEEDS = [3000, 11600]
+
+
+@pytest.fixture(scope="module")
+def mixed_runs(tmp_path_factory):
+    """A study of both models side by side, and the same study with the rotational model alone."""
+    tmp = tmp_path_factory.mktemp("mixed")
+    mixed = write_study(tmp / "mixed.yaml", _study("mixed", {"model": ["rotational", "translational"],
+                                                               "speed_rpm": SPEEDS}))
+    rot = write_study(tmp / "rot.yaml", _study("rot", {"speed_rpm": SPEEDS}))
+    assert run_inprocess(mixed, tmp / "mixed") == 0
+    assert run_inprocess(rot, tmp / "rot") == 0
+    return results.open(tmp / "mixed"), results.open(tmp / "rot")
+
+
+@pytest.mark.slow
+def test_rotational_rows_of_a_mixed_study_equal_a_rotational_study_bit_for_bit(mixed_runs):
+    """Mixing in translational variants (other kernel shapes in the same chunk) changes no bit of the
+    rotational rows: every shared column and every array row is identical."""
+    mixed, rot = mixed_runs
+    s = mixed.summary
+    mr = s[s["model"] == "rotational"].reset_index(drop=True)
+    rr = rot.summary
+    assert len(mr) == len(rr) == len(SPEEDS)
+    assert (mr["status"] == "ok").all()
+    shared = [c for c in rr.columns if c not in ("variant",)]
+    pd.testing.assert_frame_equal(mr[shared], rr[shared], check_exact=True)
+    rows = s.index[s["model"] == "rotational"].to_numpy()
+    m = rot.arrays["poincare_defl_um"].shape[2]
+    for name in ("poincare_defl_um", "harmonics_um"):
+        a = mixed.arrays[name][rows][:, :, :m] if name == "poincare_defl_um" else mixed.arrays[name][rows][:, :m]
+        assert np.array_equal(a, rot.arrays[name], equal_nan=True), name
+    n = 9                                # the rotational paper set's coordinates
+    assert np.array_equal(mixed.arrays["final_q_m"][rows][:, :n], rot.arrays["final_q_m"][:, :n])
+
+
+@pytest.mark.slow
+def test_translational_rows_of_a_study_equal_engine_simulate(mixed_runs):
+    """The study's translational rows are what herringbone.simulate gives for the same variants and
+    settings: the peak Kv, the load-sharing factors, the bearing forces and the sun orbit, exactly."""
+    mixed, _ = mixed_runs
+    s = mixed.summary
+    tr = s[s["model"] == "translational"].reset_index(drop=True)
+    cols = mixed.translational_columns()
+    assert {"k_gamma_sp", "k_gamma_dyn_sp", "k_gamma_dyn_rp", "sun_orbit_um", "bearing_force_max_n_p1",
+            "bearing_force_max_n_carrier", "axial_pp_um_sun"} <= set(cols)
+    assert mixed.manifest["models"] == {"rotational": len(SPEEDS), "translational": len(SPEEDS)}
+    assert set(mixed.manifest["translational_columns"]) == set(cols)
+    # rotational rows carry the columns as NaN
+    assert s.loc[s["model"] == "rotational", cols].isna().all().all()
+    sim = simulate(pd.DataFrame({"model": ["translational"] * len(SPEEDS), "speed_rpm": SPEEDS}),
+                   solver=dict(SOLVER), gearset="paper2016")
+    for c in cols + ["kv_max_sp", "kv_max_rp", "dpp_um_sp"]:
+        assert np.array_equal(tr[c].to_numpy(float), sim[c].to_numpy(float)), c
+    assert (tr["status"] == "ok").all()
+
+
+@pytest.fixture(scope="module")
+def pin_run(tmp_path_factory):
+    """Floating sun, three planets, a tangential error on planet 1 (the mixed study's kernel shape)."""
+    tmp = tmp_path_factory.mktemp("pin")
+    path = write_study(tmp / "pin.yaml", _study(
+        "pin", {"planet_pin_error_tangential_um": {"planet": 1, "values": [0, 10, 40]}, "speed_rpm": [500, 1000]},
+        set={"model": "translational"}))
+    assert run_inprocess(path, tmp / "out") == 0
+    return results.open(tmp / "out")
+
+
+@pytest.mark.slow
+def test_floating_sun_with_three_planets_shares_equally_whatever_one_pin_error(pin_run):
+    """docs/model.md (8.14): with N = 3 and a floating sun the sun's two force balances and its torque
+    fix the three planet forces, so k_gamma = 1 (to 1e-6) for 0, 10 and 40 um on pin 1, while the
+    static sun offset (the orbit) grows with the error; at 500 r/min the dynamic factor stays near 1."""
+    s = pin_run.summary
+    assert (s["status"] == "ok").all()
+    assert np.all(np.abs(s["k_gamma_sp"] - 1.0) < 1e-6)
+    assert np.all(np.abs(s["k_gamma_rp"] - 1.0) < 1e-6)
+    low = s[s["speed_rpm"] == 500].sort_values("planet_pin_error_tangential_um_level")
+    orbit = low["sun_orbit_um"].to_numpy()
+    assert orbit[0] < orbit[1] < orbit[2]
+    assert orbit[2] > 20.0                 # the sun follows a 40 um pin error over a large part of it
+    assert np.all(low["k_gamma_dyn_sp"] < 1.1)
+    # the planet forces do not see the error at all: the sun's offset takes it up
+    assert np.allclose(low["bearing_force_max_n_p1"], low["bearing_force_max_n_p1"].iloc[0], rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_report_draws_load_sharing_and_bearing_figures(pin_run, mixed_runs):
+    """The report of a study with translational rows draws the load-sharing figure (k_gamma_dyn against
+    speed, static k_gamma as reference) and the bearing-force and sun-orbit figure; the Campbell diagram
+    of a mixed study shows the translational model's modes."""
+    from herringbone.sinks.report import write_report
+
+    for res in (pin_run, mixed_runs[0]):
+        page = write_report(res.path)
+        rep = res.path / "report"
+        for name in ("load_sharing.png", "bearing_forces.png", "campbell.png"):
+            assert (rep / name).stat().st_size > 10_000, name
+        text = page.read_text()
+        assert "load_sharing.png" in text and "bearing_forces.png" in text
+    assert "translational model" in (mixed_runs[0].path / "report" / "index.html").read_text()
