@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 from study_helpers import cli, run_inprocess, write_study
 
 import herringbone.results as results
@@ -187,6 +188,10 @@ def pin_run(tmp_path_factory):
     path = write_study(tmp / "pin.yaml", _study(
         "pin", {"planet_pin_error_tangential_um": {"planet": 1, "values": [0, 10, 40]}, "speed_rpm": [500, 1000]},
         set={"model": "translational"}))
+    # steps per period from the highest mode (about 3500 at 500 r/min): 64 would not resolve the bearings
+    d = yaml.safe_load(path.read_text())
+    del d["solver"]["steps_per_period"]
+    write_study(path, d)
     assert run_inprocess(path, tmp / "out") == 0
     return results.open(tmp / "out")
 
@@ -223,4 +228,75 @@ def test_report_draws_load_sharing_and_bearing_figures(pin_run, mixed_runs):
             assert (rep / name).stat().st_size > 10_000, name
         text = page.read_text()
         assert "load_sharing.png" in text and "bearing_forces.png" in text
-    assert "translational model" in (mixed_runs[0].path / "report" / "index.html").read_text()
+    assert "Campbell diagram: modes of the translational model" in (mixed_runs[0].path / "report"
+                                                                    / "index.html").read_text()
+
+
+def test_pin_error_factors_load_back_from_the_resolved_study(tmp_path):
+    """study.yaml (the resolved study a results directory keeps) reloads to the same study, fingerprint
+    included, for both pin-error forms."""
+    from herringbone.study.schema import load_study, study_from_mapping
+
+    st = study_from_mapping(_study("r", {"planet_pin_error_radial_um": [[5, 0, 0], [0, 0, -5]],
+                                         "planet_pin_error_tangential_um": {"planet": 3, "linspace": [0, 40, 3]}},
+                                   set={"model": "translational"}))
+    path = tmp_path / "study.yaml"
+    path.write_text(yaml.safe_dump(st.resolved(), sort_keys=False))
+    again = load_study(path)
+    assert again.fingerprint() == st.fingerprint()
+    assert [f.planet for f in again.factors] == [None, 3]
+
+
+def test_optimize_objective_reads_load_sharing_columns(tmp_path):
+    """An optimisation may minimise a load-sharing column of the translational model; with model a
+    design variable, its columns are known objectives too, while a pin error is no design variable."""
+    from herringbone.errors import InputError
+    from herringbone.study.schema import study_from_mapping
+
+    opt = {"variables": {"bearing_stiffness_planet_n_m": {"uniform": [5.0e8, 2.0e9]}},
+           "evaluate": {"grid": {"speed_rpm": [3000, 6000]}},
+           "objectives": [{"column": "k_gamma_dyn_sp", "reduce": "max"}], "trials": 2}
+    st = study_from_mapping({"schema": 1, "name": "o", "gearset": "paper2016", "set": {"model": "translational"},
+                             "optimize": opt})
+    assert st.optimize.objectives[0].column == "k_gamma_dyn_sp"
+    mixed = dict(opt, variables={"model": ["rotational", "translational"]},
+                 objectives=[{"column": "bearing_force_max_n_p1"}])
+    assert study_from_mapping({"schema": 1, "name": "m", "gearset": "paper2016", "optimize": mixed})
+    with pytest.raises(InputError, match="optimize.variables.planet_pin_error_tangential_um: a pin error"):
+        study_from_mapping({"schema": 1, "name": "p", "gearset": "paper2016", "set": {"model": "translational"},
+                            "optimize": dict(opt, variables={"planet_pin_error_tangential_um": [[1, 0, 0]]})})
+
+
+@pytest.mark.slow
+def test_optimisation_minimises_the_largest_dynamic_load_sharing_factor(tmp_path):
+    """Two trials of an optimisation over the planet-bearing stiffness with a 25 um pin error as noise:
+    each trial's objective is the largest k_gamma_dyn_sp of its inner rows (two speeds), the best trial
+    is the one with the smaller value, and its inner rows are the rows of engine.simulate."""
+    d = {"schema": 1, "name": "opt-ks", "gearset": "paper2016", "set": {"model": "translational"},
+         "solver": dict(SOLVER),
+         "optimize": {"variables": {"bearing_stiffness_planet_n_m": [5.0e8, 2.0e9]},
+                      "evaluate": {"grid": {"speed_rpm": [3000, 6000],
+                                            "planet_pin_error_tangential_um": {"planet": 1, "values": [25]}}},
+                      "objectives": [{"column": "k_gamma_dyn_sp", "reduce": "max"}],
+                      "trials": 2, "trials_per_round": 2, "sampler": {"kind": "random", "seed": 3}}}
+    path = write_study(tmp_path / "opt.yaml", d)
+    assert run_inprocess(path, tmp_path / "out") == 0
+    trials = pd.read_parquet(tmp_path / "out" / "trials.parquet")
+    inner = pd.read_parquet(tmp_path / "out" / "summary.parquet")
+    assert len(trials) == 2 and np.all(np.isfinite(trials["max_k_gamma_dyn_sp"]))
+    for _, t in trials.iterrows():
+        sub = inner[inner["trial"] == t["trial"]]
+        assert len(sub) == 2
+        assert t["max_k_gamma_dyn_sp"] == sub["k_gamma_dyn_sp"].max()
+    k = trials.loc[trials["max_k_gamma_dyn_sp"].idxmin(), "bearing_stiffness_planet_n_m"]
+    best = inner[inner["bearing_stiffness_planet_n_m"] == k].sort_values("speed_rpm")
+    sim = simulate(pd.DataFrame({"speed_rpm": [3000.0, 6000.0], "bearing_stiffness_planet_n_m": [k, k]}),
+                   solver=dict(SOLVER),
+                   gearset={**_paper_translational(), "planet_pin_error_tangential_um": [25.0, 0.0, 0.0]})
+    assert np.array_equal(best["k_gamma_dyn_sp"].to_numpy(float), sim["k_gamma_dyn_sp"].to_numpy(float))
+
+
+def _paper_translational() -> dict:
+    from herringbone.parameters.loading import load_gearset
+
+    return load_gearset("paper2016", {"model": "translational"}).to_dict(drop_none=True)

@@ -186,6 +186,22 @@ def fig_helix_map(res, out: Path, notes: list[str]) -> Path | None:
     return path
 
 
+KIND_COLOURS = {"rotational": "C0", "planet": "C1", "translational": "C2"}   # docs/model.md (8.15) labels
+
+
+def _variant_gearset(res, v: int):
+    from herringbone.study.execute import variant
+    from herringbone.study.schema import load_study
+
+    return variant(load_study(Path(res.path) / "study.yaml"), v)[0]
+
+
+def _varies_structure(res) -> bool:
+    """Whether a factor other than the operating point changes the modes (then the first variant's are drawn)."""
+    return any(f not in ("speed_rpm", "torque_nm", "te_amplitude_um", "te_phase_deg", "waveform")
+               for f in factor_names(res))
+
+
 def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
     s = res.summary[res.summary["status"] == "ok"]
     if "speed_rpm" not in factor_names(res) or s.empty:
@@ -197,6 +213,15 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
 
     base = dict(res.study.get("base_parameters") or {})
     gs = gearset_from_mapping(base)
+    which = "the base gear set"
+    tr = res.translational_rows()
+    if not tr.empty and not gs.is_translational:
+        # a study of both models: the modes of its first translational variant (the richer spectrum)
+        gs, which = _variant_gearset(res, int(tr["variant"].iloc[0])), f"variant {int(tr['variant'].iloc[0])}"
+    elif gs.is_translational and tr["variant"].nunique() > 1 and _varies_structure(res):
+        gs, which = _variant_gearset(res, int(tr["variant"].iloc[0])), f"variant {int(tr['variant'].iloc[0])}"
+    if gs.is_translational:
+        notes.append(f"Campbell diagram: modes of the translational model (docs/model.md (8.15)) of {which}")
     model = assemble(gs)
     modes = modal_analysis(model)
     camp = campbell(model, modes, harmonics=4)
@@ -213,7 +238,7 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
         x_end = min(hi * 1.05, ymax / (l * per_rpm))
         a1.text(x_end, min(l * per_rpm * x_end, ymax), f" {l} f_m", fontsize=7, va="top", clip_on=True)
     for m in {(c.frequency_hz, c.kind, c.family) for c in camp}:
-        a1.axhline(m[0], color="C0" if m[1] == "rotational" else "C1", lw=0.8, ls="-" if m[2] == "in_phase" else ":")
+        a1.axhline(m[0], color=KIND_COLOURS.get(m[1], "C4"), lw=0.8, ls="-" if m[2] == "in_phase" else ":")
     for c in camp:
         if lo * 0.9 <= c.speed_rpm <= hi * 1.05:
             a1.plot(c.speed_rpm, c.frequency_hz, "o" if c.excited else "x", color="C3" if c.excited else "0.4", ms=5)
@@ -221,8 +246,10 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
                        ls="-" if c.excited else ":")
     a1.set_ylabel("frequency (Hz)")
     a1.set_ylim(0, ymax)
-    a1.set_title("Campbell diagram: o excited by planet phasing, x not (blue rotational, orange planet; "
-                 "dotted twist)", fontsize=9)
+    model_text = ("translational model, " + which) if gs.is_translational else which
+    a1.set_title("Campbell diagram of " + model_text + ": o excited by planet phasing, x not\n(blue rotational, "
+                 "orange planet" + (", green translational" if gs.is_translational else "") + "; dotted twist)",
+                 fontsize=9)
     for kind in kinds:
         g = s.groupby("speed_rpm")[_col("kv_max", kind)].max()
         a2.plot(g.index, g.values, "-o", ms=2.5, label=f"peak Kv {kind.upper() or 'pair'} (max over levels)")
@@ -233,6 +260,144 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
     a2.grid(alpha=0.3)
     fig.tight_layout()
     path = out / "campbell.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ------------------------------------------------------------------ translational rows (docs/model.md section 8)
+_SHORT = {"planet_pin_error_tangential_um_level": "pin e_t (um)", "planet_pin_error_radial_um_level": "pin e_r (um)",
+          "planet_pin_error_tangential_um": "pin e_t (um)", "planet_pin_error_radial_um": "pin e_r (um)",
+          "bearing_stiffness_sun_n_m": "sun bearing", "bearing_stiffness_carrier_n_m": "carrier bearing",
+          "bearing_stiffness_planet_n_m": "planet bearing", "bearing_stiffness_ring_n_m": "ring bearing",
+          "n_planets": "N"}
+
+
+def _level_text(name: str, v) -> str:
+    if name.startswith(("bearing_stiffness_", "axial_stiffness_", "torsional_stiffness_")):
+        if isinstance(v, str):
+            return v
+        return "floating" if float(v) == 0.0 else f"{float(v):.3g} N/m"
+    return fmt_value(v, ".4g")
+
+
+def _tr_groups(summary, others: list[str]):
+    """(label, rows) per combination of the other factors, with short names a legend can hold."""
+    if not others:
+        yield "", summary
+        return
+    for key, sub in summary.groupby(others, sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        yield ", ".join(f"{_SHORT.get(k, k)} {_level_text(k, v)}" for k, v in zip(others, key)), sub
+
+
+def _tr_others(res, s) -> list[str]:
+    """The factors other than speed and model, a one-planet pin error by its numeric level."""
+    out = []
+    for f in factor_names(res):
+        if f in ("speed_rpm", "model"):
+            continue
+        out.append(f"{f}_level" if f"{f}_level" in s else f)
+    if "sweep_direction" in s:
+        out.append("sweep_direction")
+    return out
+
+
+def _tr_rows(res, notes: list[str], what: str):
+    tr = res.translational_rows()
+    if tr.empty:
+        return None
+    if "speed_rpm" not in factor_names(res):
+        notes.append(f"{what}: speed_rpm is not a factor of this study")
+        return None
+    s = tr[tr["status"] == "ok"]
+    if s.empty:
+        notes.append(f"{what}: no translational variant ran ok")
+        return None
+    return s
+
+
+def fig_load_sharing(res, out: Path, notes: list[str]) -> Path | None:
+    """k_gamma_dyn against speed, one line per level of the other factors, the static k_gamma of the same
+    variants dashed (docs/model.md (8.14)); one column per number of planets where that is a factor."""
+    s = _tr_rows(res, notes, "load sharing")
+    if s is None:
+        return None
+    plt = _plt()
+    kinds = [k for k in ("sp", "rp") if f"k_gamma_dyn_{k}" in s]
+    others = _tr_others(res, s)
+    facet = "n_planets" if "n_planets" in others and s["n_planets"].nunique() > 1 else None
+    if facet:
+        others.remove(facet)
+    facets = sorted(s[facet].unique()) if facet else [None]
+    fig, axes = plt.subplots(len(kinds), len(facets), figsize=(5.6 * len(facets), 3.9 * len(kinds)),
+                             squeeze=False, sharey="row")
+    for c, fv in enumerate(facets):
+        sf = s if facet is None else s[s[facet] == fv]
+        for r, kind in enumerate(kinds):
+            a = axes[r][c]
+            for n, (label, sub) in enumerate(_tr_groups(sf, others)):
+                if n >= MAX_LINES:
+                    notes.append(f"load sharing: only the first {MAX_LINES} factor levels are drawn")
+                    break
+                sub = sub.sort_values("speed_rpm")
+                col = f"C{n % 10}"
+                a.plot(sub["speed_rpm"], sub[f"k_gamma_dyn_{kind}"], "-o", ms=2.5, lw=1.1, color=col,
+                       label=label or "k_gamma_dyn")
+                a.plot(sub["speed_rpm"], sub[f"k_gamma_{kind}"], "--", lw=0.9, color=col, alpha=0.8)
+            a.axhline(1.0, color="0.5", lw=0.6)
+            a.set_xlabel("input speed (r/min)")
+            a.set_ylabel(f"k_gamma {kind.upper()} meshes")
+            a.set_title(("" if facet is None else f"N = {fv}: ") + f"{kind.upper()} meshes, "
+                        "dynamic (solid), static (dashed)", fontsize=9)
+            a.grid(alpha=0.3)
+            a.legend(fontsize=7)
+    fig.suptitle("Load-sharing factor against speed (docs/model.md (8.14))")
+    fig.tight_layout()
+    path = out / "load_sharing.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_bearing_forces(res, out: Path, notes: list[str]) -> Path | None:
+    """Largest planet-bearing force (over the planets), the carrier's and the sun's bearing force, and the
+    sun orbit against speed (docs/model.md (8.20), (8.21)), one line per level of the other factors."""
+    s = _tr_rows(res, notes, "bearing forces")
+    if s is None:
+        return None
+    plt = _plt()
+    planet_cols = [c for c in s.columns if c.startswith("bearing_force_max_n_p") and c[21:].isdigit()]
+    panels = []
+    if planet_cols:
+        panels.append(("largest planet-bearing force (N)", s[planet_cols].max(axis=1)))
+    for body in ("sun", "carrier", "ring"):
+        c = f"bearing_force_max_n_{body}"
+        if c in s and s[c].notna().any():
+            panels.append((f"{body} bearing force (N)", s[c]))
+    if "sun_orbit_um" in s and s["sun_orbit_um"].notna().any():
+        panels.append(("sun orbit radius (um)", s["sun_orbit_um"]))
+    if not panels:
+        notes.append("bearing forces: the translational rows have no elastic bearings")
+        return None
+    others = _tr_others(res, s)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), squeeze=False)
+    for a, (ylabel, values) in zip(axes[0], panels):
+        for n, (label, sub) in enumerate(_tr_groups(s, others)):
+            if n >= MAX_LINES:
+                notes.append(f"bearing forces: only the first {MAX_LINES} factor levels are drawn")
+                break
+            sub = sub.sort_values("speed_rpm")
+            a.plot(sub["speed_rpm"], values.loc[sub.index], "-o", ms=2.5, lw=1.1, color=f"C{n % 10}",
+                   label=label or None)
+        a.set_xlabel("input speed (r/min)")
+        a.set_ylabel(ylabel)
+        a.grid(alpha=0.3)
+        if others:
+            a.legend(fontsize=6)
+    fig.suptitle("Bearing forces and sun orbit against speed (largest over the record window)")
+    fig.tight_layout()
+    path = out / "bearing_forces.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -343,7 +508,8 @@ def write_report(path: Path) -> Path:
         figs, extra_html = optimization_section(res, out)
     else:
         figs = [f(res, out, notes) for f in (fig_kv_speed, fig_tw_sw, fig_bifurcation, fig_branches,
-                                              fig_helix_map, fig_campbell, fig_sensitivity)]
+                                              fig_helix_map, fig_campbell, fig_load_sharing, fig_bearing_forces,
+                                              fig_sensitivity)]
     figs = [f for f in figs if f is not None]
     s = res.summary
     m = res.manifest

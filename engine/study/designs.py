@@ -99,7 +99,8 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
     params = dict(study.base)
     named = {}
     extra = {}
-    one_planet = {f.name: f for f in study.factors if f.planet is not None}
+    inner = (study.optimize.grid + study.optimize.noise) if study.optimize is not None else ()
+    one_planet = {f.name: f for f in (*study.factors, *inner) if f.planet is not None}
     for k, v in row.items():
         if k in SPECIAL_COLUMNS or k in FACTOR_SETTINGS:
             extra[k] = v

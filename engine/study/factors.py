@@ -40,7 +40,7 @@ class Factor:
         if self.spec is not None:
             return self.spec
         if self.levels is not None:
-            return list(self.levels)
+            return [list(v) if isinstance(v, tuple) else v for v in self.levels]   # per-planet lists
         return {"loguniform" if self.log else "uniform": [self.low, self.high]}
 
 

@@ -25,9 +25,9 @@ import itertools
 from dataclasses import dataclass
 from typing import Any
 
-from herringbone.errors import brief, nearest
+from herringbone.errors import InputError, brief, nearest
 from herringbone.integrate.metrics import PER_MESH_METRICS, kind_columns, mesh_columns
-from herringbone.parameters.gearset import INTEGER_PARAMETERS, PARAMETER_NAMES
+from herringbone.parameters.gearset import INTEGER_PARAMETERS, PARAMETER_NAMES, PIN_ERROR_NAMES
 from herringbone.study.factors import check_levels, parse_factor
 
 OPTIMIZE_KEYS = ("variables", "evaluate", "objectives", "constraints", "trials", "trials_per_round", "sampler")
@@ -174,6 +174,11 @@ def result_columns(gs) -> set[str]:
     pm = {k: np.zeros((1, model.n_meshes)) for k in PER_MESH_METRICS}
     names = set(kind_columns(pm, model.kind_index, model.kinds)) | set(mesh_columns(pm, model.mesh_names))
     names |= {k for k, v in summary_columns(model).items() if isinstance(v, (int, float))}
+    if gs.is_translational:
+        # load sharing, bearing forces, sun orbit, axial motion (docs/model.md (8.14), (8.19)-(8.22))
+        from herringbone.model.translational import translational_column_names
+
+        names |= set(translational_column_names(model))
     return names | set(EXTRA_COLUMNS)
 
 
@@ -190,8 +195,9 @@ def _variable(ctx, name: str, spec: Any, overrides: dict):
         raise ctx.error(key, "also fixed under 'set': a parameter is either set or varied")
     f = parse_factor(ctx, name, spec, prefix="optimize.variables")
     check_levels(ctx, f, spec, prefix="optimize.variables")
-    if name == "model" and "translational" in (f.levels or ()):
-        raise ctx.error(key, "time integration is not available for model 'translational' yet")
+    if name in PIN_ERROR_NAMES:
+        raise ctx.error(key, "a pin error is a tolerance, not a design choice: give it under "
+                        "optimize.evaluate.noise or optimize.evaluate.grid")
     integer = name in INTEGER_PARAMETERS
     op = next(iter(spec)) if isinstance(spec, dict) else None
     if op in ("uniform", "loguniform"):
@@ -293,6 +299,12 @@ def parse_optimize(ctx, spec: Any, base_gs, overrides: dict) -> OptimizeSpec:
         n_noise = 1
 
     known = result_columns(base_gs)
+    model_var = next((v for v in variables if v.name == "model"), None)
+    if model_var is not None and "translational" in model_var.levels and not base_gs.is_translational:
+        try:
+            known |= result_columns(base_gs.replace(model="translational"))
+        except InputError:
+            pass                             # the translational levels are refused per trial, with the reason
     if "objectives" not in m:
         raise ctx.error("optimize", "missing objectives: e.g. [{column: kv_max_sp, reduce: max}]")
     objectives = []
