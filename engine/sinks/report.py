@@ -291,6 +291,19 @@ def _tr_groups(summary, others: list[str]):
         yield ", ".join(f"{_SHORT.get(k, k)} {_level_text(k, v)}" for k, v in zip(others, key)), sub
 
 
+def _legend_below(fig, ax) -> None:
+    """One legend for every panel, below them (the lines of a load-sharing study outnumber a panel's room)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not labels:
+        return
+    ncol = min(3, len(labels))
+    legend_in = 0.17 * -(-len(labels) // ncol) + 0.15
+    width, height = fig.get_size_inches()
+    fig.set_size_inches(width, height + legend_in)
+    fig.subplots_adjust(bottom=(legend_in + 0.55) / (height + legend_in), top=1.0 - 0.75 / (height + legend_in))
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
+
+
 def _tr_others(res, s) -> list[str]:
     """The factors other than speed and model, a one-planet pin error by its numeric level."""
     out = []
@@ -300,7 +313,7 @@ def _tr_others(res, s) -> list[str]:
         out.append(f"{f}_level" if f"{f}_level" in s else f)
     if "sweep_direction" in s:
         out.append("sweep_direction")
-    return out
+    return [c for c in out if s[c].nunique(dropna=False) > 1]      # a single level labels nothing
 
 
 def _tr_rows(res, notes: list[str], what: str):
@@ -351,9 +364,12 @@ def fig_load_sharing(res, out: Path, notes: list[str]) -> Path | None:
             a.set_title(("" if facet is None else f"N = {fv}: ") + f"{kind.upper()} meshes, "
                         "dynamic (solid), static (dashed)", fontsize=9)
             a.grid(alpha=0.3)
-            a.legend(fontsize=7)
+            if not others:
+                a.legend(fontsize=7)
     fig.suptitle("Load-sharing factor against speed (docs/model.md (8.14))")
     fig.tight_layout()
+    if others:
+        _legend_below(fig, axes[0][0])
     path = out / "load_sharing.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -381,22 +397,32 @@ def fig_bearing_forces(res, out: Path, notes: list[str]) -> Path | None:
         notes.append("bearing forces: the translational rows have no elastic bearings")
         return None
     others = _tr_others(res, s)
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), squeeze=False)
-    for a, (ylabel, values) in zip(axes[0], panels):
+    by_n = "n_planets" if "n_planets" in others else None
+    colour_of = [c for c in others if c != by_n]
+    colours = {k: f"C{i % 10}" for i, (k, _) in enumerate(_tr_groups(s, colour_of))}
+    styles = {v: ls for v, ls in zip(sorted(s[by_n].unique()), ("-", "--", ":", "-."))} if by_n else {}
+    cols = 2 if len(panels) > 1 else 1
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 3.6 * rows + 0.9), squeeze=False)
+    for a, (ylabel, values) in zip(axes.flat, panels):
         for n, (label, sub) in enumerate(_tr_groups(s, others)):
-            if n >= MAX_LINES:
-                notes.append(f"bearing forces: only the first {MAX_LINES} factor levels are drawn")
+            if n >= 2 * MAX_LINES:
+                notes.append(f"bearing forces: only the first {2 * MAX_LINES} factor levels are drawn")
                 break
             sub = sub.sort_values("speed_rpm")
-            a.plot(sub["speed_rpm"], values.loc[sub.index], "-o", ms=2.5, lw=1.1, color=f"C{n % 10}",
-                   label=label or None)
+            ckey = next(k for k, g in _tr_groups(sub, colour_of))
+            ls = styles.get(sub[by_n].iloc[0], "-") if by_n else "-"
+            a.plot(sub["speed_rpm"], values.loc[sub.index], ls, marker="o", ms=2.5, lw=1.1,
+                   color=colours.get(ckey, "k"), label=label or None)
         a.set_xlabel("input speed (r/min)")
         a.set_ylabel(ylabel)
         a.grid(alpha=0.3)
-        if others:
-            a.legend(fontsize=6)
-    fig.suptitle("Bearing forces and sun orbit against speed (largest over the record window)")
+    for a in list(axes.flat)[len(panels):]:
+        a.set_visible(False)
     fig.tight_layout()
+    if others:
+        _legend_below(fig, axes[0][0])
+    fig.suptitle("Bearing forces and sun orbit against speed (largest over the record window)")
     path = out / "bearing_forces.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
