@@ -20,6 +20,7 @@ import herringbone.results.reader as results_mod
 from herringbone.sinks.common import factor_names, fmt_value
 
 MAX_LINES = 12
+PIN_ERROR_COLUMNS = ("planet_pin_error_radial_um", "planet_pin_error_tangential_um")
 
 
 def _plt():
@@ -60,9 +61,13 @@ def fig_kv_speed(res, out: Path, notes: list[str]) -> Path | None:
         others = ["helix_angle_level"] + others if "helix_angle_level" in s else ["helix_angle_deg"] + others
     if "sweep_direction" in s:
         others.append("sweep_direction")
+    # a one-planet pin error by its numeric level (the list column differs with N), and no single levels
+    others = [f"{f}_level" if f in PIN_ERROR_COLUMNS and f"{f}_level" in s else f for f in others]
+    others = [f for f in others if s[f].nunique(dropna=False) > 1] or others[:1]
+    many = len(list(_groups(s, others))) > 6
     fig, axes = plt.subplots(1, len(kinds), figsize=(6.5 * len(kinds), 4.2), squeeze=False)
     for a, kind in zip(axes[0], kinds):
-        for n, (label, sub) in enumerate(_groups(s, others)):
+        for n, (label, sub) in enumerate(_tr_groups(s, others) if many else _groups(s, others)):
             if n >= MAX_LINES:
                 notes.append(f"peak Kv against speed: only the first {MAX_LINES} factor levels are drawn")
                 break
@@ -71,9 +76,12 @@ def fig_kv_speed(res, out: Path, notes: list[str]) -> Path | None:
         a.set_xlabel("input speed (r/min)")
         a.set_ylabel(f"peak Kv {kind.upper() or 'pair'}")
         a.grid(alpha=0.3)
-        a.legend(fontsize=7)
+        if not many:
+            a.legend(fontsize=7)
     fig.suptitle("Peak dynamic factor against speed")
     fig.tight_layout()
+    if many:
+        _legend_below(fig, axes[0][0])
     path = out / "kv_vs_speed.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -246,7 +254,7 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
                        ls="-" if c.excited else ":")
     a1.set_ylabel("frequency (Hz)")
     a1.set_ylim(0, ymax)
-    model_text = ("translational model, " + which) if gs.is_translational else which
+    model_text = ("the translational model, " + which) if gs.is_translational else which
     a1.set_title("Campbell diagram of " + model_text + ": o excited by planet phasing, x not\n(blue rotational, "
                  "orange planet" + (", green translational" if gs.is_translational else "") + "; dotted twist)",
                  fontsize=9)
