@@ -262,6 +262,19 @@ def test_optimize_objective_reads_load_sharing_columns(tmp_path):
     mixed = dict(opt, variables={"model": ["rotational", "translational"]},
                  objectives=[{"column": "bearing_force_max_n_p1"}])
     assert study_from_mapping({"schema": 1, "name": "m", "gearset": "paper2016", "optimize": mixed})
+    # a pin error as a tolerance: drawn per trial, laid on planet 1 for the variant's own planets
+    from herringbone.study.designs import resolve_row
+    from herringbone.study.optimize import _noise_rows
+
+    noisy = study_from_mapping({"schema": 1, "name": "n", "gearset": "paper2016", "set": {"model": "translational"},
+                                "optimize": dict(opt, evaluate={"grid": {"speed_rpm": [3000]}, "noise": {
+                                    "planet_pin_error_tangential_um": {"planet": 1, "uniform": [10, 50]}},
+                                    "noise_samples": 3})})
+    draws = [r["planet_pin_error_tangential_um"] for r in _noise_rows(noisy, 0)]
+    assert len(draws) == 3 and all(10 <= e <= 50 for e in draws)
+    gs, cols = resolve_row(noisy, {"bearing_stiffness_planet_n_m": 1e9, "speed_rpm": 3000,
+                                   "planet_pin_error_tangential_um": draws[0]}, 0)
+    assert gs.planet_pin_error_tangential_um == (draws[0], 0.0, 0.0)
     with pytest.raises(InputError, match="optimize.variables.planet_pin_error_tangential_um: a pin error"):
         study_from_mapping({"schema": 1, "name": "p", "gearset": "paper2016", "set": {"model": "translational"},
                             "optimize": dict(opt, variables={"planet_pin_error_tangential_um": [[1, 0, 0]]})})
