@@ -313,3 +313,27 @@ def _paper_translational() -> dict:
     from herringbone.parameters.loading import load_gearset
 
     return load_gearset("paper2016", {"model": "translational"}).to_dict(drop_none=True)
+
+
+def test_variant_table_alone_rebuilds_pin_error_variants():
+    """variants.parquet holds a one-planet level as p<planet>=<um> and a whole list as text, so a reader
+    with the base parameters alone (as a recording is) rebuilds the same gear sets as the study."""
+    from herringbone.study.designs import design_table, resolve_row
+    from herringbone.study.runner import _cell
+    from herringbone.study.schema import study_from_mapping
+
+    st = study_from_mapping(_study("v", {"planet_pin_error_tangential_um": {"planet": 2, "values": [0, 20]},
+                                         "planet_pin_error_radial_um": [[5, 0, 0, 0]], "n_planets": [4]},
+                                   set={"model": "translational"}))
+
+    class Stand:                                  # what a recording has: the base parameters and a path
+        base = st.base
+        path = "study.yaml"
+
+    for i, row in enumerate(design_table(st)):
+        written = {k: _cell(v, 2 if k == "planet_pin_error_tangential_um" else None) for k, v in row.items()}
+        assert isinstance(written["planet_pin_error_tangential_um"], str)
+        assert resolve_row(Stand, written, i) == resolve_row(st, row, i)
+    assert resolve_row(Stand, {"planet_pin_error_tangential_um": "p2=20", "n_planets": 4,
+                               "planet_pin_error_radial_um": "[5.0, 0.0, 0.0, 0.0]"}, 0)[0] \
+        .planet_pin_error_tangential_um == (0.0, 20.0, 0.0, 0.0)

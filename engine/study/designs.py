@@ -90,6 +90,25 @@ def design_table(study: Study) -> list[dict[str, Any]]:
     return rows
 
 
+def pin_level_text(planet: int, level: float) -> str:
+    """A one-planet pin-error level as variants.parquet holds it: ``p1=25`` (planet 1, 25 um)."""
+    return f"p{planet}={float(level):g}"
+
+
+def read_pin_level(text: str) -> tuple[int | None, Any]:
+    """(planet, level) of ``p1=25``, or (None, list) of a whole list written as text (``[20.0, 0.0, 0.0]``)."""
+    t = text.strip()
+    try:
+        if t.startswith("p") and "=" in t:
+            planet, level = t[1:].split("=", 1)
+            return int(planet), float(level)
+        if t.startswith("["):
+            return None, [float(x) for x in t.strip("[]").split(",") if x.strip()]
+    except ValueError:
+        pass
+    raise InputError(f"cannot read the pin-error level {text!r}")
+
+
 def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet, dict[str, Any]]:
     """The validated gear set of one design row, and the row's resolved factor columns.
 
@@ -99,8 +118,11 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
     params = dict(study.base)
     named = {}
     extra = {}
-    inner = (study.optimize.grid + study.optimize.noise) if study.optimize is not None else ()
-    one_planet = {f.name: f for f in (*study.factors, *inner) if f.planet is not None}
+    # (a recording rebuilds variants from variants.parquet with a stand-in holding only base and path)
+    opt = getattr(study, "optimize", None)
+    inner = (opt.grid + opt.noise) if opt is not None else ()
+    one_planet = {f.name: f.planet for f in (*getattr(study, "factors", ()), *inner) if f.planet is not None}
+    levels: dict[str, float] = {}
     for k, v in row.items():
         if k in SPECIAL_COLUMNS or k in FACTOR_SETTINGS:
             extra[k] = v
@@ -108,13 +130,20 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
         if k == "helix_angle_deg" and isinstance(v, str):
             named[k] = v
             continue
+        if k in PIN_ERROR_NAMES and isinstance(v, str):
+            planet, v = read_pin_level(v)
+            if planet is not None:
+                one_planet[k] = planet
         params[k] = v
     try:
-        for k, f in one_planet.items():
+        for k, planet in one_planet.items():
+            if k not in row:
+                continue
             n = params.get("n_planets") or 0
-            if f.planet > n:
-                raise InputError(f"planet {f.planet} does not exist (n_planets = {n})", key=k)
-            params[k] = pin_error_list(f, row[k], n)
+            if planet > n:
+                raise InputError(f"planet {planet} does not exist (n_planets = {n})", key=k)
+            levels[k] = float(params[k])
+            params[k] = pin_error_list(planet, levels[k], n)
         if named:
             probe = gearset_from_mapping({**params, "helix_angle_deg": 0.0}, check_physics=False)
             label = named["helix_angle_deg"]
@@ -138,8 +167,8 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
             # a list per variant, as text (one hashable, parquet-friendly column); the one-planet form
             # also keeps its level, the error of that planet, as a number
             cols[k] = ", ".join(f"{e:g}" for e in cols[k])
-            if k in one_planet:
-                cols[f"{k}_level"] = float(row[k])
+            if k in levels:
+                cols[f"{k}_level"] = levels[k]
     if named:
         cols["helix_angle_level"] = named["helix_angle_deg"]
     elif "helix_angle_deg" in row:

@@ -100,9 +100,9 @@ def type_name(v: Any) -> str:
             bool: "a boolean", type(None): "nothing"}.get(type(v), type(v).__name__)
 
 
-def pin_error_list(f: Factor, level: float, n_planets: int) -> tuple[float, ...]:
-    """The per-planet pin-error list of a one-planet level: ``level`` on planet ``f.planet``, 0 elsewhere."""
-    return tuple(float(level) if j == f.planet - 1 else 0.0 for j in range(n_planets))
+def pin_error_list(planet: int, level: float, n_planets: int) -> tuple[float, ...]:
+    """The per-planet pin-error list of a one-planet level: ``level`` on ``planet`` (1-based), 0 elsewhere."""
+    return tuple(float(level) if j == planet - 1 else 0.0 for j in range(n_planets))
 
 
 def _parse_pin_error(ctx: Ctx, name: str, spec: Any, prefix: str) -> Factor:

@@ -13,7 +13,7 @@ import yaml
 from herringbone.errors import InputError
 from herringbone.integrate.ensemble import convergence_check
 from herringbone.results.store import ORBIT_TABLES, ResultsDir, new_manifest, translational_columns
-from herringbone.study.designs import count_variants, design_table
+from herringbone.study.designs import count_variants, design_table, pin_level_text
 from herringbone.study.execute import run_chunk, run_settings_for, variant
 from herringbone.study.optimize import run_optimize
 from herringbone.study.plan import ChunkPlan, initial_states, plan_chunks, record_chunk
@@ -34,8 +34,11 @@ def check_variants(study: Study) -> None:
             raise exc.located(lines=study.lines) from None
 
 
-def _cell(v):
-    """A design-table value as variants.parquet holds it: lists (a per-planet pin error) as text."""
+def _cell(v, planet: int | None = None):
+    """A design-table value as variants.parquet holds it: lists (a per-planet pin error) as text, a
+    one-planet pin error as ``p1=25``, so that the file alone rebuilds the variant."""
+    if planet is not None:
+        return pin_level_text(planet, v)
     if isinstance(v, tuple):
         v = list(v)
     return str(v) if isinstance(v, (list, dict)) else v
@@ -57,7 +60,8 @@ def prepare(study: Study, out_dir: Path, *, resume: bool, restart: bool,
     store.write_text("study.yaml", "# resolved study: every default filled in\n"
                      + yaml.safe_dump(resolved, sort_keys=False))
     store.write_text("study.source.yaml", study_text)
-    table = pd.DataFrame.from_records([{"variant": i, **{k: _cell(v) for k, v in r.items()}}
+    one_planet = {f.name: f.planet for f in study.factors if f.planet is not None}
+    table = pd.DataFrame.from_records([{"variant": i, **{k: _cell(v, one_planet.get(k)) for k, v in r.items()}}
                                        for i, r in enumerate(design_table(study))])
     for c in table.columns:             # levels mixing numbers and names (helix_angle_deg: [16, beta0_sp])
         if table[c].dtype == object and table[c].map(type).nunique() > 1:
