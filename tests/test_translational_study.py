@@ -337,3 +337,19 @@ def test_variant_table_alone_rebuilds_pin_error_variants():
     assert resolve_row(Stand, {"planet_pin_error_tangential_um": "p2=20", "n_planets": 4,
                                "planet_pin_error_radial_um": "[5.0, 0.0, 0.0, 0.0]"}, 0)[0] \
         .planet_pin_error_tangential_um == (0.0, 20.0, 0.0, 0.0)
+
+
+def test_sensitivity_outputs_may_be_load_sharing_columns_of_a_translational_study():
+    """A Sobol design of a translational study may analyse k_gamma_dyn_sp and the sun orbit; a rotational
+    study has no such columns and refuses them at the output's key."""
+    from herringbone.errors import InputError
+    from herringbone.study.schema import study_from_mapping
+
+    design = {"sensitivity": {"n": 8, "seed": 1, "outputs": ["k_gamma_dyn_sp", "sun_orbit_um"]}}
+    factors = {"bearing_stiffness_sun_n_m": {"uniform": [0, 2.0e9]}, "speed_rpm": {"uniform": [3000, 6000]}}
+    st = study_from_mapping({"schema": 1, "name": "s", "gearset": "paper2016", "set": {"model": "translational"},
+                             "factors": factors, "design": design})
+    assert st.design.outputs == ("k_gamma_dyn_sp", "sun_orbit_um")
+    with pytest.raises(InputError, match=r"design.sensitivity.outputs\[0\]: unknown result column"):
+        study_from_mapping({"schema": 1, "name": "s", "gearset": "paper2016",
+                            "factors": {"speed_rpm": {"uniform": [3000, 6000]}}, "design": design})

@@ -24,6 +24,7 @@ from herringbone.parameters.run_settings import (
     setting_names,
 )
 from herringbone.parameters.yamlio import load_yaml_file
+from herringbone.results.store import translational_columns
 from herringbone.sinks.common import parse_rerun_mode
 from herringbone.study.factors import (
     Ctx,
@@ -403,7 +404,9 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
             raise ctx.error(f"outputs.time_series.rows[{i}]", f"row {r} does not exist (the design has {n} variants)")
     if design.kind == "sensitivity":
         for i, o in enumerate(design.outputs):
-            if not _known_output(o, base_gs.is_planetary):
+            translational = base_gs.is_translational or any(
+                f.name == "model" and "translational" in (f.levels or ()) for f in factors)
+            if not _known_output(o, base_gs.is_planetary, translational):
                 raise ctx.error(f"design.sensitivity.outputs[{i}]", f"unknown result column {brief(o)}")
     return study
 
@@ -444,9 +447,11 @@ def check_pin_error_lengths(ctx: Ctx, base_gs, factors: tuple[Factor, ...], fspe
             raise ctx.error(f"factors.{f.name}.planet", f"planet {f.planet} does not exist (n_planets = {n})")
 
 
-def _known_output(name: str, planetary: bool) -> bool:
+def _known_output(name: str, planetary: bool, translational: bool = False) -> bool:
     kinds = ("sp", "rp") if planetary else ("",)
     names = {f"{m}_{k}" if k else m for m in PER_KIND_METRICS for k in kinds}
+    if translational and translational_columns([name]):
+        return True                      # load sharing, bearing forces, orbit, axial motion (docs/results.md)
     return name in names or name.startswith(tuple(f"{m}_" for m in PER_KIND_METRICS))
 
 
