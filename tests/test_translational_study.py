@@ -353,3 +353,20 @@ def test_sensitivity_outputs_may_be_load_sharing_columns_of_a_translational_stud
     with pytest.raises(InputError, match=r"design.sensitivity.outputs\[0\]: unknown result column"):
         study_from_mapping({"schema": 1, "name": "s", "gearset": "paper2016",
                             "factors": {"speed_rpm": {"uniform": [3000, 6000]}}, "design": design})
+
+
+def test_support_factor_mixing_numbers_and_rigid_is_a_numeric_column(tmp_path):
+    """bearing_stiffness_sun_n_m: [0, 1e9, rigid] (floating, on a bearing, held): the summary column is
+    N/m with rigid as infinity, so the rows of such a study form one numeric Parquet column."""
+    from herringbone.results.store import write_parquet
+    from herringbone.study.designs import design_table, resolve_row
+    from herringbone.study.schema import study_from_mapping
+
+    st = study_from_mapping(_study("k", {"bearing_stiffness_sun_n_m": [0, 1.0e9, "rigid"]},
+                                   set={"model": "translational"}))
+    rows = [resolve_row(st, r, i) for i, r in enumerate(design_table(st))]
+    assert [g.bearing_stiffness_sun_n_m for g, _ in rows] == [0.0, 1.0e9, "rigid"]
+    frame = pd.DataFrame.from_records([c for _, c in rows])
+    write_parquet(tmp_path / "s.parquet", frame)
+    back = pd.read_parquet(tmp_path / "s.parquet")["bearing_stiffness_sun_n_m"].to_numpy()
+    assert back[0] == 0.0 and back[1] == 1.0e9 and np.isinf(back[2])

@@ -283,8 +283,8 @@ _SHORT = {"planet_pin_error_tangential_um_level": "pin e_t (um)", "planet_pin_er
 
 def _level_text(name: str, v) -> str:
     if name.startswith(("bearing_stiffness_", "axial_stiffness_", "torsional_stiffness_")):
-        if isinstance(v, str):
-            return v
+        if isinstance(v, str) or np.isinf(float(v)):
+            return "rigid"
         return "floating" if float(v) == 0.0 else f"{float(v):.3g} N/m"
     return fmt_value(v, ".4g")
 

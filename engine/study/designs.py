@@ -9,6 +9,7 @@ runs is :mod:`herringbone.study.sensitivity`.
 from __future__ import annotations
 
 import itertools
+import math
 import warnings
 from typing import Any
 
@@ -17,7 +18,7 @@ from scipy.stats import qmc
 
 from herringbone.errors import InputError
 from herringbone.model.geometry import beta0_deg
-from herringbone.parameters.gearset import INTEGER_PARAMETERS, PIN_ERROR_NAMES, GearSet
+from herringbone.parameters.gearset import INTEGER_PARAMETERS, PIN_ERROR_NAMES, SUPPORT_STIFFNESS_NAMES, GearSet
 from herringbone.parameters.loading import gearset_from_mapping
 from herringbone.parameters.run_settings import FACTOR_SETTINGS, INTEGER_SETTINGS
 from herringbone.study.factors import Factor, pin_error_list
@@ -163,6 +164,8 @@ def resolve_row(study: Study, row: dict[str, Any], index: int) -> tuple[GearSet,
         if k in SPECIAL_COLUMNS or k in FACTOR_SETTINGS:
             continue
         cols[k] = getattr(gs, k)
+        if k in SUPPORT_STIFFNESS_NAMES and cols[k] == "rigid":
+            cols[k] = math.inf           # a numeric column (N/m) also where levels mix numbers and rigid
         if k in PIN_ERROR_NAMES:
             # a list per variant, as text (one hashable, parquet-friendly column); the one-planet form
             # also keeps its level, the error of that planet, as a number
