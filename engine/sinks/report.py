@@ -15,9 +15,17 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 import herringbone.results.reader as results_mod
+from herringbone.model.assembly import assemble
+from herringbone.model.modes import campbell, modal_analysis
+from herringbone.parameters.loading import gearset_from_mapping
 from herringbone.sinks.common import factor_names, fmt_value
+from herringbone.sinks.figures import bifurcation_diagram, optimization_history, param_importances, pareto_front
+from herringbone.study.execute import variant
+from herringbone.study.optimize import best_lines
+from herringbone.study.schema import load_study
 
 MAX_LINES = 12
 PIN_ERROR_COLUMNS = ("planet_pin_error_radial_um", "planet_pin_error_tangential_um")
@@ -198,9 +206,6 @@ KIND_COLOURS = {"rotational": "C0", "planet": "C1", "translational": "C2"}   # d
 
 
 def _variant_gearset(res, v: int):
-    from herringbone.study.execute import variant
-    from herringbone.study.schema import load_study
-
     return variant(load_study(Path(res.path) / "study.yaml"), v)[0]
 
 
@@ -215,9 +220,6 @@ def fig_campbell(res, out: Path, notes: list[str]) -> Path | None:
     if "speed_rpm" not in factor_names(res) or s.empty:
         notes.append("Campbell diagram: speed_rpm is not a factor of this study")
         return None
-    from herringbone.model.assembly import assemble
-    from herringbone.model.modes import campbell, modal_analysis
-    from herringbone.parameters.loading import gearset_from_mapping
 
     base = dict(res.study.get("base_parameters") or {})
     gs = gearset_from_mapping(base)
@@ -468,9 +470,6 @@ def fig_branches(res, out: Path, notes: list[str]) -> Path | None:
     p = Path(res.path) / "branches.parquet"
     if not p.exists():
         return None
-    import pandas as pd
-
-    from herringbone.sinks.figures import bifurcation_diagram
 
     tb = pd.read_parquet(p)
     sp = Path(res.path) / "special_points.parquet"
@@ -498,11 +497,6 @@ def fig_branches(res, out: Path, notes: list[str]) -> Path | None:
 def optimization_section(res, out: Path) -> tuple[list[Path], list[str]]:
     """An optimisation's figures (history, Pareto front, importances) and its HTML: the optimum with the
     command that opens each best design in the viewer, and the trial table."""
-    import pandas as pd
-
-    from herringbone.sinks.figures import optimization_history, param_importances, pareto_front
-    from herringbone.study.optimize import best_lines
-    from herringbone.study.schema import load_study
 
     trials = pd.read_parquet(Path(res.path) / "trials.parquet")
     study = load_study(Path(res.path) / "study.yaml")

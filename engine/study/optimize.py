@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import time
 import warnings
 from pathlib import Path
@@ -94,7 +95,6 @@ def open_storage(out_dir: Path, study: Study):
 
 # ------------------------------------------------------------------------------------------ one round
 def _noise_rows(study: Study, trial_number: int) -> list[dict]:
-
     spec = study.optimize
     if not spec.noise:
         return [{}]
@@ -105,8 +105,6 @@ def _noise_rows(study: Study, trial_number: int) -> list[dict]:
 
 def thread_cpu_s() -> dict[int, float]:
     """CPU seconds (user + system) of each thread of this process, from /proc (empty where there is none)."""
-    import os
-
     out: dict[int, float] = {}
     tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
     try:

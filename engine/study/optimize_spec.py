@@ -25,8 +25,13 @@ import itertools
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from herringbone.errors import InputError, brief, nearest
 from herringbone.integrate.metrics import PER_MESH_METRICS, kind_columns, mesh_columns
+from herringbone.model.assembly import assemble
+from herringbone.model.derived import summary_columns
+from herringbone.model.translational import translational_column_names
 from herringbone.parameters.gearset import INTEGER_PARAMETERS, PARAMETER_NAMES, PIN_ERROR_NAMES
 from herringbone.study.factors import check_levels, parse_factor
 
@@ -165,10 +170,6 @@ class OptimizeSpec:
 
 def result_columns(gs) -> set[str]:
     """The numeric result columns of one variant of this gear set (the rows a study writes)."""
-    import numpy as np
-
-    from herringbone.model.assembly import assemble
-    from herringbone.model.derived import summary_columns
 
     model = assemble(gs)
     pm = {k: np.zeros((1, model.n_meshes)) for k in PER_MESH_METRICS}
@@ -176,14 +177,12 @@ def result_columns(gs) -> set[str]:
     names |= {k for k, v in summary_columns(model).items() if isinstance(v, (int, float))}
     if gs.is_translational:
         # load sharing, bearing forces, sun orbit, axial motion (docs/model.md (8.14), (8.19)-(8.22))
-        from herringbone.model.translational import translational_column_names
 
         names |= set(translational_column_names(model))
     return names | set(EXTRA_COLUMNS)
 
 
 def _variable(ctx, name: str, spec: Any, overrides: dict):
-
     key = f"optimize.variables.{name}"
     if name not in PARAMETER_NAMES:
         hint = nearest(name, PARAMETER_NAMES)

@@ -12,6 +12,7 @@ import yaml
 
 from herringbone.errors import InputError
 from herringbone.integrate.ensemble import convergence_check
+from herringbone.model.assembly import assemble
 from herringbone.results.store import ORBIT_TABLES, ResultsDir, new_manifest, translational_columns
 from herringbone.study.designs import count_variants, design_table, pin_level_text
 from herringbone.study.execute import run_chunk, run_settings_for, variant
@@ -85,7 +86,6 @@ def run_study(study: Study, out_dir: str | Path, *, resume: bool = False, restar
 
         check_scheduler(scheduler)
     if study.optimize is not None:
-
         return run_optimize(study, out_dir, resume=resume, restart=restart, stream=stream, study_text=study_text,
                             workers=workers, scheduler=scheduler)
     check_variants(study)               # every variant a valid gear set, before anything is written
@@ -113,8 +113,6 @@ def _run_locked(study: Study, out_dir: Path, *, resume: bool, restart: bool, wor
         gs, _ = variant(study, v)
         if gs.is_translational:
             # the supports decide which coordinates exist (docs/model.md section 8): the model counts them
-            from herringbone.model.assembly import assemble
-
             return assemble(gs).n_coords
         if gs.is_planetary:
             return gs.halves * (gs.n_planets + 1) + 1
