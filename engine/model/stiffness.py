@@ -20,8 +20,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+
+from herringbone.parameters.gearset import GearSet
 
 SPUR_EPS_BETA = 1e-12  # below this overlap ratio the helical formula is replaced by its spur limit
 
@@ -139,8 +142,11 @@ class Waveform:
         return np.ones_like(u)
 
 
+@lru_cache(maxsize=4096)
 def tw_extremes(ea: float, eb: float) -> tuple[float, float]:
-    """Exact min and max of the trapezoid k/k_m: it is piecewise linear, so they sit at breakpoints."""
+    """Exact min and max of the trapezoid k/k_m: it is piecewise linear, so they sit at breakpoints
+    (cached: a function of two numbers that the derived columns, the default sinusoid and the report
+    ask for again)."""
     bp = breakpoints(ea, eb)
     eps = 1e-12
     pts = np.concatenate([bp, (bp + eps) % 1.0, (bp - eps) % 1.0])
@@ -148,8 +154,9 @@ def tw_extremes(ea: float, eb: float) -> tuple[float, float]:
     return float(vals.min()), float(vals.max())
 
 
+@lru_cache(maxsize=4096)
 def tw_first_harmonic_phase(ea: float, eb: float) -> float:
-    """phi_1 in radians, in [0, 2 pi): TW = k_m (1 + a_1 cos(2 pi u - phi_1) + ...)."""
+    """phi_1 in radians, in [0, 2 pi): TW = k_m (1 + a_1 cos(2 pi u - phi_1) + ...) (cached)."""
     c1 = harmonic_coefficients(ea, eb, np.array([1.0]))[0]
     return float((-np.angle(c1)) % (2.0 * np.pi))
 
@@ -168,3 +175,15 @@ def make_waveform(waveform: str, ea: float, eb: float, ratio: float | None, sinu
     r = default_sinusoid_ratio(ea, eb) if ratio is None else float(ratio)
     phase = tw_first_harmonic_phase(ea, eb) if sinusoid_phase == "aligned" else 0.5 * np.pi
     return Waveform(ea, eb, 1, r, phase)
+
+
+def iso_mesh_stiffness_n_m(gs: GearSet, eps_alpha: float, beta_b: float) -> float:
+    """ISO 6336-1 estimate of the mean stiffness of one half-mesh, along the normal (N/m).
+
+    c_gamma_alpha = c' (0.75 eps_alpha + 0.25) in N/(mm um) per unit face width refers to the
+    transverse plane (force and deflection along the transverse line of action). The model's forces
+    and deflections are along the normal (delta = cos(beta_b) (...)), so k_n = k_t / cos^2(beta_b).
+    """
+    c_gamma = gs.iso_single_stiffness_n_mm_um * (0.75 * eps_alpha + 0.25)
+    k_t = c_gamma * gs.face_width_mm * 1e6   # N/um -> N/m
+    return k_t / math.cos(beta_b) ** 2
