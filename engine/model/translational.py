@@ -257,12 +257,13 @@ class TranslationalModel:
 
     @property
     def rigid_mode(self) -> np.ndarray:
-        """Refused: code written for the rotational model's one rigid mode (shooting, continuation)
-        reads neither ``delta0`` nor ``G_coast`` nor a full M, so it must not run this model; the
-        integrators that do (engine.simulate, run_batch, the reference) use ``rigid_modes``."""
-        raise InputError("shooting and continuation are not available for model 'translational' (time "
-                         "integration, inspect and modes are); they would ignore its pin errors, coast flank "
-                         "and further rigid modes", key="model")
+        """Refused: code written for the rotational model's one rigid mode reads neither ``delta0``
+        nor ``G_coast`` nor a full M, so it must not run this model; the integrators and the orbit
+        solvers that do (engine.simulate, run_batch, the reference, shooting, continuation) use
+        ``rigid_modes``."""
+        raise InputError("model 'translational' has no single rigid mode (rigid_mode); code for it would "
+                         "ignore its pin errors, coast flank and further rigid modes: use rigid_modes",
+                         key="model")
 
     # ------------------------------------------------------------------ rigid modes and reduced basis
     @cached_property
