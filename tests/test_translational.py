@@ -501,22 +501,6 @@ def test_translational_set_from_a_yaml_file(tmp_path):
     assert d["n_coords"] == 16 and d["dof"] == 15
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("block", ["set: {model: translational}\nfactors:\n  speed_rpm: [3000, 6000]\n",
-                                   "factors:\n  model: [rotational, translational]\n  speed_rpm: [3000, 6000]\n"])
-def test_a_study_that_would_integrate_the_translational_model_is_refused_before_anything_is_written(tmp_path, block):
-    """Studies do not carry the translational model yet (its result store, report and recording): a
-    study asking for it is bad input: one line with file:line and the key, exit 2, no output."""
-    study = tmp_path / "tr.yaml"
-    study.write_text("schema: 1\nname: tr\ngearset: paper2016\n" + block)
-    out = tmp_path / "out"
-    p = cli("run", str(study), "--out", str(out))
-    lines = p.stderr.strip().splitlines()
-    assert p.returncode == 2 and len(lines) == 1, p.stderr
-    assert f"{study}:" in lines[0] and "model" in lines[0] and "translational" in lines[0]
-    assert not out.exists()
-
-
 def test_shooting_refuses_a_full_mass_matrix_naming_model():
     """Shooting runs the translational model (tests/test_translational_orbits.py) with the kernel's
     diagonal M^-1, as the ensemble does; rigid pins on an elastic carrier with unequally spaced planets

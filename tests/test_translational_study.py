@@ -42,13 +42,6 @@ BAD = [
     ("pin_error_with_rotational", {},
      {"planet_pin_error_tangential_um": {"planet": 1, "values": [0, 20]}},
      "used only by model: translational"),
-    ("shooting_refuses_translational_factor", {"solver": {"method": "shooting"}},
-     {"model": ["rotational", "translational"]},
-     "factors.model: solver.method shooting does not solve model 'translational'"),
-    ("continuation_refuses_translational_base",
-     {"set": {"model": "translational"}, "solver": {"method": "continuation"}, "sweep": "up"},
-     {"speed_rpm": [6000, 7000]},
-     "set.model: solver.method continuation does not solve model 'translational'"),
 ]
 
 
@@ -63,8 +56,7 @@ def _bad_study(tmp_path, name, extra, factors):
 
 
 # through the console script: these four (one per kind of check); the rest in-process, the same path
-CLI_CASES = ("pin_list_length", "negative_stiffness", "pin_error_with_rotational",
-             "shooting_refuses_translational_factor")
+CLI_CASES = ("pin_list_length", "negative_stiffness", "pin_error_with_rotational", "pin_planet_missing")
 
 
 @pytest.mark.parametrize("name, extra, factors, expect", [b for b in BAD if b[0] in CLI_CASES],
@@ -370,3 +362,24 @@ def test_support_factor_mixing_numbers_and_rigid_is_a_numeric_column(tmp_path):
     write_parquet(tmp_path / "s.parquet", frame)
     back = pd.read_parquet(tmp_path / "s.parquet")["bearing_stiffness_sun_n_m"].to_numpy()
     assert back[0] == 0.0 and back[1] == 1.0e9 and np.isinf(back[2])
+
+
+@pytest.mark.slow
+def test_shooting_study_solves_both_models_side_by_side(tmp_path):
+    """A shooting study with `model: [rotational, translational]` finds every periodic orbit: the
+    translational rows carry the load-sharing columns over the orbit (k_gamma_dyn >= 1, a finite sun
+    orbit) and their own peak Kv, the rotational rows NaN there; a floating sun changes the response."""
+    d = _study("tr-shoot", {"model": ["rotational", "translational"], "speed_rpm": [9000, 9500]},
+               set={"torque_nm": 400}, sweep={"factor": "speed_rpm", "direction": "up"})
+    d["solver"] = {"method": "shooting", "steps_per_period": 64}
+    assert run_inprocess(write_study(tmp_path / "s.yaml", d), tmp_path / "out") == 0
+    s = results.open(tmp_path / "out").summary
+    assert len(s) == 4 and s["orbit_converged"].all()
+    tr = s[s["model"] == "translational"]
+    rot = s[s["model"] == "rotational"]
+    assert (tr["k_gamma_dyn_sp"] >= 1.0).all() and np.isfinite(tr["sun_orbit_um"]).all()
+    assert rot["k_gamma_dyn_sp"].isna().all()
+    for speed in (9000.0, 9500.0):
+        a = tr.loc[tr["speed_rpm"] == speed, "kv_max_sp"].iloc[0]
+        b = rot.loc[rot["speed_rpm"] == speed, "kv_max_sp"].iloc[0]
+        assert abs(a - b) > 1e-3 * b

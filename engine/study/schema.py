@@ -324,7 +324,6 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         raise ctx.error("solver.initial_state", "'previous' is what a sweep does point by point; "
                         "use static or zero, and 'sweep:' to start each point from its neighbour")
     solver = RunSettings(**kw)
-    refuse_translational_orbits(ctx, base_gs, factors, solver, overrides)
 
     # --- sweep
     sweep = None
@@ -413,22 +412,6 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
 
 # Shooting and continuation (engine/orbits) do not solve the translational model yet: studies whose
 # solver.method is one of these refuse it here, and only here, so that lifting it is one deletion.
-ORBIT_METHODS_WITHOUT_TRANSLATIONAL = ("shooting", "continuation")
-
-
-def refuse_translational_orbits(ctx: Ctx, base_gs, factors: tuple[Factor, ...], solver: RunSettings,
-                                overrides: dict) -> None:
-    if solver.method not in ORBIT_METHODS_WITHOUT_TRANSLATIONAL:
-        return
-    why = (f"solver.method {solver.method} does not solve model 'translational' yet; "
-           "use method: integrate for this model")
-    for f in factors:
-        if f.name == "model" and "translational" in (f.levels or ()):
-            raise ctx.error("factors.model", why)
-    if base_gs.is_translational and not any(f.name == "model" for f in factors):
-        raise ctx.error("set.model" if "model" in overrides else "gearset", why)
-
-
 def check_pin_error_lengths(ctx: Ctx, base_gs, factors: tuple[Factor, ...], fspec: dict) -> None:
     """Per-planet pin-error levels written as lists need one value per planet: checked here, at the
     level's own line, when the number of planets is fixed (a factor n_planets is checked per variant)."""
