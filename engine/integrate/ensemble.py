@@ -367,7 +367,8 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
                    n_series: int = 1, series_slots: int = 0) -> dict:
     """Run the kernel on rows of packed parameters (:func:`pack_variant`), one row per variant: packs
     the rows into lanes, provides the worker slots' work rows and returns the raw per-row outputs
-    (dimensionless, the kernel's layout): stats, harm, poinc, final, status, status_tau, lyap, series."""
+    (dimensionless, the kernel's layout): stats, harm, poinc, final, status, status_tau, lyap, series
+    ((slots, samples, m, 2): delta, Kv per mesh; a translational shape adds n columns of the state x, x')."""
     from herringbone.integrate.kernels.rk4 import (
         LI_RECORD,
         LI_ROW,
@@ -388,7 +389,8 @@ def integrate_rows(kernel, shape, pr: np.ndarray, pint: np.ndarray, init: np.nda
     out = dict(stats=np.zeros((V, m, N_STATS)), harm=np.zeros((V, shape.harmonics * shape.subharmonics * m * 2)),
                poinc=np.full((V, max(record_periods, 1), m, 2), np.nan), final=np.zeros((V, 2 * n)),
                status=np.zeros(V, dtype=np.int32), status_tau=np.zeros(V), lyap=np.zeros(V),
-               series=np.full((max(series_slots, 1), max(n_series, 1), m, 2), np.nan),
+               series=np.full((max(series_slots, 1), max(n_series, 1), m + (n if shape.translational else 0), 2),
+                              np.nan),
                tout=np.zeros((V, max(shape.tout_layout["_size"][0], 1))))
     if not V:
         return out
@@ -431,7 +433,9 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
     initial_states: None, or per variant None | (q_m, qd_m_s) in physical coordinates (a neighbour's
       :meth:`BatchResult.final_state` for ``initial_state: previous``); the rigid-mode content is removed.
     time_series_rows: indices of the variants whose record window is kept, every ``decimate`` steps:
-      result.series[row] = {'t_s', 'delta_um', 'kv', 'force_n'} with arrays (samples, meshes).
+      result.series[row] = {'t_s', 'delta_um', 'kv', 'force_n'} with arrays (samples, meshes); a
+      translational row adds the bodies' translations and support forces, (samples,) each
+      (:mod:`herringbone.integrate.translational_series`).
     share_preparation: compute geometry, modes, default run settings, static states and the
       structural kernel parameters once per distinct structure (:mod:`herringbone.integrate.preparation`);
       False prepares every variant on its own (the same numbers, bit for bit, only slower).
@@ -679,9 +683,16 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
         ns = (int(nrec[c]) - 1) // dec + 1
         t0 = run.transient_periods * mdl.T_m
         data = ser[slots[v], :ns]
-        kv = data[:, :, 1]
+        kv = data[:, :m, 1]
         series[v] = {"t_s": t0 + np.arange(ns) * dec * run.step_s(mdl.T_m),
-                     "delta_um": data[:, :, 0] * Lc / UM, "kv": kv, "force_n": kv * mdl.F0}
+                     "delta_um": data[:, :m, 0] * Lc / UM, "kv": kv, "force_n": kv * mdl.F0}
+        if shape.translational:
+            from herringbone.integrate.translational_series import translational_series
+
+            # the kernel's state columns m + i (dimensionless x, x') in SI, then the bodies' series
+            q_s = data[:, m:m + n, 0] * Lc
+            qd_s = data[:, m:m + n, 1] * Lc * mdl.omega_ref
+            series[v].update(translational_series(mdl, q_s, qd_s))
     timings["results"] = timings.get("results", 0.0) + time.perf_counter() - t_post
 
 

@@ -914,6 +914,13 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                                 series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
                                                 series[sl, rk_ // dec, mi, 1] = (ti.cast(Fcur[mi * W + l], ti.f64)
                                                                                  / f0[l])
+                                            if ti.static(TR):
+                                                # The state of the sample (columns m + i: x_i, x_i'), from
+                                                # which the driver forms the translations and the support
+                                                # forces of docs/model.md (8.19).
+                                                for i in ti.static(range(n)):
+                                                    series[sl, rk_ // dec, m + i, 0] = ti.cast(x[i * W + l], ti.f64)
+                                                    series[sl, rk_ // dec, m + i, 1] = ti.cast(xd[i * W + l], ti.f64)
                         if ti.static(SPLIT):
                             if sst == 3 and any_split == 1:
                                 # The end of a sub-step: lanes past their last jump go on with empty

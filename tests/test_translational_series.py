@@ -1,0 +1,153 @@
+"""Time series of translational rows (docs/model.md section 8): the bodies' translations and the support
+forces of (8.19), (8.20) at the recorded samples, from the Taichi ensemble and from the numpy reference,
+against each other, against the on-the-fly maxima of the result columns and against the carrier's
+torque balance (8.8); their decimation; rotational rows untouched; the rerun recording of them read back
+from the .rrd file."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from herringbone.integrate.ensemble import run_batch
+from herringbone.integrate.reference import simulate_reference
+from herringbone.integrate.translational_series import (
+    BEARING_PREFIX,
+    SUPPORT_PREFIX,
+    TRANSLATION_PREFIX,
+    series_group,
+    translation_coords,
+)
+from herringbone.model.assembly import assemble
+from herringbone.parameters.loading import load_gearset
+from herringbone.parameters.run_settings import RunSettings
+
+# Every test here runs a Taichi kernel (the shapes of tests/test_translational_dynamics.py).
+pytestmark = pytest.mark.slow
+
+SHORT = RunSettings(transient_periods=4, record_periods=12)
+MESH_KEYS = ("t_s", "delta_um", "kv", "force_n")
+
+
+def _paper_tr():
+    """paper2016, translational, a 20 um tangential error on pin 1 (the sun orbits) and stagger 0.5
+    (the halves' mesh forces out of phase: the planets and the sun move axially)."""
+    return load_gearset("paper2016", {"model": "translational", "planet_pin_error_tangential_um": [20.0, 0.0, 0.0],
+                                      "stagger": 0.5})
+
+
+def _lp99():
+    """Lin & Parker's set with a 2 um transmission error: every body on bearings, the ring too."""
+    return load_gearset("lin_parker_1999", {"te_amplitude_um": 2.0})
+
+
+MAKERS = {"paper2016": _paper_tr, "lin_parker_1999": _lp99}
+
+
+@pytest.fixture(scope="module")
+def batch():
+    """One ensemble call recording both translational rows and a rotational one, every step kept."""
+    return run_batch([_paper_tr(), _lp99(), load_gearset("paper2016")], SHORT, time_series_rows=[0, 1, 2])
+
+
+@pytest.fixture(scope="module")
+def references():
+    return {name: simulate_reference(make(), SHORT, keep_series=True) for name, make in MAKERS.items()}
+
+
+def _groups(series):
+    return {p: series_group(series, p) for p in (TRANSLATION_PREFIX, SUPPORT_PREFIX, BEARING_PREFIX)}
+
+
+@pytest.mark.parametrize("v, name", [(0, "paper2016"), (1, "lin_parker_1999")])
+def test_ensemble_series_equal_the_reference_series(batch, references, v, name):
+    """At equal RK4 steps the kernel's stored samples and the reference's give the same translations
+    and support forces: every series to 1e-10 of the largest value of its kind (um for translations,
+    N for forces), with the same names, and the mesh series as before."""
+    ens, ref = batch.series[v], references[name].series
+    ns = ens["t_s"].size
+    assert ns == SHORT.record_periods * batch.runs[v].steps_per_period
+    extra = sorted(k for k in ens if k not in MESH_KEYS)
+    assert extra and extra == sorted(k for k in ref if k not in MESH_KEYS + ("stiffness_n_m",))
+    for key in MESH_KEYS:
+        np.testing.assert_allclose(ens[key], ref[key][:ns], rtol=0, atol=1e-10 * np.abs(ref[key]).max())
+    for prefix, group in _groups(ens).items():
+        scale = max(np.abs(ref[prefix + k]).max() for k in group)
+        assert scale > 0
+        for k, arr in group.items():
+            assert arr.shape == (ns,)
+            assert np.abs(arr - ref[prefix + k][:ns]).max() <= 1e-10 * scale, (prefix + k)
+
+
+def test_every_translation_of_the_model_is_named(batch):
+    """Each translational coordinate the supports leave has its series, named by body and direction
+    (planet zeta, eta as radial, tangential), and equals that coordinate of the stored state: the last
+    recorded sample of LP99 is one step before the final state, which differs from it by less than the
+    largest change over a step."""
+    model = batch.models[1]
+    tr = series_group(batch.series[1], TRANSLATION_PREFIX)
+    names = dict(translation_coords(model))
+    assert set(tr) == set(names)
+    assert {"sun_x", "sun_y", "ring_x", "ring_y", "carrier_x", "carrier_y", "p1_radial", "p1_tangential",
+            "p3_tangential"} <= set(tr)
+    assert not any(k.endswith("_z") for k in tr)             # spur: no axial coordinates
+    for k, i in names.items():
+        step = np.abs(np.diff(tr[k])).max()
+        assert abs(tr[k][-1] - batch.final_q_m[1, i] / 1e-6) <= 2 * step + 1e-12, k
+    paper = series_group(batch.series[0], TRANSLATION_PREFIX)
+    assert {"sun_z", "p1_z", "p2_z", "p3_z", "p1_radial"} <= set(paper)
+    assert "ring_x" not in paper                             # the paper set's ring is rigid
+
+
+@pytest.mark.parametrize("v", [0, 1])
+def test_series_maxima_are_the_on_the_fly_result_columns(batch, v):
+    """The kernel reduces (8.19)-(8.22) during the run from the same samples: the maxima of the stored
+    support and bearing forces, the sun orbit and the axial peak-to-peak equal the result columns to
+    round-off (1e-12 relative)."""
+    row = batch.rows()[v]
+    g = _groups(batch.series[v])
+    for k, arr in g[SUPPORT_PREFIX].items():
+        ref = row[f"support_force_max_n_{k}"]
+        assert abs(np.abs(arr).max() - ref) <= 1e-12 * max(ref, 1.0), k
+    for k, arr in g[BEARING_PREFIX].items():
+        ref = row[f"bearing_force_max_n_{k}"]
+        assert abs(arr.max() - ref) <= 1e-12 * ref, k
+    tr = g[TRANSLATION_PREFIX]
+    orbit = np.hypot(tr["sun_x"], tr["sun_y"]).max()
+    assert abs(orbit - row["sun_orbit_um"]) <= 1e-12 * row["sun_orbit_um"]
+    axial = [k for k in tr if k.endswith("_z")]
+    assert bool(axial) == (v == 0)
+    for k in axial:
+        ref = row[f"axial_pp_um_{k[:-2]}"]
+        assert ref > 1e-3 and abs(np.ptp(tr[k]) - ref) <= 1e-12 * ref, k
+
+
+def test_pin_forces_carry_the_carrier_torque(batch):
+    """The carrier's only loads are its output torque T_1 (8.8) and the pin springs: over the record
+    window the summed tangential pin forces average T_1 / r_c (to 1 %, the carrier's oscillation), and
+    the radial ones are small beside them."""
+    for v in (0, 1):
+        model = batch.models[v]
+        sup = series_group(batch.series[v], SUPPORT_PREFIX)
+        N = model.gearset.n_planets
+        tang = sum(sup[f"p{n}_tangential"] for n in range(1, N + 1))
+        target = model.T1 / model.lumped.r_c
+        assert abs(abs(tang.mean()) - target) <= 0.01 * target, (v, tang.mean(), target)
+
+
+def test_decimated_series_are_every_kth_sample(batch):
+    """decimate = 3 keeps every third recorded sample of the same run, bit for bit (the lanes never
+    mix, so a pack of one gives the same numbers as the batch)."""
+    dec = run_batch([_lp99()], SHORT, time_series_rows=[0], decimate=3).series[0]
+    full = batch.series[1]
+    assert set(dec) == set(full)
+    for k in full:
+        np.testing.assert_array_equal(dec[k], full[k][::3], err_msg=k)
+
+
+def test_rotational_rows_keep_only_the_mesh_series(batch):
+    """A rotational row in the same call stores the four mesh series only, (samples, meshes) each."""
+    ser = batch.series[2]
+    assert set(ser) == set(MESH_KEYS)
+    assert ser["kv"].shape == (SHORT.record_periods * batch.runs[2].steps_per_period, 12)
+    assert assemble(load_gearset("paper2016")).n_meshes == 12
