@@ -13,9 +13,11 @@ from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.reference import simulate_reference
 from herringbone.integrate.translational_series import (
     BEARING_PREFIX,
+    ROTATION_PREFIX,
     SUPPORT_PREFIX,
     TRANSLATION_PREFIX,
     series_group,
+    state_from_series,
     translation_coords,
 )
 from herringbone.model.assembly import assemble
@@ -56,7 +58,7 @@ def references():
 
 
 def _groups(series):
-    return {p: series_group(series, p) for p in (TRANSLATION_PREFIX, SUPPORT_PREFIX, BEARING_PREFIX)}
+    return {p: series_group(series, p) for p in (TRANSLATION_PREFIX, ROTATION_PREFIX, SUPPORT_PREFIX, BEARING_PREFIX)}
 
 
 @pytest.mark.parametrize("v, name", [(0, "paper2016"), (1, "lin_parker_1999")])
@@ -83,7 +85,8 @@ def test_every_translation_of_the_model_is_named(batch):
     """Each translational coordinate the supports leave has its series, named by body and direction
     (planet zeta, eta as radial, tangential), and equals that coordinate of the stored state: the last
     recorded sample of LP99 is one step before the final state, which differs from it by less than the
-    largest change over a step."""
+    largest change over a step; with the turning coordinates (rotation_um_*) the series hold the
+    whole state."""
     model = batch.models[1]
     tr = series_group(batch.series[1], TRANSLATION_PREFIX)
     names = dict(translation_coords(model))
@@ -91,9 +94,14 @@ def test_every_translation_of_the_model_is_named(batch):
     assert {"sun_x", "sun_y", "ring_x", "ring_y", "carrier_x", "carrier_y", "p1_radial", "p1_tangential",
             "p3_tangential"} <= set(tr)
     assert not any(k.endswith("_z") for k in tr)             # spur: no axial coordinates
+    q = state_from_series(model, batch.series[1])
+    assert q.shape == (tr["sun_x"].size, model.n_coords)
     for k, i in names.items():
-        step = np.abs(np.diff(tr[k])).max()
-        assert abs(tr[k][-1] - batch.final_q_m[1, i] / 1e-6) <= 2 * step + 1e-12, k
+        np.testing.assert_array_equal(q[:, i], tr[k] * 1e-6)
+    step = np.abs(np.diff(q, axis=0)).max(axis=0)
+    assert np.all(np.abs(q[-1] - batch.final_q_m[1, :model.n_coords]) <= 2 * step + 1e-18)
+    rot = series_group(batch.series[1], ROTATION_PREFIX)
+    assert set(rot) == {"sun_L", "p1_L", "p2_L", "p3_L", "carrier", "ring_u"}
     paper = series_group(batch.series[0], TRANSLATION_PREFIX)
     assert {"sun_z", "p1_z", "p2_z", "p3_z", "p1_radial"} <= set(paper)
     assert "ring_x" not in paper                             # the paper set's ring is rigid
@@ -151,3 +159,85 @@ def test_rotational_rows_keep_only_the_mesh_series(batch):
     assert set(ser) == set(MESH_KEYS)
     assert ser["kv"].shape == (SHORT.record_periods * batch.runs[2].steps_per_period, 12)
     assert assemble(load_gearset("paper2016")).n_meshes == 12
+
+
+# ------------------------------------------------------------------------------------ recordings
+def _read_rrd(path):
+    """entity path -> {'static': static components, 'table': the temporal rows as one pyarrow table}."""
+    from collections import defaultdict
+
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    out: dict = defaultdict(lambda: {"static": {}, "batches": []})
+    for chunk in RrdReader(path).store().stream().to_chunks():
+        rb = chunk.to_record_batch()
+        e = out[chunk.entity_path]
+        if chunk.is_static:
+            for name in rb.schema.names:
+                if not name.startswith("rerun."):
+                    e["static"][name] = rb.column(name).to_pylist()[0]
+        else:
+            e["batches"].append(rb)
+    for e in out.values():
+        e["table"] = pa.Table.from_batches(e["batches"]).sort_by("time") if e["batches"] else None
+    return dict(out)
+
+
+def _time_ns(e):
+    import pyarrow as pa
+
+    return np.asarray(e["table"].column("time").combine_chunks().cast(pa.int64()))
+
+
+@pytest.mark.parametrize("v, name", [(0, "paper2016"), (1, "lin_parker_1999")])
+def test_recording_of_the_bodies_reads_back_as_the_stored_series(batch, tmp_path, v, name):
+    """The .rrd of a translational row, read back from disk with rerun's reader: below
+    variants/NAME/bodies the lateral and axial translations, bearing loads and support forces are the
+    stored float64 series bit for bit on the stored times, each line named; the sun centre's orbit is
+    the (sun_x, sun_y) path and a point per sample (float32, rerun's position type), and its distance
+    from the axis peaks at the sun_orbit_um column."""
+    pytest.importorskip("rerun")
+    from herringbone.sinks.rerun_sink import body_groups, record_series
+
+    ts = batch.series[v]
+    model = batch.models[v]
+    path = record_series(tmp_path / "run.rrd", ts, mesh_names=model.mesh_names, T_m=model.T_m, name=name)
+    rec = _read_rrd(path)
+    base = f"/variants/{name}"
+    t_ns = np.round(ts["t_s"] * 1e9).astype(np.int64)
+    np.testing.assert_array_equal(np.array(rec[f"{base}/kv"]["table"].column("Scalars:scalars").to_pylist()),
+                                  ts["kv"])
+    groups = body_groups(ts)
+    expected = {"translation_um/lateral", "bearing_force_n", "support_force_n"} | (
+        {"translation_um/axial"} if v == 0 else set())
+    assert set(groups) == expected
+    for ent, series in groups.items():
+        e = rec[f"{base}/bodies/{ent}"]
+        assert e["static"]["SeriesLines:names"] == list(series)
+        np.testing.assert_array_equal(_time_ns(e), t_ns)
+        vals = np.array(e["table"].column("Scalars:scalars").to_pylist(), dtype=np.float64)
+        np.testing.assert_array_equal(vals, np.stack(list(series.values()), axis=1))
+    lat = groups["translation_um/lateral"]
+    xy = np.stack([lat["sun_x"], lat["sun_y"]], axis=1)
+    (strip,) = rec[f"{base}/bodies/sun_orbit/path"]["static"]["LineStrips2D:strips"]
+    np.testing.assert_array_equal(np.array(strip, dtype=np.float32), xy.astype(np.float32))
+    c = rec[f"{base}/bodies/sun_orbit/centre"]
+    np.testing.assert_array_equal(_time_ns(c), t_ns)
+    pts = np.array(c["table"].column("Points2D:positions").to_pylist(), dtype=np.float32)
+    np.testing.assert_array_equal(pts.reshape(-1, 2), xy.astype(np.float32))
+    r = np.array(rec[f"{base}/bodies/sun_orbit/radius_um"]["table"].column("Scalars:scalars").to_pylist())
+    assert abs(r.max() - batch.rows()[v]["sun_orbit_um"]) <= 1e-12 * r.max()
+    leaves = {p[len(f"{base}/bodies/"):] for p in rec if p.startswith(f"{base}/bodies/")}
+    assert leaves == expected | {"sun_orbit/path", "sun_orbit/centre", "sun_orbit/radius_um"}
+
+
+def test_recording_of_a_rotational_row_has_no_bodies(batch, tmp_path):
+    """A rotational row records its mesh series only: no entity below bodies/."""
+    pytest.importorskip("rerun")
+    from herringbone.sinks.rerun_sink import record_series
+
+    model = batch.models[2]
+    rec = _read_rrd(record_series(tmp_path / "rot.rrd", batch.series[2], mesh_names=model.mesh_names, T_m=model.T_m))
+    assert "/variants/run/delta_um" in rec
+    assert not any("/bodies" in p for p in rec)

@@ -14,7 +14,12 @@ Layout (a few dozen entities whatever the number of variants):
   and the bifurcation diagram per factor level, TW against SW.
 - ``variants/vNNNNNNN/...``: for each variant with a stored time series: deflection, Kv, mesh force
   and mesh stiffness of every half-mesh on the ``time`` and ``mesh_cycle`` timelines, the Poincare
-  section and phase portrait of the chosen mesh, and a text document with its parameters and status.
+  section and phase portrait of the chosen mesh, and a text document with its parameters and status;
+  a translational variant adds ``bodies/...``: its translations, support and bearing forces, the sun
+  centre's orbit (``log_bodies``).
+
+``record_series`` writes the same per-variant series of one integrated row (``run_batch``,
+``simulate_reference``) to an .rrd without a results directory.
 
 A ``rr.RecordingStream`` object is used throughout (no global recording state), so recording works
 in-process next to other code.
@@ -364,13 +369,7 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
     gs = _gearset_of(res, v)
     model = assemble(gs)
     T_m = float(model.T_m)
-    idx = [duration_index("time", t), duration_index("mesh_cycle", t / T_m)]
-    for name, _unit in (("delta_um", "um"), ("kv", ""), ("force_n", "N")):
-        if name not in ts:
-            continue
-        rec.log(f"{base}/{name}", rr.SeriesLines(names=names), static=True)
-        rec.send_columns(f"{base}/{name}", indexes=idx,
-                         columns=rr.Scalars.columns(scalars=np.asarray(ts[name], dtype=np.float64)))
+    idx = log_series(rec, base, ts, names, T_m)
     k_gn_m = model.stiffness(t) / 1e9
     rec.log(f"{base}/stiffness_gn_m", rr.SeriesLines(names=list(model.mesh_names)), static=True)
     rec.send_columns(f"{base}/stiffness_gn_m", indexes=idx, columns=rr.Scalars.columns(scalars=k_gn_m))
@@ -397,6 +396,131 @@ def log_variant(rec, res, v: int, mesh: int) -> str:
                                             f"Poincare and phase portrait of mesh {names[mesh]}\n",
                                             media_type=rr.MediaType.MARKDOWN), static=True)
     return base
+
+
+def log_series(rec, base: str, ts: dict, mesh_names, T_m: float) -> list:
+    """The mesh series (deflection, Kv, force) of one variant and, for a translational one, its bodies
+    (:func:`log_bodies`), on the ``time`` and ``mesh_cycle`` timelines. Returns those two indexes."""
+    import rerun as rr
+
+    t = np.asarray(ts["t_s"], dtype=np.float64)
+    idx = [duration_index("time", t), duration_index("mesh_cycle", t / T_m)]
+    for name in ("delta_um", "kv", "force_n"):
+        if name not in ts:
+            continue
+        rec.log(f"{base}/{name}", rr.SeriesLines(names=list(mesh_names)), static=True)
+        rec.send_columns(f"{base}/{name}", indexes=idx,
+                         columns=rr.Scalars.columns(scalars=np.asarray(ts[name], dtype=np.float64)))
+    log_bodies(rec, base, ts, idx)
+    return idx
+
+
+def body_groups(ts: dict) -> dict[str, dict[str, np.ndarray]]:
+    """The body series of a stored time series, by entity below ``bodies/`` ({} for a rotational
+    variant): lateral and axial translations, support forces and bearing loads (docs/results.md)."""
+    from herringbone.integrate.translational_series import (
+        BEARING_PREFIX,
+        SUPPORT_PREFIX,
+        TRANSLATION_PREFIX,
+        series_group,
+    )
+
+    tr = series_group(ts, TRANSLATION_PREFIX)
+    out = {"translation_um/lateral": {k: v for k, v in tr.items() if not k.endswith("_z")},
+           "translation_um/axial": {k: v for k, v in tr.items() if k.endswith("_z")},
+           "bearing_force_n": series_group(ts, BEARING_PREFIX),
+           "support_force_n": series_group(ts, SUPPORT_PREFIX)}
+    return {k: v for k, v in out.items() if v}
+
+
+def log_bodies(rec, base: str, ts: dict, idx: list) -> bool:
+    """The bodies of a translational variant below ``{base}/bodies``: translations (um), bearing loads
+    and support forces (N) as time series, one entity per group with a named line per quantity; the sun
+    centre's orbit as a 2D path (static) and as a point moving on the time timelines, and its distance
+    from the bearing axis (um). Returns whether there was anything to log."""
+    import rerun as rr
+
+    groups = body_groups(ts)
+    if not groups:
+        return False
+    for ent, series in groups.items():
+        names = list(series)
+        rec.log(f"{base}/bodies/{ent}", rr.SeriesLines(names=names), static=True)
+        vals = np.stack([np.asarray(series[k], dtype=np.float64) for k in names], axis=1)
+        rec.send_columns(f"{base}/bodies/{ent}", indexes=idx, columns=rr.Scalars.columns(scalars=vals))
+    lat = groups.get("translation_um/lateral", {})
+    if "sun_x" in lat and "sun_y" in lat:
+        xy = np.stack([lat["sun_x"], lat["sun_y"]], axis=1).astype(np.float64)
+        o = f"{base}/bodies/sun_orbit"
+        rec.log(f"{o}/path", rr.LineStrips2D([xy], colors=[[60, 120, 200]], radii=rr.Radius.ui_points(1.0)),
+                static=True)
+        rec.log(f"{o}/centre", rr.Points2D.from_fields(radii=rr.Radius.ui_points(5.0), colors=[[220, 60, 30]]),
+                static=True)
+        rec.send_columns(f"{o}/centre", indexes=idx,
+                         columns=rr.Points2D.columns(positions=xy).partition([1] * len(xy)))
+        rec.log(f"{o}/radius_um", rr.SeriesLines(names=["sun_orbit_um"]), static=True)
+        rec.send_columns(f"{o}/radius_um", indexes=idx,
+                         columns=rr.Scalars.columns(scalars=np.hypot(xy[:, 0], xy[:, 1])))
+    return True
+
+
+def record_series(path: str | Path, series: dict, *, mesh_names, T_m: float, name: str = "run",
+                  recording_id: str | None = None) -> str:
+    """A recording of one integrated variant without a results directory: the series of
+    ``run_batch(..., time_series_rows=[v]).series[v]`` (or ``simulate_reference(..., keep_series=True)``)
+    below ``variants/{name}``, the same entities a study's recorded variant has for its series and its
+    bodies, with a blueprint. Returns the path of the .rrd written."""
+    import rerun as rr
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    base = f"variants/{_slug(name)}"
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id or f"series-{_slug(name)}")
+    rec.save(tmp, default_blueprint=_series_blueprint(base, series))
+    try:
+        log_series(rec, base, series, mesh_names, float(T_m))
+        rec.flush()
+    finally:
+        rec.disconnect()
+    os.replace(tmp, path)
+    return str(path)
+
+
+def _series_blueprint(base: str, series: dict):
+    import rerun.blueprint as rrb
+
+    tabs = [rrb.Vertical(_series_view(origin=f"{base}/delta_um", name="deflection (um)"),
+                         _series_view(origin=f"{base}/kv", name="Kv = F/F0"),
+                         _series_view(origin=f"{base}/force_n", name="mesh force (N)"), name="meshes")]
+    bodies = bodies_view(base, series)
+    if bodies is not None:
+        tabs.append(bodies)
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), rrb.TimePanel(timeline="time", play_state="paused"),
+                         collapse_panels=False)
+
+
+BODY_VIEW_NAMES = {"translation_um/lateral": "lateral translations (um)", "translation_um/axial": "axial (um)",
+                   "bearing_force_n": "bearing loads (N)", "support_force_n": "support forces (N)"}
+
+
+def bodies_view(base: str, ts: dict, name: str = "bodies"):
+    """The blueprint container of a translational variant's bodies (None for a rotational one)."""
+    import rerun.blueprint as rrb
+
+    groups = body_groups(ts)
+    if not groups:
+        return None
+    series = [_series_view(origin=f"{base}/bodies/{ent}", name=BODY_VIEW_NAMES[ent]) for ent in groups]
+    lat = groups.get("translation_um/lateral", {})
+    right = []
+    if "sun_x" in lat and "sun_y" in lat:
+        right = [rrb.Spatial2DView(origin=f"{base}/bodies/sun_orbit", contents=["$origin/path", "$origin/centre"],
+                                   name="sun centre orbit (x, y in um)"),
+                 _series_view(origin=f"{base}/bodies/sun_orbit/radius_um", name="sun centre from its axis (um)")]
+    if right:
+        return rrb.Horizontal(rrb.Vertical(*series), rrb.Vertical(*right), column_shares=[3, 2], name=name)
+    return rrb.Vertical(*series, name=name)
 
 
 # ---------------------------------------------------------------------------------- the blueprint
@@ -444,6 +568,9 @@ def blueprint(res, facts: dict, recorded: list[int], mesh_name: str):
                          rrb.Spatial2DView(origin=f"{b}/phase_portrait", name=f"phase portrait {mesh_name}"),
                          rrb.TextDocumentView(origin=f"{b}/info", name="parameters and status")),
             column_shares=[3, 2], name=f"v{v}"))
+        bodies = bodies_view(b, res.time_series(v), name=f"v{v} bodies")
+        if bodies is not None:
+            tabs.append(bodies)
     timeline = facts.get("axis_timeline") or "variant"
     return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), rrb.TimePanel(timeline=timeline, play_state="paused"),
                          collapse_panels=False)
