@@ -28,7 +28,7 @@ facing flanks, the ring mesh by the planet's clockwise-facing flanks):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -101,15 +101,65 @@ def _rot2(v: np.ndarray, ang) -> np.ndarray:
 
 @dataclass
 class Pose:
-    """Where every body is at one instant: rotation angles (rad, about +z) and planet centres (mm)."""
+    """Where every body is at one instant: rotation angles (rad, about +z), planet centres (mm) and, for
+    the translational model, the bodies' magnified translations (mm, world frame; zero otherwise)."""
 
     t: float
     carrier: float                       # carrier angle
     sun: dict                            # side -> angle
     planet: dict                         # side -> (N,) angles
-    centres: np.ndarray                  # (N, 2) planet centres
+    centres: np.ndarray                  # (N, 2) planet centres (with their translations)
     psi: np.ndarray                      # (N,) planet carrier angles Psi_i = psi_i + carrier
     ring: float
+    sun_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))       # the sun's (pinion's) centre
+    carrier_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    ring_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    planet_z: np.ndarray | None = None                                        # (N,) axial shift of the planets
+
+
+@dataclass(frozen=True)
+class CoordinateMap:
+    """Where the drawn bodies' motions sit in a translational model's coordinates (docs/model.md
+    section 8; -1: the coordinate does not exist, its support is rigid). Lateral pairs are (x, y) in the
+    carrier frame, for a planet (zeta, eta): radial and tangential at its carrier angle."""
+
+    sun_u: dict                          # side -> index of u of the sun (pinion) half
+    planet_u: dict                       # side -> (N,) indices of u of the planet (gear) halves
+    carrier_u: int
+    sun_xy: tuple[int, int]
+    sun_z: int
+    planet_xy: np.ndarray                # (N, 2)
+    planet_z: np.ndarray                 # (N,)
+    carrier_xy: tuple[int, int]
+    ring_xy: tuple[int, int]
+    ring_z: int
+
+
+def coordinate_map(model, drawing: GearSetDrawing) -> CoordinateMap | None:
+    """The :class:`CoordinateMap` of a translational model, None for the rotational one."""
+    if getattr(model, "model_kind", "rotational") != "translational":
+        return None
+    idx = {nm: i for i, nm in enumerate(model.coord_names)}
+
+    def at(name):
+        return idx.get(name, -1)
+
+    sun = drawing.gear_names["sun"]
+    planets = ["gear"] if drawing.is_pair else [f"p{n + 1}" for n in range(model.gearset.n_planets)]
+    lateral = ("x", "y") if drawing.is_pair else ("zeta", "eta")
+    return CoordinateMap(
+        sun_u={s: at(f"{sun}_{s}") for s in drawing.sides},
+        planet_u={s: np.array([at(f"{p}_{s}") for p in planets]) for s in drawing.sides},
+        carrier_u=at("carrier"), sun_xy=(at(f"{sun}_x"), at(f"{sun}_y")), sun_z=at(f"{sun}_z"),
+        planet_xy=np.array([[at(f"{p}_{lateral[0]}"), at(f"{p}_{lateral[1]}")] for p in planets]),
+        planet_z=np.array([at(f"{p}_z") for p in planets]),
+        carrier_xy=(at("carrier_x"), at("carrier_y")), ring_xy=(at("ring_x"), at("ring_y")), ring_z=at("ring_z"))
+
+
+def _take(q: np.ndarray, i) -> np.ndarray:
+    """q[i] with index -1 (a coordinate the model does not have) read as 0."""
+    i = np.asarray(i)
+    return np.where(i >= 0, q[np.maximum(i, 0)], 0.0)
 
 
 class Kinematics:
@@ -151,6 +201,7 @@ class Kinematics:
             self.w_c = w_s * gs.z_sun / (gs.z_sun + gs.z_ring)
             self.w_p = self.w_c - gs.z_sun / gs.z_planet * (w_s - self.w_c)
         self.T_m = model.T_m
+        self.coords = coordinate_map(model, drawing)
         # --- placement at t = 0
         zl = self.lead_z("L")
         self.theta_s0 = self.d_A / f["sun"].r_b - self.twist("sun", zl) - f["sun"].beta0 - self.alpha
@@ -191,6 +242,8 @@ class Kinematics:
         carrier = self.w_c * t
         sun = {s: self.theta_s0 + self.w_s * t for s in self.sides}
         planet = {s: self.theta_p0 + self.w_p * t for s in self.sides}
+        if q is not None and magnification and self.coords is not None:
+            return self._translational_pose(t, q, magnification, carrier, sun, planet)
         if q is not None and magnification:
             m = self.model
             H = len(self.sides)
@@ -206,6 +259,38 @@ class Kinematics:
         psi = self.psi0 + carrier
         centres = self.a * np.stack([np.cos(psi), np.sin(psi)], axis=1)
         return Pose(t=t, carrier=carrier, sun=sun, planet=planet, centres=centres, psi=psi, ring=self.theta_r)
+
+    def _translational_pose(self, t, q, mag, carrier, sun, planet) -> Pose:
+        """The pose with magnification x the translational model's coordinates q (m): each half turns by
+        mag u / r_b (the planets with section 3's sign, the carrier by mag u_c / r_c) and every body's
+        centre moves by mag x its translation, the carrier frame's x, y turned to the world by the
+        carrier angle, a planet's zeta, eta along and across its carrier radius (docs/model.md section 8)."""
+        c = self.coords
+        rb = self.model.base_radius_m
+        names = self.drawing.gear_names
+        for s in self.sides:
+            sun[s] = sun[s] + mag * float(_take(q, c.sun_u[s])) / rb[names["sun"]]
+            planet[s] = planet[s] - mag * _take(q, c.planet_u[s]) / rb[names["planet"]]
+        if c.carrier_u >= 0:
+            carrier = carrier + mag * q[c.carrier_u] / rb["carrier"]
+        frame = 0.0 if self.pair else self.w_c * t      # the carrier frame's nominal angle
+
+        def world(xy_idx, z_idx=-1) -> np.ndarray:
+            v = _rot2(np.array([float(_take(q, xy_idx[0])), float(_take(q, xy_idx[1]))]), frame)
+            return mag * 1e3 * np.array([v[0], v[1], float(_take(q, z_idx))])
+
+        psi = self.psi0 + carrier
+        car = world(c.carrier_xy)
+        rad = _take(q, c.planet_xy[:, 0])
+        tan = _take(q, c.planet_xy[:, 1])
+        u_r = np.stack([np.cos(psi), np.sin(psi)], axis=1)
+        u_t = np.stack([-np.sin(psi), np.cos(psi)], axis=1)
+        centres = self.a * u_r + mag * 1e3 * (rad[:, None] * u_r + tan[:, None] * u_t)
+        on_pin = c.planet_xy[:, 0] < 0            # rigid pins: the planet goes with the carrier (8.2)
+        centres[on_pin] += car[:2]
+        return Pose(t=t, carrier=carrier, sun=sun, planet=planet, centres=centres, psi=psi, ring=self.theta_r,
+                    sun_offset=world(c.sun_xy, c.sun_z), carrier_offset=car, ring_offset=world(c.ring_xy, c.ring_z),
+                    planet_z=mag * 1e3 * _take(q, c.planet_z))
 
     # ---- where the flanks cross the lines of action (analytic; the tests read the drawn flanks)
     def sun_flank_x(self, t, i, z, j, *, theta_s=None, psi=None, side="L") -> float:
@@ -257,3 +342,53 @@ def vibratory_coordinates(model: Model, delta_um: np.ndarray, t_s: np.ndarray) -
     rhs = np.asarray(delta_um) * 1e-6 + e
     pinv = np.linalg.pinv(model.G)
     return rhs @ pinv.T
+
+
+# ------------------------------------------------------------------------------------------ bearings
+BEARING_THICKNESS_MM = 1.0
+
+
+def bearing_layout(kin: Kinematics, pose: Pose, bodies) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (B, 3) mm and radii (B,) mm of the bearing discs of ``bodies`` (the names of the
+    ``bearing_force_n_*`` series: sun, carrier, ring, p1, ..., pinion, gear), each at its body's drawn
+    centre: the sun's (pinion's, gear's) and the planets' on top of the gears, at the pins' ends for the
+    planets; the carrier's and the ring's on the axis below the carrier plate."""
+    f = kin.f
+    m_n = kin.model.gearset.module_mm
+    z_top = half_z_range(kin.sides[-1], kin.B, kin.gap, kin.halves)[1]
+    z_bot = half_z_range("L", kin.B, kin.gap, kin.halves)[0] - 3.0 * m_n - 2.0
+    pin_r = max(0.25 * f["planet"].r_f, 2.0 * m_n)
+    centres, radii = [], []
+    for body in bodies:
+        if body in ("sun", "pinion"):
+            xy, z, r = pose.sun_offset[:2], z_top + 1.0, 0.35 * f["sun"].r_f
+        elif body == "gear":
+            xy, z, r = pose.centres[0], z_top + 1.0, 0.35 * f["planet"].r_f
+        elif body == "carrier":
+            xy, z, r = pose.carrier_offset[:2], z_bot - 2.0, 0.5 * f["sun"].r_f
+        elif body == "ring":
+            xy, z, r = pose.ring_offset[:2], z_bot - 5.0, 0.8 * f["sun"].r_f
+        elif body.startswith("p") and body[1:].isdigit():
+            xy, z, r = pose.centres[int(body[1:]) - 1], z_top + 2.0 * m_n + 0.5, 1.5 * pin_r
+        else:
+            raise ValueError(f"no bearing drawing for body {body!r}")
+        centres.append([xy[0], xy[1], z])
+        radii.append(r)
+    return np.array(centres, dtype=float).reshape(-1, 3), np.array(radii, dtype=float)
+
+
+def bearing_colors(force_n: np.ndarray, scale_n: float) -> np.ndarray:
+    """RGB (uint8) of bearing loads: viridis on F / scale (scale: the variant's largest bearing load)."""
+    return viridis(np.asarray(force_n, dtype=float) / max(float(scale_n), 1e-300))
+
+
+def bearing_legend_html(scale_n: float) -> str:
+    stops = ", ".join(f"rgb({r},{g},{b}) {100 * k / (len(_VIRIDIS) - 1):.0f}%"
+                      for k, (r, g, b) in enumerate(_VIRIDIS.astype(int)))
+    return ('<div style="font-size:12px;line-height:1.5">'
+            '<div>bearing discs: radial load sqrt(F<sub>a</sub><sup>2</sup> + F<sub>b</sub><sup>2</sup>)'
+            ' (viridis)</div>'
+            f'<div style="height:14px;background:linear-gradient(to right, {stops})"></div>'
+            f'<div style="display:flex;justify-content:space-between"><span>0 N</span>'
+            f'<span>{0.5 * scale_n:.4g}</span><span>{scale_n:.4g} N</span></div>'
+            '<div>(the largest load of this variant over its series)</div></div>')

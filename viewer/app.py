@@ -21,8 +21,21 @@ from herringbone.errors import InputError
 from herringbone.model.assembly import Model, assemble
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
-from herringbone.viewer.animation import KV_RANGE, Kinematics, legend_html, mesh_colors, quat_z, vibratory_coordinates
+from herringbone.viewer.animation import (
+    BEARING_THICKNESS_MM,
+    KV_RANGE,
+    Kinematics,
+    bearing_colors,
+    bearing_layout,
+    bearing_legend_html,
+    legend_html,
+    mesh_colors,
+    quat_z,
+    vibratory_coordinates,
+)
 from herringbone.viewer.teeth import build, cylinder
+
+BEARING_PREFIX = "bearing_force_n_"
 
 MM = 1e-3                      # scene units are metres
 COLORS = {"sun": (214, 140, 64), "planet": (52, 96, 168), "ring": (128, 128, 136),
@@ -166,7 +179,27 @@ class VariantData:
 
     def attach(self, series: dict) -> None:
         self.series = {k: np.asarray(v) for k, v in series.items()}
-        self.q = vibratory_coordinates(self.model, self.series["delta_um"], self.series["t_s"])
+        if getattr(self.model, "model_kind", "rotational") == "translational":
+            # the translational series hold the whole state (translations and turning coordinates)
+            from herringbone.integrate.translational_series import state_from_series
+
+            self.q = state_from_series(self.model, self.series)
+        else:
+            self.q = vibratory_coordinates(self.model, self.series["delta_um"], self.series["t_s"])
+
+    @property
+    def bearing_bodies(self) -> tuple[str, ...]:
+        """Bodies with a radial bearing load series (translational variants), in the series' order."""
+        if self.series is None:
+            return ()
+        return tuple(k[len(BEARING_PREFIX):] for k in self.series if k.startswith(BEARING_PREFIX))
+
+    def bearing_forces(self, k: int) -> np.ndarray:
+        return np.array([self.series[BEARING_PREFIX + b][k] for b in self.bearing_bodies], dtype=float)
+
+    @property
+    def bearing_scale_n(self) -> float:
+        return max((float(np.max(self.series[BEARING_PREFIX + b])) for b in self.bearing_bodies), default=0.0)
 
 
 @dataclass(frozen=True)
@@ -224,6 +257,9 @@ class ViewerApp:
         self._last_plot = 0.0
         self._stop = threading.Event()
         self.last_colors: np.ndarray | None = None
+        self.last_pose = None
+        self.last_bearing_colors: np.ndarray | None = None
+        self._bearing_bodies: tuple[str, ...] = ()
         self.last_kv: np.ndarray | None = None
         self.last_delta: np.ndarray | None = None
         # no shadows (SwiftShader and small GPUs), a softer environment so the colours read true
@@ -277,6 +313,8 @@ class ViewerApp:
             self.mag_sl = gui.add_slider("magnification", min=0.0, max=2000.0, step=10.0,
                                          initial_value=self.magnification)
             self.mag_sl.on_update(lambda _: setattr(self, "magnification", float(self.mag_sl.value)))
+            gui.add_markdown("magnification x the vibratory motion: rotations u / r_b and, with "
+                             "`model: translational`, the centres' translations")
         with gui.add_folder("Mesh force"):
             gui.add_html(legend_html())
             self.planet_dd = gui.add_dropdown("Kv plot: planet", ("1",), initial_value="1")
@@ -285,6 +323,9 @@ class ViewerApp:
                 series=_kv_series(pair=False),
                 title="Kv = F / F0 (planet's meshes; black: now)", aspect=1.6,
                 scales={"x": {"time": False}, "y": {"auto": True}})
+        with gui.add_folder("Bearings"):
+            self.bearing_md = gui.add_html("<div style='font-size:12px'>bearing loads: translational "
+                                           "variants (<code>model: translational</code>) only</div>")
         with gui.add_folder("Poincare section"):
             self.poinc_dd = gui.add_dropdown("mesh", ("sp1L",), initial_value="sp1L")
             self.poinc_dd.on_update(lambda _: self._update_poincare())
@@ -388,6 +429,7 @@ class ViewerApp:
         if stored is not None:
             data.attach(stored)
         self.selected = i
+        self._set_bearings(data)
         if stored is not None:
             data.status = "stored time series"
             self._after_series(data)
@@ -468,7 +510,32 @@ class ViewerApp:
         short = dataclasses.replace(settings, transient_periods=0, record_periods=1)
         return submit_on_taichi_thread(_integrate_here, gs, short, 1)
 
+    def _set_bearings(self, data: VariantData) -> None:
+        """One disc per bearing of the shown variant (a batched mesh), made when the set of bodies changes."""
+        bodies = data.bearing_bodies if data.series is not None else ()
+        with self.lock:
+            if bodies == getattr(self, "_bearing_bodies", ()) and ("bearings" in self._handles) == bool(bodies):
+                return
+            old = self._handles.pop("bearings", None)
+            if old is not None:
+                old.remove()
+            self._bearing_bodies = bodies
+            if bodies:
+                v, f = cylinder(1.0, -0.5, 0.5, n=40)
+                B = len(bodies)
+                self._handles["bearings"] = self.server.scene.add_batched_meshes_simple(
+                    "/bearings", v.astype(np.float32), f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (B, 1)),
+                    batched_positions=np.zeros((B, 3)), batched_scales=np.full((B, 3), 0.01),
+                    batched_colors=np.tile(NO_DATA_RGB, (B, 1)).astype(np.uint8), lod="off",
+                    cast_shadow=False, receive_shadow=False, side="double")
+                self.bearing_md.content = bearing_legend_html(data.bearing_scale_n)
+            else:
+                self.bearing_md.content = ("<div style='font-size:12px'>bearing loads: translational variants "
+                                           "(<code>model: translational</code>) only</div>")
+
     def _after_series(self, data: VariantData) -> None:
+        if self.data is data:
+            self._set_bearings(data)
         if data.series is not None:
             n = len(data.series["t_s"])
             dur = (data.series["t_s"][-1] - data.series["t_s"][0]) / data.model.T_m if n > 1 else 1.0
@@ -587,14 +654,35 @@ class ViewerApp:
                 colors = mesh_colors(kv, delta, d.gearset.backlash_um)
             self.last_colors, self.last_kv, self.last_delta = colors, kv, delta
             self.last_centres = centres * MM
+            self.last_pose = pose
+            moving = kin.coords is not None          # the translational model: the centres move too
+            bearings = self._handles.get("bearings")
+            if bearings is not None and k is not None and d.bearing_bodies == self._bearing_bodies:
+                b_c, b_r = bearing_layout(kin, pose, self._bearing_bodies)
+                b_rgb = bearing_colors(d.bearing_forces(k), d.bearing_scale_n)
+            else:
+                bearings = None
+            self.last_bearing_colors = b_rgb if bearings is not None else None
+            pz = pose.planet_z if pose.planet_z is not None else np.zeros(N)
             with self.server.atomic():
                 for side in kin.sides:
                     self._handles[f"sun_{side}"].wxyz = quat_z(pose.sun[side])
+                    if moving:
+                        self._handles[f"sun_{side}"].position = tuple(pose.sun_offset * MM)
+                        if f"ring_{side}" in self._handles:
+                            self._handles[f"ring_{side}"].position = tuple(pose.ring_offset * MM)
                     h = self._handles[f"planet_{side}"]
                     h.batched_wxyzs = quat_z(pose.planet[side]).astype(np.float32)
-                    h.batched_positions = np.column_stack([pose.centres * MM, np.zeros(N)]).astype(np.float32)
+                    h.batched_positions = np.column_stack([pose.centres * MM, pz * MM]).astype(np.float32)
                 if "carrier" in self._handles:
                     self._handles["carrier"].wxyz = quat_z(pose.carrier)
+                    if moving:
+                        self._handles["carrier"].position = tuple(pose.carrier_offset * MM)
+                if bearings is not None:
+                    bearings.batched_positions = (b_c * MM).astype(np.float32)
+                    bearings.batched_scales = np.column_stack(
+                        [b_r * MM, b_r * MM, np.full(len(b_r), BEARING_THICKNESS_MM * MM)]).astype(np.float32)
+                    bearings.batched_colors = b_rgb
                 mk = self._handles["markers"]
                 mk.batched_positions = (centres * MM).astype(np.float32)
                 mk.batched_wxyzs = quat_z(angles).astype(np.float32)
