@@ -241,3 +241,39 @@ def test_recording_of_a_rotational_row_has_no_bodies(batch, tmp_path):
     rec = _read_rrd(record_series(tmp_path / "rot.rrd", batch.series[2], mesh_names=model.mesh_names, T_m=model.T_m))
     assert "/variants/run/delta_um" in rec
     assert not any("/bodies" in p for p in rec)
+
+
+def test_results_directory_keeps_the_body_series(batch, tmp_path):
+    """A results directory stores the series keys as they come (ts{v}_{name}, as a study's chunk names
+    them) and the reader gives every body series back bit for bit, from the chunks of an unfinished run
+    and from time_series.npz of a finished one."""
+    import json
+
+    import pandas as pd
+
+    import herringbone.results
+    from herringbone.results.store import ResultsDir
+
+    d = tmp_path / "results"
+    rd = ResultsDir(d)
+    d.mkdir()
+    (d / "study.yaml").write_text("name: translational-series\n")
+    (d / "manifest.json").write_text(json.dumps({"complete": False}))
+    arrays = {"variant": np.array([0, 1], dtype=np.int64)}
+    for v in (0, 1):
+        for name, arr in batch.series[v].items():
+            arrays[f"ts{v:07d}_{name}"] = np.asarray(arr)
+    frame = pd.DataFrame([{"variant": v, "status": batch.status[v]} for v in (0, 1)])
+    rd.write_chunk(0, frame, arrays)
+    for complete in (False, True):
+        if complete:
+            rd.write_final(rd.merge_chunks())
+            (d / "manifest.json").write_text(json.dumps({"complete": True}))
+        res = herringbone.results.open(d)
+        assert res.time_series_variants() == [0, 1]
+        for v in (0, 1):
+            got = res.time_series(v)
+            assert set(got) == set(batch.series[v])
+            assert any(k.startswith(BEARING_PREFIX) for k in got)
+            for name, arr in batch.series[v].items():
+                np.testing.assert_array_equal(got[name], arr, err_msg=f"{complete} {v} {name}")

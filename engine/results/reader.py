@@ -36,7 +36,8 @@ class Results:
         return sorted({int(k[2:9]) for k in self._series})
 
     def time_series(self, variant: int) -> dict[str, np.ndarray]:
-        """Decimated series of one recorded variant: t_s (samples,), delta_um, kv, force_n (samples, meshes)."""
+        """Decimated series of one recorded variant: t_s (samples,), delta_um, kv, force_n (samples, meshes);
+        a translational variant also its bodies' series, (samples,) each (docs/results.md)."""
         prefix = f"ts{variant:07d}_"
         out = {k[len(prefix):]: v for k, v in self._series.items() if k.startswith(prefix)}
         if not out:
