@@ -180,7 +180,8 @@ def _read_rrd(path):
         else:
             e["batches"].append(rb)
     for e in out.values():
-        e["table"] = pa.Table.from_batches(e["batches"]).sort_by("time") if e["batches"] else None
+        table = pa.Table.from_batches(e["batches"]) if e["batches"] else None
+        e["table"] = table.sort_by("time") if table is not None and "time" in table.column_names else table
     return dict(out)
 
 
@@ -277,3 +278,62 @@ def test_results_directory_keeps_the_body_series(batch, tmp_path):
             assert any(k.startswith(BEARING_PREFIX) for k in got)
             for name, arr in batch.series[v].items():
                 np.testing.assert_array_equal(got[name], arr, err_msg=f"{complete} {v} {name}")
+
+
+TR_STUDY = """\
+schema: 1
+name: tr-series-study
+gearset: paper2016
+set: {model: translational}
+factors:
+  planet_pin_error_tangential_um: {planet: 1, values: [0, 20]}
+design: full_factorial
+solver: {transient_periods: 4, record_periods: 12}
+outputs: {poincare_points: 12, time_series: {rows: [0, 1], decimate: 2}}
+"""
+
+
+def test_a_translational_study_records_and_views_its_bodies(tmp_path):
+    """`herringbone run --rerun save` of a translational study (a pin-error factor, stored as text):
+    time_series.npz holds the body series, the recording's bodies entities equal them bit for bit,
+    and the viewer opened on the directory draws the sun at magnification x its stored translation."""
+    import subprocess
+
+    from conftest import herringbone_exe
+
+    import herringbone.results
+
+    (tmp_path / "tr.yaml").write_text(TR_STUDY)
+    out = tmp_path / "out"
+    p = subprocess.run([herringbone_exe(), "run", str(tmp_path / "tr.yaml"), "--out", str(out), "--no-report",
+                        "--rerun", "save"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    res = herringbone.results.open(out)
+    rec = _read_rrd(out / "recording.rrd")
+    for v in (0, 1):
+        ts = res.time_series(v)
+        bearing = series_group(ts, BEARING_PREFIX)
+        assert set(bearing) == {"carrier", "p1", "p2", "p3"}
+        e = rec[f"/variants/v{v:07d}/bodies/bearing_force_n"]
+        np.testing.assert_array_equal(np.array(e["table"].column("Scalars:scalars").to_pylist()),
+                                      np.stack(list(bearing.values()), axis=1))
+        assert abs(np.hypot(ts[TRANSLATION_PREFIX + "sun_x"], ts[TRANSLATION_PREFIX + "sun_y"]).max()
+                   - res.row(v)["sun_orbit_um"]) <= 0.05 * res.row(v)["sun_orbit_um"]     # decimated by 2
+    from herringbone.viewer.app import ViewerApp, source_from_dir
+    from herringbone.viewer.cli import free_port
+
+    app = ViewerApp(source_from_dir(out), port=free_port("127.0.0.1", 8621), start_loop=False, warm_up=False)
+    try:
+        app.select(1)
+        d = app.data
+        assert d.status == "stored time series" and d.bearing_bodies == ("carrier", "p1", "p2", "p3")
+        app.magnification = 200.0
+        app.sim_t = 0.0
+        app.render()
+        ts = d.series
+        ang = d.kin.w_c * float(ts["t_s"][0])
+        x, y = ts[TRANSLATION_PREFIX + "sun_x"][0], ts[TRANSLATION_PREFIX + "sun_y"][0]
+        want = 200.0 * 1e-3 * np.array([np.cos(ang) * x - np.sin(ang) * y, np.sin(ang) * x + np.cos(ang) * y])
+        np.testing.assert_allclose(app.last_pose.sun_offset[:2], want, rtol=1e-12)
+    finally:
+        app.stop()

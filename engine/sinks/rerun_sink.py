@@ -98,10 +98,14 @@ def _versions() -> dict:
 
 def sweep_axis(res) -> str | None:
     """The control parameter of the study plots: speed_rpm when it varies, else the first numeric factor."""
+    import pandas as pd
+
     s = res.summary
     cand = (["speed_rpm"] if "speed_rpm" in s.columns else []) + factor_names(res)
     for name in cand:
-        if name in s.columns and np.issubdtype(s[name].dtype, np.number) and s[name].nunique() > 1:
+        # pandas' own dtypes (a pin-error factor is text, StringDtype) are not numpy's: ask pandas
+        if (name in s.columns and pd.api.types.is_numeric_dtype(s[name]) and not pd.api.types.is_bool_dtype(s[name])
+                and s[name].nunique() > 1):
             return name
     return None
 
