@@ -9,6 +9,7 @@ playing meanwhile with grey markers. A planetary set or a pair (``topology: pair
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -17,10 +18,17 @@ from pathlib import Path
 
 import numpy as np
 
+import herringbone.results.reader as results_mod
 from herringbone.errors import InputError
+from herringbone.integrate.ensemble import run_batch
+from herringbone.integrate.taichi_thread import on_taichi_thread, submit_on_taichi_thread
+from herringbone.integrate.translational_series import state_from_series
 from herringbone.model.assembly import Model, assemble
 from herringbone.parameters.gearset import GearSet
+from herringbone.parameters.loading import load_gearset
 from herringbone.parameters.run_settings import RunSettings
+from herringbone.study.execute import run_settings_for, variant
+from herringbone.study.schema import study_from_mapping
 from herringbone.viewer.animation import (
     BEARING_THICKNESS_MM,
     KV_RANGE,
@@ -64,7 +72,6 @@ class Source:
     def gearset(self, i: int) -> tuple[GearSet, RunSettings]:
         if self.single is not None:
             return self.single, RunSettings(record_periods=24)
-        from herringbone.study.execute import run_settings_for, variant
 
         gs, cols = variant(self.study, i)
         return gs, run_settings_for(self.study, cols)
@@ -132,8 +139,6 @@ def _clean_resolved(o):
 
 def source_from_dir(path: str | Path) -> Source:
     """A results directory; InputError for a missing or foreign directory."""
-    import herringbone.results.reader as results_mod
-    from herringbone.study.schema import study_from_mapping
 
     res = results_mod.open(path)
     if res.summary is None or len(res.summary) == 0:
@@ -157,8 +162,6 @@ def source_from_dir(path: str | Path) -> Source:
 
 
 def source_from_gearset(spec: str, overrides: dict | None = None) -> Source:
-    from herringbone.parameters.loading import load_gearset
-
     gs = load_gearset(spec, overrides or {})
     return Source(title=f"gear set {spec}", n_variants=1, factors=[], single=gs)
 
@@ -181,7 +184,6 @@ class VariantData:
         self.series = {k: np.asarray(v) for k, v in series.items()}
         if getattr(self.model, "model_kind", "rotational") == "translational":
             # the translational series hold the whole state (translations and turning coordinates)
-            from herringbone.integrate.translational_series import state_from_series
 
             self.q = state_from_series(self.model, self.series)
         else:
@@ -213,8 +215,6 @@ class OnDemand:
 
 
 def _integrate_here(gs: GearSet, settings: RunSettings, decimate: int) -> OnDemand:
-    from herringbone.integrate.ensemble import run_batch
-
     res = run_batch([gs], settings, time_series_rows=[0], decimate=decimate)
     return OnDemand(series=res.series[0],
                     poincare=(np.asarray(res.poincare_defl_um[0]), np.asarray(res.poincare_rate_mm_s[0])),
@@ -226,8 +226,6 @@ def integrate_variant(gs: GearSet, settings: RunSettings, decimate: int) -> OnDe
 
     Requests come from the viewer's per-request threads (and may overlap: a user typing rows, several
     browser tabs); Taichi must not be entered from two threads at once, so they queue there."""
-    from herringbone.integrate.taichi_thread import on_taichi_thread
-
     return on_taichi_thread(_integrate_here, gs, settings, decimate)
 
 
@@ -502,10 +500,6 @@ class ViewerApp:
         series, so that time passes while the user looks at it; a later on-demand integration of a
         variant of the same kernel shape then costs its integration alone. A one-period run has the
         shape of the full one (the shape depends on the model and the reductions, not on the periods)."""
-        import dataclasses
-
-        from herringbone.integrate.taichi_thread import submit_on_taichi_thread
-
         gs, settings = self.source.gearset(self.data.index)
         short = dataclasses.replace(settings, transient_periods=0, record_periods=1)
         return submit_on_taichi_thread(_integrate_here, gs, short, 1)

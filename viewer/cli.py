@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
 import socket
 import sys
 import time
 from pathlib import Path
 
 from herringbone.errors import InputError
+from herringbone.parameters.loading import parse_override
+from herringbone.viewer.app import ViewerApp, source_from_dir, source_from_gearset
 
 
 def _port_free(host: str, port: int) -> bool:
@@ -28,8 +31,6 @@ def free_port(host: str, port: int, tries: int = 100) -> int:
 
 def open_source(target: str, overrides: dict | None = None):
     """A results directory if TARGET is a directory (or looks like a path), else a gear set."""
-    from herringbone.viewer.app import source_from_dir, source_from_gearset
-
     p = Path(target)
     if p.is_dir():
         return source_from_dir(p)
@@ -39,9 +40,6 @@ def open_source(target: str, overrides: dict | None = None):
 
 
 def cmd_view(args) -> int:
-    from herringbone.parameters.loading import parse_override
-    from herringbone.viewer.app import ViewerApp
-
     overrides = dict(parse_override(s) for s in (args.set or []))
     source = open_source(args.target, overrides)
     port = free_port(args.host, args.port)
@@ -75,6 +73,4 @@ def add_commands(sub) -> None:
 
 
 def argparse_suppress():
-    import argparse
-
     return argparse.SUPPRESS

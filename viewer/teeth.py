@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from herringbone.model.geometry import Geometry
+from herringbone.model.phasing import planet_angles_rad
 from herringbone.parameters.gearset import GearSet
 
 
@@ -364,7 +365,6 @@ def build(gs: GearSet, geo: Geometry, *, n_flank: int = 10, n_sections: int | No
     zmax = half_z_range(sides[-1], B, gap, gs.halves)[1]
     pin_r = max(0.25 * forms["planet"].r_f, 2.0 * m_n)
     parts = [cylinder(a + pin_r * 1.6, zmin - 3.0 * m_n - 2.0, zmin - 3.0 * m_n, n=96)]
-    from herringbone.model.phasing import planet_angles_rad
 
     for psi in planet_angles_rad(gs):
         parts.append(cylinder(pin_r, zmin - 3.0 * m_n, zmax + 2.0 * m_n, n=24,

@@ -49,6 +49,7 @@ from herringbone.integrate.preparation import (
     twist_pairs,
 )
 from herringbone.integrate.taichi_trace import shorten_source_info
+from herringbone.integrate.translational_series import translational_series
 from herringbone.model.assembly import Model, assemble
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
 from herringbone.model.stiffness import SPUR_EPS_BETA, n_pair_terms
@@ -682,8 +683,6 @@ def _run_chunk(kernel, shape, idx, models, runs, prev, series_rows, dec, P_g, pe
         series[v] = {"t_s": t0 + np.arange(ns) * dec * run.step_s(mdl.T_m),
                      "delta_um": data[:, :m, 0] * Lc / UM, "kv": kv, "force_n": kv * mdl.F0}
         if shape.translational:
-            from herringbone.integrate.translational_series import translational_series
-
             # the kernel's state columns m + i (dimensionless x, x') in SI, then the bodies' series
             q_s = data[:, m:m + n, 0] * Lc
             qd_s = data[:, m:m + n, 1] * Lc * mdl.omega_ref

@@ -29,6 +29,7 @@ from herringbone.integrate.metrics import (
     regime_of,
     two_flank_interval_fractions,
 )
+from herringbone.integrate.translational_series import translational_series
 from herringbone.model.assembly import Model, assemble, static_solution
 from herringbone.model.mesh_force import mesh_force
 from herringbone.model.modes import modal_analysis, slowest_decay_rate
@@ -281,8 +282,6 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
         series = {"t_s": t, "delta_um": delta / 1e-6, "force_n": force, "kv": force / model.F0,
                   "stiffness_n_m": k_t}
         if tr:
-            from herringbone.integrate.translational_series import translational_series
-
             series.update(translational_series(model, q, qd))
     return ReferenceResult(row=row, per_mesh=per_mesh, poincare_defl_um=pdefl, poincare_rate_mm_s=prate,
                            harmonics_um=harm, final_state=(q[-1], qd[-1]), run=run, series=series)

@@ -22,7 +22,6 @@ after a failure (retried from the same point), down to ``min_step`` where the br
 
 Bifurcations between consecutive points A and B, from their Floquet multipliers (real ones are those
 with |Im mu| <= 1e-7):
-
 - fold: a real multiplier through +1, i.e. sign change of det(M - I) = prod(mu - 1);
 - period doubling: a real multiplier through -1, sign change of det(M + I) = prod(mu + 1);
 - Neimark-Sacker: the number of complex multipliers with |mu| > 1 changes.
@@ -44,9 +43,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 
 from herringbone.model.assembly import Model
-from herringbone.orbits.shooting import DEFAULT_TOL, ShootingBatch, floquet, orbit_columns
+from herringbone.orbits.shooting import DEFAULT_TOL, ShootingBatch, floquet, orbit_columns, shoot
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
 
@@ -103,8 +103,6 @@ class ContinuationResult:
 
     def table(self):
         """One row per continuation point (and per located special point, ``special`` True)."""
-        import pandas as pd
-
         rows = []
         for p in sorted(self.points + self.specials, key=lambda p: (p.branch, p.index, p.special)):
             rows.append({"branch": p.branch, "point": p.index, "period": p.period, "speed_rpm": p.speed_rpm,
@@ -112,8 +110,6 @@ class ContinuationResult:
         return pd.DataFrame(rows)
 
     def special_points(self):
-        import pandas as pd
-
         return pd.DataFrame([{"branch": p.branch, "point": p.index, "period": p.period, "type": p.bifurcation,
                               "speed_rpm": p.speed_rpm, **p.row,
                               "multiplier_re": float(_critical(p.multipliers, p.bifurcation).real),
@@ -275,8 +271,6 @@ def continue_branches(items: Sequence[GearSet | Model] | ShootingBatch, options:
     bids = list(branch_ids) if branch_ids is not None else list(range(V))
     stepper = _Stepper(batch, range(V), o)
     if u0 is None:
-        from herringbone.orbits.shooting import shoot
-
         first = shoot(batch, o.period, initial_states=initial_states, warmup_periods=o.warmup_periods, tol=o.tol,
                       max_iter=2 * o.max_iter)
         u0 = first.u

@@ -24,13 +24,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from herringbone.errors import InputError
+from herringbone.integrate.ensemble import ensure_taichi, kernel_shape_of, n_terms_for, resolve_for
+from herringbone.integrate.packing import pack_variant
 from herringbone.integrate.preparation import is_translational, shape_key
 from herringbone.model.assembly import Model, assemble
+from herringbone.model.translational import translational_column_names, translational_columns
 from herringbone.parameters.gearset import GearSet
 from herringbone.parameters.run_settings import RunSettings
 
@@ -52,8 +55,6 @@ class ShootingBatch:
     """
 
     def __init__(self, items: Sequence[GearSet | Model], settings: RunSettings | Sequence[RunSettings] | None = None):
-        from herringbone.integrate.ensemble import ensure_taichi, kernel_shape_of, n_terms_for, resolve_for
-
         ensure_taichi()
         self.models = [it if isinstance(it, Model) or getattr(it, "model_kind", "") == "translational"
                        else assemble(it) for it in items]
@@ -98,12 +99,8 @@ class ShootingBatch:
         self.S = np.array([r.steps_per_period for r in self.runs], dtype=np.int32)
 
     def _pack(self, models, runs=None):
-        from herringbone.integrate.packing import pack_variant
-
         rows, z0 = [], []
         for mdl, run in zip(models, runs or self.runs):
-            from dataclasses import replace
-
             pr, z = pack_variant(mdl, replace(run, initial_state="static"), self.shape)
             rows.append(pr)
             z0.append(z)
@@ -319,8 +316,6 @@ def orbit_columns(model, stats: np.ndarray, samples: int, ok: bool = True) -> di
     row = orbit_row(model, kvmax[0], kvmin[0], dpp[0])
     if not is_translational(model):
         return row
-    from herringbone.integrate.ensemble import kernel_shape_of
-    from herringbone.model.translational import translational_column_names, translational_columns
 
     if not ok:
         row.update(dict.fromkeys(translational_column_names(model), math.nan))

@@ -9,14 +9,13 @@ import sys
 from pathlib import Path
 
 from herringbone.errors import InputError
+from herringbone.results.reader import is_results_dir
 from herringbone.sinks.common import parse_rerun_mode
 
 EXIT_NO_VIEWER = 2
 
 
 def _results_dir(arg: str) -> Path:
-    from herringbone.results.reader import is_results_dir
-
     p = Path(arg)
     if not p.exists():
         raise InputError("no such results directory", source=arg)

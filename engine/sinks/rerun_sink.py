@@ -33,9 +33,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import rerun as _rerun  # noqa: F401 - without rerun-sdk this module does not import (the run skips recording)
 
+import herringbone.results.reader as results_mod
+from herringbone import __version__
+from herringbone.integrate.translational_series import BEARING_PREFIX, SUPPORT_PREFIX, TRANSLATION_PREFIX, series_group
+from herringbone.model.assembly import assemble
 from herringbone.sinks.common import DEFAULT_VIEWER_URL, RerunMode, factor_names, fmt_value, parse_rerun_mode
+from herringbone.study.designs import resolve_row
 
 APP_ID = "herringbone"
 DEFAULT_FILE = "recording.rrd"
@@ -91,15 +97,11 @@ def _slug(text: str) -> str:
 def _versions() -> dict:
     import rerun as rr
 
-    from herringbone import __version__
-
     return {"rerun_sdk": rr.__version__, "herringbone": __version__}
 
 
 def sweep_axis(res) -> str | None:
     """The control parameter of the study plots: speed_rpm when it varies, else the first numeric factor."""
-    import pandas as pd
-
     s = res.summary
     cand = (["speed_rpm"] if "speed_rpm" in s.columns else []) + factor_names(res)
     for name in cand:
@@ -167,10 +169,6 @@ def status_line(row: dict) -> str:
 
 def _gearset_of(res, v: int):
     """The GearSet of variant v from the resolved base parameters and the design row (no Study needed)."""
-    import pandas as pd
-
-    from herringbone.study.designs import resolve_row
-
     class _Base:                     # resolve_row reads only .base and .path of the study
         base = dict(res.study.get("base_parameters") or {})
         path = str(res.path / "study.yaml")
@@ -310,8 +308,6 @@ SPECIAL_COLORS = {"fold": [214, 39, 40], "period_doubling": [148, 103, 189], "ne
 
 def branch_tables(res):
     """(branches, special points) of a continuation study, or (None, None)."""
-    import pandas as pd
-
     p = Path(res.path) / "branches.parquet"
     if not p.exists():
         return None, None
@@ -362,8 +358,6 @@ def log_branches(rec, res) -> bool:
 def log_variant(rec, res, v: int, mesh: int) -> str:
     """Time series, stiffness, Poincare section, phase portrait and parameters of one recorded variant."""
     import rerun as rr
-
-    from herringbone.model.assembly import assemble
 
     base = variant_path(v)
     names = res.mesh_names()
@@ -422,13 +416,6 @@ def log_series(rec, base: str, ts: dict, mesh_names, T_m: float) -> list:
 def body_groups(ts: dict) -> dict[str, dict[str, np.ndarray]]:
     """The body series of a stored time series, by entity below ``bodies/`` ({} for a rotational
     variant): lateral and axial translations, support forces and bearing loads (docs/results.md)."""
-    from herringbone.integrate.translational_series import (
-        BEARING_PREFIX,
-        SUPPORT_PREFIX,
-        TRANSLATION_PREFIX,
-        series_group,
-    )
-
     tr = series_group(ts, TRANSLATION_PREFIX)
     out = {"translation_um/lateral": {k: v for k, v in tr.items() if not k.endswith("_z")},
            "translation_um/axial": {k: v for k, v in tr.items() if k.endswith("_z")},
@@ -595,8 +582,6 @@ def record_results(out_dir, mode: str = "save", *, out: str | Path | None = None
     variant is in the study summaries whatever this says.
     """
     import rerun as rr
-
-    import herringbone.results.reader as results_mod
 
     res = results_mod.open(out_dir)
     names = res.mesh_names()
