@@ -35,7 +35,7 @@ class InputError(ValueError):
             where = self.source + (f":{self.line}" if self.line else "")
         parts = [p for p in (where, self.key) if p]
         head = ": ".join(parts)
-        return f"{head}: {self.problem}" if head else self.problem
+        return one_line(f"{head}: {self.problem}" if head else self.problem)
 
     def located(self, *, source: str | None = None, key_prefix: str | None = None,
                 lines: dict | None = None) -> InputError:
@@ -58,6 +58,14 @@ def lookup_line(lines: dict, key: str) -> int | None:
             return ln
         parts.pop()
     return None
+
+
+def one_line(text: str) -> str:
+    """``text`` with every unprintable character (a newline or tab inside a key of the user's file)
+    written as its escape, so that the message stays one line."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
 
 
 def brief(value, limit: int = 60) -> str:
