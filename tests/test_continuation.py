@@ -244,3 +244,34 @@ def test_orbit_algorithms_do_not_import_the_study_layer():
             "print(e.run_orbit_chunk is o.run_orbit_chunk)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "True"
+
+
+def test_orbit_tolerance_is_one_solver_setting_read_by_the_orbit_studies(tmp_path):
+    """`solver.orbit_tol` (docs/studies.md) is Newton's stopping rule of shooting studies: its default is
+    the solvers' own (1e-10, every orbit's residual below it); a looser one stops earlier (fewer Newton
+    iterations in all, residuals below it); out of (0, 1e-3] or with the integrate method it is one
+    InputError naming the key."""
+    import io
+
+    import pandas as pd
+
+    from herringbone.errors import InputError
+    from herringbone.orbits.shooting import DEFAULT_TOL
+    from herringbone.parameters.run_settings import RunSettings
+    from herringbone.study.runner import run_study
+    from herringbone.study.schema import study_from_mapping
+
+    assert RunSettings().orbit_tol == DEFAULT_TOL
+    frames = {}
+    for tol in (None, 1e-5):
+        d = _study("shooting", **({} if tol is None else {"orbit_tol": tol}))
+        assert run_study(study_from_mapping(d), tmp_path / str(tol), stream=io.StringIO()) == 0
+        frames[tol] = pd.read_parquet(tmp_path / str(tol) / "summary.parquet")
+    assert frames[None]["orbit_converged"].all() and frames[1e-5]["orbit_converged"].all()
+    assert (frames[None]["orbit_residual"] <= DEFAULT_TOL).all() and (frames[1e-5]["orbit_residual"] <= 1e-5).all()
+    assert frames[1e-5]["orbit_iterations"].sum() < frames[None]["orbit_iterations"].sum()
+    for solver in ({"method": "shooting", "orbit_tol": 0.1}, {"method": "integrate", "orbit_tol": 1e-6}):
+        d = _study("shooting")
+        d["solver"] = solver
+        with pytest.raises(InputError, match="orbit_tol"):
+            study_from_mapping(d)

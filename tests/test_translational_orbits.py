@@ -203,7 +203,7 @@ def test_study_orbit_chunks_run_translational_variants(paper_tr):
     out = {}
     for method in ("shooting", "continuation"):
         study = SimpleNamespace(solver=SimpleNamespace(method=method, period_q=1, transient_periods=20,
-                                                       continuation_step_rpm=100.0),
+                                                       continuation_step_rpm=100.0, orbit_tol=1e-10),
                                 sweep=SimpleNamespace(factor="speed_rpm"))
         st = RunSettings(steps_per_period=int(ShootingBatch([gss[0]]).S[0]))
         ch = run_orbit_chunk(study, [0, 1, 2], gss, cols, [st] * 3)

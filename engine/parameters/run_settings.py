@@ -73,6 +73,9 @@ class RunSettings:
     period_q: int = setting(1, int, lo=1, hi=4, scope="study", methods=("shooting", "continuation"))
     continuation_step_rpm: float = setting(100.0, float, lo=0.0, lo_open=True, scope="study",
                                            methods=("shooting", "continuation"))
+    # Newton's stopping rule for periodic orbits, |P^q(u) - u|_inf <= orbit_tol (1 + |u|_inf)
+    orbit_tol: float = setting(1e-10, float, lo=0.0, hi=1e-3, lo_open=True, scope="study",
+                               methods=("shooting", "continuation"))
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -92,7 +95,9 @@ class RunSettings:
                 hint = nearest(str(key), names)
                 raise InputError("unknown run setting" + (f" (did you mean '{hint}'?)" if hint else "")
                                  + f"; valid settings: {', '.join(names)}", key=str(key))
-        return cls(**dict(data))
+        out = cls(**dict(data))
+        check_methods(out, data)
+        return out
 
     def to_study(self, section: str) -> dict:
         """The settings of one study block as written in a resolved study.yaml ('auto' for None)."""
@@ -109,6 +114,15 @@ class RunSettings:
 SPECS: dict[str, Spec] = {f.name: f.metadata["setting"] for f in fields(RunSettings)}
 INTEGER_SETTINGS: tuple[str, ...] = tuple(n for n, s in SPECS.items() if s.kind is int)
 FACTOR_SETTINGS: tuple[str, ...] = tuple(n for n, s in SPECS.items() if s.factor)
+
+
+def check_methods(settings: RunSettings, given) -> None:
+    """A setting given for a solver method that never reads it is an InputError naming it (it would
+    otherwise be dropped without a word)."""
+    for key in given:
+        methods = SPECS[key].methods if key in SPECS else ()
+        if methods and settings.method not in methods:
+            raise InputError(f"applies to method {' | '.join(methods)} only, not {settings.method}", key=str(key))
 
 
 def setting_names(scopes: tuple[str, ...] = ("run", "study"), section: str | None = None) -> tuple[str, ...]:

@@ -81,7 +81,7 @@ def run_orbit_chunk(study, indices: list[int], gearsets: list, cols: list[dict],
             init = None
             if initial_states is not None:
                 init = [initial_states[k] for k in members]
-            res = shoot(batch, q, initial_states=init, warmup_periods=warm)
+            res = shoot(batch, q, initial_states=init, warmup_periods=warm, tol=sv.orbit_tol)
             rows = res.rows()
             for c, k in enumerate(members):
                 ok = bool(res.converged[c])
@@ -131,7 +131,7 @@ def run_orbit_chunk(study, indices: list[int], gearsets: list, cols: list[dict],
                     st = replace(st, steps_per_period=resolve_for(m_lo, st).steps_per_period)
                 fixed.append(st)
             batch = ShootingBatch([models[k] for k in ks], fixed)
-            opts = ContinuationOptions(period=q, step_rpm=float(sv_step(sv)), direction=direction,
+            opts = ContinuationOptions(period=q, step_rpm=float(sv_step(sv)), direction=direction, tol=sv.orbit_tol,
                                        speed_min_rpm=lo - 1e-6, speed_max_rpm=hi + 1e-6,
                                        max_points=max(200, int(40 * (hi - lo) / max(sv_step(sv), 1.0))),
                                        max_step_rpm=max(2.0 * sv_step(sv), 50.0), warmup_periods=warm)

@@ -20,6 +20,7 @@ from herringbone.parameters.gearset import PARAMETER_NAMES, PIN_ERROR_NAMES
 from herringbone.parameters.loading import gearset_from_mapping, gearset_mapping
 from herringbone.parameters.run_settings import (
     RunSettings,
+    check_methods,
     coerce_setting,
     setting_names,
 )
@@ -324,6 +325,10 @@ def study_from_mapping(data: Any, *, source: str = "<study>", lines: dict | None
         raise ctx.error("solver.initial_state", "'previous' is what a sweep does point by point; "
                         "use static or zero, and 'sweep:' to start each point from its neighbour")
     solver = RunSettings(**kw)
+    try:
+        check_methods(solver, kw)
+    except InputError as exc:
+        raise ctx.error(f"solver.{exc.key}", exc.problem) from None
 
     # --- sweep
     sweep = None
