@@ -828,7 +828,7 @@ def e2e_rows(V: int, S: int, T: int, P: int, run_sparse, repeats: int = 2) -> tu
         rec = int(df["record_periods"].iloc[0])
         steps = int((df["transient_periods"] + df["record_periods"]).mul(df["steps_per_period"]).sum())
         # numba-sparse, kernel alone, on the same variants (packed once, outside its timing)
-        gsets = _variants(table)[0]
+        gsets = _variants(table, {})[0]
         models = [assemble(g) for g in gsets]
         shape = kernel_shape_of(models[0], n_terms=4, harmonics=L_HARM, subharmonics=Q_SUB, precision="f64",
                                 lyapunov=False)
