@@ -5,8 +5,9 @@ trapezoid or sinusoidal stiffness of each half-mesh (docs/model.md (2.4), (2.6))
 section 4), the mesh deflections and signed forces with the backlash dead zone (P5-P9) and the accelerations
 (diagonal M, twist pairs, sparse G); the contact-interval shares of metrics.py. They are built per kernel shape
 and precision, so the loops over meshes, coordinates and G's nonzeros unroll with ``ti.static``. The
-ensemble kernel uses the stiffness and interval helpers and writes its lane-wise right-hand side out
-(every local an array over lanes); the shooting kernel uses them all for its orbit.
+ensemble kernel uses the stiffness and interval helpers and the lane-wise right-hand sides of
+:func:`rotational_functions` and :func:`translational_functions` (every local an array over lanes); the
+shooting kernel uses :func:`mesh_functions` for its rotational orbit and the translational functions.
 """
 
 
@@ -275,3 +276,71 @@ def translational_functions(shape, real, lanes: int, param_lanes: int):
                 acc[gc_cols[mi][j]] -= gcval[(gc_off[mi] + j) * PW + pl] * dfc
 
     return SimpleNamespace(supports=supports, rhs=rhs, tangent_rhs=tangent_rhs)
+
+
+def rotational_functions(shape, real, lanes: int, param_lanes: int):
+    """The right-hand side of docs/model.md (3.6) and its variational form (5.17), lane-wise ``ti.func`` of
+    one rotational kernel shape, in the layout of :func:`translational_functions`: a state coordinate i
+    of lane l is ``x[i * lanes + l]``, a parameter entry j of the lane's variant ``p[j * param_lanes + pl]``,
+    the stiffness, TE and TE rate of half-mesh mi ``kv[ko + mi * param_lanes + pl]`` (``ev``/``eo``,
+    ``rv``/``ro``). Twist pairs first, then the meshes in order: the operations of
+    :func:`mesh_functions`' ``forces`` and ``accel`` in the same order."""
+    m = shape.m
+    g_cols, g_off, pairs = shape.g_cols, shape.g_offsets, shape.pairs
+    NP = len(pairs)
+    W, PW = lanes, param_lanes
+    mesh_force = mesh_force_func(real)
+
+    @ti.func
+    def twists(acc: ti.template(), l, pl, xs: ti.template(), xds: ti.template(), kt: ti.template(),
+               ct: ti.template()):
+        # The twist springs and dampers of docs/model.md (3.6) as (i, j) pairs.
+        for p in ti.static(range(NP)):
+            i, j = ti.static(pairs[p][0], pairs[p][1])
+            fp = (kt[p * PW + pl] * (xs[i * W + l] - xs[j * W + l])
+                  + ct[p * PW + pl] * (xds[i * W + l] - xds[j * W + l]))
+            acc[i] -= fp
+            acc[j] += fp
+
+    @ti.func
+    def rhs(acc: ti.template(), l, pl, xs: ti.template(), xds: ti.template(), kv: ti.template(), ko,
+            ev: ti.template(), eo, rv: ti.template(), ro, gval: ti.template(), kt: ti.template(),
+            ct: ti.template(), cm: ti.template(), b: ti.template(), da: ti.template(), dcur: ti.template(),
+            rcur: ti.template(), Fcur: ti.template()):
+        # The forces of (3.6) into acc (which holds F_ext): twist pairs, then per half-mesh the deflection
+        # and its rate along G's row less the TE, the dead zone h(delta) of (P5) and the force law (P5-P7),
+        # and G^T F; the deflection, rate and force of each half-mesh into dcur, rcur, Fcur.
+        twists(acc, l, pl, xs, xds, kt, ct)
+        for mi in ti.static(range(m)):
+            d = -ev[eo + mi * PW + pl]
+            r = -rv[ro + mi * PW + pl]
+            for j in ti.static(range(len(g_cols[mi]))):
+                d += gval[(g_off[mi] + j) * PW + pl] * xs[g_cols[mi][j] * W + l]
+                r += gval[(g_off[mi] + j) * PW + pl] * xds[g_cols[mi][j] * W + l]
+            F = mesh_force(d, r, kv[ko + mi * PW + pl], b[pl], cm[mi * PW + pl], da[pl])
+            dcur[mi * PW + pl] = d
+            rcur[mi * PW + pl] = r
+            Fcur[mi * PW + pl] = F
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * PW + pl] * F
+
+    @ti.func
+    def tangent_rhs(acc: ti.template(), l, pl, vs: ti.template(), vds: ti.template(), kv: ti.template(), ko,
+                    dcur: ti.template(), gval: ti.template(), kt: ti.template(), ct: ti.template(),
+                    cm: ti.template(), b: ti.template(), da: ti.template()):
+        # The variational equations (5.17) of (3.6) at the stage's deflections dcur: dh/ddelta = 1 outside
+        # the gap, 0 inside; the damper where the law has it.
+        twists(acc, l, pl, vs, vds, kt, ct)
+        for mi in ti.static(range(m)):
+            dd = ti.cast(0.0, real)
+            dr = ti.cast(0.0, real)
+            for j in ti.static(range(len(g_cols[mi]))):
+                dd += gval[(g_off[mi] + j) * PW + pl] * vs[g_cols[mi][j] * W + l]
+                dr += gval[(g_off[mi] + j) * PW + pl] * vds[g_cols[mi][j] * W + l]
+            outside = ti.abs(dcur[mi * PW + pl]) > b[pl]
+            dF = (ti.select((da[pl] != 0) | outside, cm[mi * PW + pl] * dr, ti.cast(0.0, real))
+                  + ti.select(outside, kv[ko + mi * PW + pl] * dd, ti.cast(0.0, real)))
+            for j in ti.static(range(len(g_cols[mi]))):
+                acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * PW + pl] * dF
+
+    return SimpleNamespace(twists=twists, rhs=rhs, tangent_rhs=tangent_rhs)

@@ -47,6 +47,13 @@ Spur shapes (``split_jumps``) split a step that contains stiffness jumps into RK
 (docs/model.md (5.21)): the stage loop runs four more stages per sub-step, each sub-step with its own
 plateau computed on the fly; the samples stay on the grid, and the one-sided forces at the jumps join the
 Kv peaks. Other shapes compile without this code.
+
+The kernel body reads as the algorithm: per pack the setup (lane clocks, parameters, spur jump positions,
+the stiffness table, empty reductions), then per step the stages (right-hand side and RK4 stage of every
+lane, sub-steps at spur jumps) and the reductions of the step's sample, and the outputs after the time
+loop. Each job is a lane-wise ``ti.func`` (inlined by Taichi, so the compiled code does the operations
+the written-out body did, in the same order); the right-hand sides are those of
+:mod:`herringbone.integrate.kernels.mechanics`.
 """
 
 
@@ -62,6 +69,7 @@ from herringbone.integrate.kernels.mechanics import (  # noqa: F401 - SPUR_EPS_B
     SPUR_EPS_BETA,
     TWO_PI,
     mesh_functions,
+    rotational_functions,
     translational_functions,
 )
 
@@ -279,6 +287,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
         raise ValueError("the Lyapunov tangent is not available for the translational model")
     # The translational right-hand side, shared with the shooting kernel (variants in lanes)
     tr_rhs = translational_functions(shape, real, W, W).rhs if TR else None
+    # The rotational one (docs/model.md (3.6) and its variational form), lane-wise as well
+    rot = rotational_functions(shape, real, W, W)
+    rot_rhs, rot_tangent = rot.rhs, rot.tangent_rhs
     gc_cols = shape.gc_cols
     kpat = shape.k_entries
     NKE = len(kpat)
@@ -397,6 +408,690 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 kb[q * 3 * MW + MW + mi * W + l] = e_
                 kb[q * 3 * MW + 2 * MW + mi * W + l] = ed_
 
+    # ------------------------------------------------------------------ per pack: setup
+    @ti.func
+    def lane_clocks(lint: ti.template(), g, Sl: ti.template(), TSl: ti.template(), NRl: ti.template(),
+                    ENDl: ti.template(), ly0l: ti.template(), rowl: ti.template(), serl: ti.template()):
+        # Step counts per lane (docs/model.md (5.1)-(5.4)): lanes of one pack may differ in steps per
+        # period, transient and record window; the time loop runs to the longest, and each lane reduces
+        # its own window. Returns (any lane keeps a time series, the largest S, the last step, one S for
+        # all lanes: table rows shared, one S, transient and record: one clock).
+        has_series = 0
+        Smax = 1
+        max_end = 0
+        for l in range(W):
+            rowl[l] = lint[g, l, LI_ROW]
+            serl[l] = lint[g, l, LI_SERIES]
+            if serl[l] >= 0:
+                has_series = 1
+            Sl[l] = lint[g, l, LI_STEPS]
+            TSl[l] = lint[g, l, LI_TRANSIENT] * Sl[l]
+            NRl[l] = lint[g, l, LI_RECORD] * Sl[l]
+            ENDl[l] = TSl[l] + NRl[l]
+            ly0l[l] = (lint[g, l, LI_TRANSIENT] // 2) * Sl[l]   # tangent starts mid-transient
+            Smax = ti.max(Smax, Sl[l])
+            max_end = ti.max(max_end, ENDl[l])
+        uni_s = 1
+        uni = 1
+        for l in range(W):
+            if Sl[l] != Sl[0]:
+                uni_s = 0
+            if Sl[l] != Sl[0] or TSl[l] != TSl[0] or NRl[l] != NRl[0]:
+                uni = 0
+        return has_series, Smax, max_end, uni_s, uni
+
+    @ti.func
+    def load_parameters(pr: ti.template(), init: ti.template(), g, minv: ti.template(), fext: ti.template(),
+                        gval: ti.template(), kt: ti.template(), ct: ti.template(), cm: ti.template(),
+                        b: ti.template(), da: ti.template(), h: ti.template(), b64: ti.template(),
+                        f0: ti.template(), bound_x: ti.template(), bound_d: ti.template(), dstat: ti.template(),
+                        phi: ti.template(), pw: ti.template(), gcval: ti.template(), d0v: ti.template(),
+                        ktv: ti.template(), ctv: ti.template(), supg: ti.template(), supk: ti.template(),
+                        supc: ti.template(), sups0: ti.template(), x: ti.template(), xd: ti.template()):
+        # The pack's per-lane parameters (the rows of param_layout) and start states into the local
+        # arrays, index c * W + lane; returns 1 if any lane has a TE (docs/model.md section 4).
+        has_te = 0
+        for l in range(W):
+            for i in ti.static(range(n)):
+                minv[i * W + l] = ti.cast(pr[g, O["minv"] + i, l], real)
+                fext[i * W + l] = ti.cast(pr[g, O["fext"] + i, l], real)
+                for k in ti.static(range(NRIG)):
+                    phi[(k * n + i) * W + l] = ti.cast(pr[g, O["phi"] + k * n + i, l], real)
+                    pw[(k * n + i) * W + l] = ti.cast(pr[g, O["proj_w"] + k * n + i, l], real)
+                x[i * W + l] = ti.cast(init[g, i, l], real)
+                xd[i * W + l] = ti.cast(init[g, n + i, l], real)
+            for j in ti.static(range(NNZ)):
+                gval[j * W + l] = ti.cast(pr[g, O["gval"] + j, l], real)
+            for p in ti.static(range(NP)):
+                kt[p * W + l] = ti.cast(pr[g, O["kt"] + p, l], real)
+                ct[p * W + l] = ti.cast(pr[g, O["ct"] + p, l], real)
+            for mi in ti.static(range(m)):
+                cm[mi * W + l] = ti.cast(pr[g, O["cm"] + mi, l], real)
+                dstat[mi * W + l] = pr[g, O["dstat"] + mi, l]
+            b[l] = ti.cast(pr[g, O["b"], l], real)
+            b64[l] = pr[g, O["b"], l]
+            da[l] = ti.cast(pr[g, O["damp_always"], l], ti.i32)
+            h[l] = ti.cast(pr[g, O["h"], l], real)
+            f0[l] = pr[g, O["f0"], l]
+            bound_x[l] = pr[g, O["bound_x"], l]
+            bound_d[l] = pr[g, O["bound_d"], l]
+            if pr[g, O["te_a"], l] != 0.0:
+                has_te = 1
+            if ti.static(TR):
+                for j in ti.static(range(NGC_T)):
+                    gcval[j * W + l] = ti.cast(pr[g, O["gcval"] + j, l], real)
+                for mi in ti.static(range(m)):
+                    d0v[mi * W + l] = ti.cast(pr[g, O["d0"] + mi, l], real)
+                for e in ti.static(range(NKE)):
+                    ktv[e * W + l] = ti.cast(pr[g, O["ktv"] + e, l], real)
+                    ctv[e * W + l] = ti.cast(pr[g, O["ctv"] + e, l], real)
+                for j in ti.static(range(NSG_T)):
+                    supg[j * W + l] = ti.cast(pr[g, O["sup_g"] + j, l], real)
+                for si in ti.static(range(NSUP)):
+                    supk[si * W + l] = ti.cast(pr[g, O["sup_k"] + si, l], real)
+                    supc[si * W + l] = ti.cast(pr[g, O["sup_c"] + si, l], real)
+                    sups0[si * W + l] = ti.cast(pr[g, O["sup_s0"] + si, l], real)
+        return has_te
+
+    @ti.func
+    def jump_positions(pr: ti.template(), g, jph: ti.template(), jkind: ti.template()):
+        # Spur jump positions in the mesh period per lane (herringbone.integrate.jumps.jump_bases,
+        # docs/model.md (5.21)): -1 where a half-mesh has none; jkind marks the kinds whose stiffness jumps.
+        for l in range(W):
+            for mi in ti.static(range(m)):
+                kd = ti.static(kind_of[mi])
+                ea = pr[g, O["wave_ea"] + kd, l]
+                frac = ea - ti.floor(ea)
+                jumps = (pr[g, O["wave_code"] + kd, l] == 0.0
+                         and pr[g, O["wave_eb"] + kd, l] <= SPUR_EPS_BETA and frac > 0.0)
+                v0 = pr[g, O["delay"] + mi, l] + 0.0
+                v1 = pr[g, O["delay"] + mi, l] + frac
+                jph[2 * mi * W + l] = ti.select(jumps, v0 - ti.floor(v0), -1.0)
+                jph[(2 * mi + 1) * W + l] = ti.select(jumps, v1 - ti.floor(v1), -1.0)
+                if jumps:
+                    jkind[kd * W + l] = 1
+
+    @ti.func
+    def fill_table(pr: ti.template(), g, slot, ktab: ti.template(), tkey: ti.template(), tvalid,
+                   Sl: ti.template(), Smax):
+        # Stiffness (docs/model.md (2.4), (2.6)) and TE (section 4) depend only on the position within the
+        # current mesh period, and the stage times of every step fall on the 2 S + 1 points (r + c) / S,
+        # c in {0, 1/2, 1}, of one period: tabulate them once per pack (row t = 2 r + 2 c) in the slot's
+        # work rows. kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so a spur
+        # jump there is always taken from the right and u keeps full precision. tkey holds what the
+        # slot's table was filled from: a pack whose lanes repeat it (a grid over speed, backlash,
+        # torque) reuses the table.
+        same = tvalid
+        for l in range(W):
+            if ti.cast(Sl[l], ti.f64) != tkey[l]:
+                same = 0
+            tkey[l] = ti.cast(Sl[l], ti.f64)
+            for k in ti.static(range(NKEY)):
+                v = pr[g, TABLE_KEY[k], l]
+                if v != tkey[(k + 1) * W + l]:
+                    same = 0
+                tkey[(k + 1) * W + l] = v
+        for t in range(2 * Smax + 1):
+            for l in range(W):
+                if same == 0 and t <= 2 * Sl[l]:
+                    base = ti.cast(t, ti.f64) * 0.5 * (1.0 / ti.cast(Sl[l], ti.f64))
+                    te_a = pr[g, O["te_a"], l]
+                    for mi in ti.static(range(m)):
+                        kd = ti.static(kind_of[mi])
+                        u = base - pr[g, O["delay"] + mi, l]
+                        ktab[slot, t][mi * W + l] = ti.cast(ti.cast(pr[g, O["km"] + mi, l] * wave_ratio(
+                            u, pr[g, O["wave_code"] + kd, l], pr[g, O["wave_ea"] + kd, l],
+                            pr[g, O["wave_eb"] + kd, l], pr[g, O["wave_ratio"] + kd, l],
+                            pr[g, O["wave_phase"] + kd, l]), real), ti.f64)
+                        e_ = ti.cast(0.0, ti.f64)
+                        ed_ = ti.cast(0.0, ti.f64)
+                        if te_a != 0.0:
+                            arg = TWO_PI * u + pr[g, O["te_phi"], l]
+                            e_ = ti.cast(ti.cast(te_a * ti.sin(arg), real), ti.f64)
+                            ed_ = ti.cast(ti.cast(pr[g, O["te_r"], l] * ti.cos(arg), real), ti.f64)
+                        ktab[slot, t][MW + mi * W + l] = e_
+                        ktab[slot, t][2 * MW + mi * W + l] = ed_
+
+    @ti.func
+    def reset_reductions(slot, fold: ti.template(), Smax, sts: ti.template(), tst: ti.template()):
+        # Running reductions (herringbone.integrate.metrics, docs/model.md (5.5)-(5.6)) with no sample
+        # yet, the slot's folded Fourier sums (5.8) zeroed, and the translational maxima of (8.14),
+        # (8.19)-(8.22).
+        for c in range(MW):
+            sts[STAT_KV_MAX * MW + c] = -BIG
+            sts[STAT_KV_MIN * MW + c] = BIG
+            sts[STAT_BACK_KV_MIN * MW + c] = BIG
+            sts[STAT_D_MAX * MW + c] = -BIG
+            sts[STAT_D_MIN * MW + c] = BIG
+        for j in range(Smax * (QH * (QH + 1) // 2)):
+            fold[slot, j] = ti.Vector.zero(ti.f64, MW)
+        if ti.static(TR):
+            for l in range(W):
+                for gi in ti.static(range(len(groups))):
+                    tst[(TL["group"] + gi) * W + l] = -BIG
+                for k in ti.static(range(len(axial))):
+                    tst[(TL["ax_max"] + k) * W + l] = -BIG
+                    tst[(TL["ax_min"] + k) * W + l] = BIG
+
+    @ti.func
+    def tangent_start(vx: ti.template(), pw: ti.template(), phi: ti.template()):
+        # The tangent of docs/model.md (5.11) from a fixed, generic start: every coordinate, no rigid
+        # content, unit norm.
+        for l in range(W):
+            s_ = ti.cast(0.0, real)
+            for i in ti.static(range(n)):
+                s_ += pw[i * W + l] * ti.cast(1.0 / (i + 1.0), real)
+            nrm2 = ti.cast(0.0, real)
+            for i in ti.static(range(n)):
+                vx[i * W + l] = ti.cast(1.0 / (i + 1.0), real) - phi[i * W + l] * s_
+                nrm2 += vx[i * W + l] * vx[i * W + l]
+            for i in ti.static(range(n)):
+                vx[i * W + l] = vx[i * W + l] / ti.sqrt(nrm2)
+
+    # ------------------------------------------------------------------ per step: stages
+    @ti.func
+    def table_rows(ktab: ti.template(), slot, kb: ti.template(), rl: ti.template(), uni_s, has_te):
+        # The table rows of the half step and the end of this step (t1 + 1, t1 + 2, t1 = 2 r) into
+        # kb's points 1 and 2: whole rows where the lanes share S (without TE only the stiffness).
+        if uni_s == 1:
+            t1 = 2 * rl[0]
+            if has_te == 1:
+                rh = ktab[slot, t1 + 1]
+                re_ = ktab[slot, t1 + 2]
+                for c in ti.static(range(3 * MW)):
+                    kb[3 * MW + c] = ti.cast(rh[c], real)
+                    kb[6 * MW + c] = ti.cast(re_[c], real)
+            else:
+                for c in ti.static(range(MW)):
+                    kb[3 * MW + c] = ti.cast(ktab[slot, t1 + 1][c], real)
+                    kb[6 * MW + c] = ti.cast(ktab[slot, t1 + 2][c], real)
+        else:
+            for l in range(W):
+                t1 = 2 * rl[l]
+                for q3 in ti.static(range(3)):
+                    for mi in ti.static(range(m)):
+                        kb[3 * MW + q3 * MW + mi * W + l] = ti.cast(
+                            ktab[slot, t1 + 1][q3 * MW + mi * W + l], real)
+                        kb[6 * MW + q3 * MW + mi * W + l] = ti.cast(
+                            ktab[slot, t1 + 2][q3 * MW + mi * W + l], real)
+
+    @ti.func
+    def sample_flags(kk, TSl: ti.template(), NRl: ti.template(), ENDl: ti.template(), ly0l: ti.template(),
+                     rl: ti.template(), act: ti.template()):
+        # Which lanes' record windows (docs/model.md (5.4)) hold sample kk (act); returns (any lane's
+        # tangent runs, lanes recording, lanes ending at kk, lanes at a mesh period's start).
+        any_ly = 0
+        n_rec = 0
+        n_end = 0
+        n_edge0 = 0
+        for l in range(W):
+            rk_ = kk - TSl[l]
+            if rk_ >= 0 and rk_ < NRl[l]:
+                act[l] = 1
+                n_rec += 1
+            if kk == ENDl[l]:
+                n_end += 1
+            if kk >= ly0l[l] and kk < ENDl[l]:
+                any_ly = 1
+            if rl[l] == 0:
+                n_edge0 += 1
+        return any_ly, n_rec, n_end, n_edge0
+
+    @ti.func
+    def stage_start(x: ti.template(), xd: ti.template(), xs: ti.template(), xds: ti.template(),
+                    sx: ti.template(), sv: ti.template(), vx: ti.template(), vxd: ti.template(),
+                    vxs: ti.template(), vxds: ti.template(), stx: ti.template(), stv: ti.template()):
+        # The start of one RK4 (sub-)step: stage state = state, weighted sums zero (tangent likewise).
+        for c in range(n * W):
+            xs[c] = x[c]
+            xds[c] = xd[c]
+            sx[c] = ti.cast(0.0, real)
+            sv[c] = ti.cast(0.0, real)
+            if ti.static(LYAP):
+                vxs[c] = vx[c]
+                vxds[c] = vxd[c]
+                stx[c] = ti.cast(0.0, real)
+                stv[c] = ti.cast(0.0, real)
+
+    @ti.func
+    def first_substep(pr: ti.template(), g, jph: ti.template(), jkind: ti.template(), rl: ti.template(),
+                      Sl: ti.template(), h: ti.template(), hs: ti.template(), sb: ti.template(),
+                      endj: ti.template(), need: ti.template(), kend: ti.template(), kb: ti.template()):
+        # Sub-steps between spur jumps (docs/model.md (5.21)): [0, sb] is the step's first sub-step per
+        # lane, hs its length, endj a jump on the step's end; without a jump in the step, one sub-step,
+        # the whole step. Returns 1 if any lane splits (its stage table then comes from fill_substep and
+        # the step's end values wait in kend).
+        any_split = 0
+        for l in range(W):
+            sb[l] = next_split(jph, l, rl[l], Sl[l], 0.0)
+            e_j, s_j = step_flags(jph, l, rl[l], Sl[l])
+            endj[l] = e_j
+            if sb[l] < 1.0 or e_j == 1 or s_j == 1:
+                need[l] = 1
+                any_split = 1
+        if any_split == 1:
+            for c in ti.static(range(3 * MW)):
+                kend[c] = kb[6 * MW + c]
+            for l in range(W):
+                if need[l] == 1:
+                    hs[l] = h[l] * ti.cast(sb[l], real)
+                    fill_substep(pr, g, l, rl[l], Sl[l], 0.0, sb[l], jkind, kb)
+        return any_split
+
+    @ti.func
+    def state_stage(po, wgt, cnext, hs: ti.template(), fext: ti.template(), minv: ti.template(),
+                    kb: ti.template(), gval: ti.template(), gcval: ti.template(), d0v: ti.template(),
+                    kt: ti.template(), ct: ti.template(), ktv: ti.template(), ctv: ti.template(),
+                    cm: ti.template(), b: ti.template(), da: ti.template(), x: ti.template(), xd: ti.template(),
+                    xs: ti.template(), xds: ti.template(), sx: ti.template(), sv: ti.template(),
+                    dcur: ti.template(), dccur: ti.template(), rcur: ti.template(), Fcur: ti.template()):
+        # One RK4 stage of every lane: the right-hand side of docs/model.md (3.6) (translational: (8.11))
+        # at the stage state with the stiffness and TE of table point po, then the stage's share of the
+        # RK4 sums and the next stage state.
+        for l in range(W):
+            acc = ti.Vector.zero(real, n)
+            for i in ti.static(range(n)):
+                acc[i] = fext[i * W + l]
+            if ti.static(TR):
+                tr_rhs(acc, l, l, xs, xds, kb, po, kb, po + MW, kb, po + 2 * MW, gval, gcval, d0v,
+                       ktv, ctv, cm, b, da, dcur, dccur, rcur, Fcur)
+            else:
+                rot_rhs(acc, l, l, xs, xds, kb, po, kb, po + MW, kb, po + 2 * MW, gval, kt, ct, cm, b, da,
+                        dcur, rcur, Fcur)
+            advance(acc, l, wgt, cnext * hs[l], minv, x, xd, xs, xds, sx, sv)
+
+    @ti.func
+    def tangent_stage(po, wgt, cnext, hs: ti.template(), minv: ti.template(), kb: ti.template(),
+                      gval: ti.template(), kt: ti.template(), ct: ti.template(), cm: ti.template(),
+                      b: ti.template(), da: ti.template(), dcur: ti.template(), vx: ti.template(),
+                      vxd: ti.template(), vxs: ti.template(), vxds: ti.template(), stx: ti.template(),
+                      stv: ti.template()):
+        # The same stage of the variational equations (5.17) of (3.6), at the state stage's deflections.
+        for l in range(W):
+            tac = ti.Vector.zero(real, n)
+            rot_tangent(tac, l, l, vxs, vxds, kb, po, dcur, gval, kt, ct, cm, b, da)
+            advance(tac, l, wgt, cnext * hs[l], minv, vx, vxd, vxs, vxds, stx, stv)
+
+    @ti.func
+    def rk4_combine(l, kk, hs: ti.template(), ly0l: ti.template(), ENDl: ti.template(), x: ti.template(),
+                    xd: ti.template(), sx: ti.template(), sv: ti.template(), vx: ti.template(),
+                    vxd: ti.template(), stx: ti.template(), stv: ti.template()):
+        # The end of lane l's RK4 (sub-)step: x += h/6 (k1 + 2 k2 + 2 k3 + k4); the tangent only while it
+        # runs (from mid-transient to the end of the record window).
+        h6 = hs[l] / ti.cast(6.0, real)
+        for i in ti.static(range(n)):
+            x[i * W + l] += h6 * sx[i * W + l]
+            xd[i * W + l] += h6 * sv[i * W + l]
+            if ti.static(LYAP):
+                on_ly = kk >= ly0l[l] and kk < ENDl[l]
+                vx[i * W + l] += ti.select(on_ly, h6 * stx[i * W + l], ti.cast(0.0, real))
+                vxd[i * W + l] += ti.select(on_ly, h6 * stv[i * W + l], ti.cast(0.0, real))
+
+    @ti.func
+    def jump_deflections(l, kb: ti.template(), gval: ti.template(), x: ti.template(), xd: ti.template(),
+                         dj: ti.template(), rj: ti.template()):
+        # Lane l's mesh deflections and rates at a spur jump, with the TE of kb's point 2 (the jump's time).
+        for mi in ti.static(range(m)):
+            d = -kb[7 * MW + mi * W + l]
+            r = -kb[8 * MW + mi * W + l]
+            for j in ti.static(range(len(g_cols[mi]))):
+                d += gval[(g_off[mi] + j) * W + l] * x[g_cols[mi][j] * W + l]
+                r += gval[(g_off[mi] + j) * W + l] * xd[g_cols[mi][j] * W + l]
+            dj[mi] = d
+            rj[mi] = r
+
+    @ti.func
+    def jump_peaks(l, kb: ti.template(), kq: ti.template(), dj: ti.template(), rj: ti.template(), b: ti.template(),
+                   cm: ti.template(), da: ti.template(), f0: ti.template(), sts: ti.template()):
+        # The one-sided mesh forces of lane l at a spur jump (deflections dj, rj; the stiffness of kb's
+        # point kq, the plateau on one side) join the Kv peaks (5.5), docs/model.md (5.21).
+        for mi in ti.static(range(m)):
+            peak_update(sts, mi * W + l, mesh_force(dj[mi], rj[mi], kb[kq * 3 * MW + mi * W + l], b[l],
+                                                    cm[mi * W + l], da[l]), dj[mi], b[l], f0[l])
+
+    @ti.func
+    def next_substep(pr: ti.template(), g, kk, jph: ti.template(), jkind: ti.template(), rl: ti.template(),
+                     Sl: ti.template(), act: ti.template(), h: ti.template(), hs: ti.template(),
+                     sa: ti.template(), sb: ti.template(), kb: ti.template(), gval: ti.template(),
+                     b: ti.template(), cm: ti.template(), da: ti.template(), f0: ti.template(),
+                     sts: ti.template(), ly0l: ti.template(), ENDl: ti.template(), x: ti.template(),
+                     xd: ti.template(), sx: ti.template(), sv: ti.template(), vx: ti.template(),
+                     vxd: ti.template(), stx: ti.template(), stv: ti.template()):
+        # The end of a sub-step (docs/model.md (5.21)): returns 1 if another follows in any lane, and then
+        # every lane ends its sub-step and sets up the next (lanes past their last jump go on with empty
+        # sub-steps, no change, until every lane has reached the step's end). At a jump inside a record
+        # step the force takes both one-sided values; the peaks (5.5) include them.
+        more = 0
+        for l in range(W):
+            if sb[l] < 1.0:
+                more = 1
+        if more == 1:
+            for l in range(W):
+                rk4_combine(l, kk, hs, ly0l, ENDl, x, xd, sx, sv, vx, vxd, stx, stv)
+                a_ = sb[l]
+                b_ = ti.cast(1.0, ti.f64)
+                if a_ < 1.0:
+                    b_ = next_split(jph, l, rl[l], Sl[l], a_)
+                sa[l] = a_
+                sb[l] = b_
+                hs[l] = h[l] * ti.cast(b_ - a_, real)
+                at_jump = a_ < 1.0 and act[l] == 1
+                dj = ti.Vector.zero(real, m)
+                rj = ti.Vector.zero(real, m)
+                if at_jump:
+                    jump_deflections(l, kb, gval, x, xd, dj, rj)
+                    jump_peaks(l, kb, 2, dj, rj, b, cm, da, f0, sts)
+                if a_ < 1.0:
+                    fill_substep(pr, g, l, rl[l], Sl[l], a_, b_, jkind, kb)
+                if at_jump:
+                    jump_peaks(l, kb, 0, dj, rj, b, cm, da, f0, sts)
+        return more
+
+    # ------------------------------------------------------------------ per step: reductions
+    @ti.func
+    def end_sample(kk, ENDl: ti.template(), NRl: ti.template(), Sl: ti.template(), rowl: ti.template(),
+                   h: ti.template(), b64: ti.template(), bound_d: ti.template(), dcur: ti.template(),
+                   dccur: ti.template(), rcur: ti.template(), d_prev: ti.template(), dc_prev: ti.template(),
+                   x: ti.template(), xd: ti.template(), sts: ti.template(), st: ti.template(),
+                   st_tau: ti.template(), poinc: ti.template(), final: ti.template()):
+        # The end sample of a lane: closes its last contact interval (5.6), is its last section point
+        # (5.9), is checked against the bounds of (5.12), and its state is the lane's final state.
+        for l in range(W):
+            if kk == ENDl[l]:
+                row = rowl[l]
+                jl = NRl[l] // Sl[l] - 1
+                for mi in ti.static(range(m)):
+                    dm = ti.cast(dcur[mi * W + l], ti.f64)
+                    sp, bk = interval(d_prev[mi * W + l], dm, b64[l])
+                    if ti.static(TR):
+                        sp, bk = interval2(d_prev[mi * W + l], dm, dc_prev[mi * W + l],
+                                           ti.cast(dccur[mi * W + l], ti.f64), b64[l])
+                    sts[STAT_SEP_SUM * MW + mi * W + l] += sp
+                    sts[STAT_BACK_SUM * MW + mi * W + l] += bk
+                    if row >= 0 and st[l] == STATUS_OK:
+                        poinc[row, jl, mi, 0] = dm
+                        poinc[row, jl, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+                    if st[l] == STATUS_OK and (ti.abs(dm) > bound_d[l] or non_finite64(dm)
+                                               or sts[STAT_D_MAX * MW + mi * W + l] > bound_d[l]
+                                               or sts[STAT_D_MIN * MW + mi * W + l] < -bound_d[l]):
+                        st[l] = STATUS_DIVERGED
+                        st_tau[l] = ti.cast(ENDl[l], ti.f64) * ti.cast(h[l], ti.f64)
+                if row >= 0:
+                    for i in ti.static(range(n)):
+                        final[row, i] = ti.cast(x[i * W + l], ti.f64)
+                        final[row, n + i] = ti.cast(xd[i * W + l], ti.f64)
+
+    @ti.func
+    def sample_reductions(kk, act: ti.template(), TSl: ti.template(), f0: ti.template(), b64: ti.template(),
+                          dcur: ti.template(), dccur: ti.template(), Fcur: ti.template(), d_prev: ti.template(),
+                          dc_prev: ti.template(), sts: ti.template()):
+        # The running reductions of one record sample (herringbone.integrate.metrics): Kv and deflection
+        # extremes and sums (5.5), back-side Kv minimum, the contact-interval shares of the step that
+        # ends here (5.6); translational: the coast flank's back-side contact (8.10).
+        for mi in ti.static(range(m)):
+            for l in range(W):
+                c = mi * W + l
+                on = act[l] == 1
+                first = kk == TSl[l]
+                kv = ti.cast(Fcur[c], ti.f64) / f0[l]
+                dm = ti.cast(dcur[c], ti.f64)
+                bb = b64[l]
+                sp, bk = interval(d_prev[c], dm, bb)
+                dback = dm                      # the deflection of back-side contact
+                if ti.static(TR):
+                    dback = ti.cast(dccur[c], ti.f64)
+                    sp, bk = interval2(d_prev[c], dm, dc_prev[c], dback, bb)
+                    dc_prev[c] = ti.select(on, dback, dc_prev[c])
+                kmax = sts[STAT_KV_MAX * MW + c]
+                kmin = sts[STAT_KV_MIN * MW + c]
+                bmin = sts[STAT_BACK_KV_MIN * MW + c]
+                dmax = sts[STAT_D_MAX * MW + c]
+                dmin = sts[STAT_D_MIN * MW + c]
+                sts[STAT_KV_MAX * MW + c] = ti.select(on, ti.max(kmax, kv), kmax)
+                sts[STAT_KV_MIN * MW + c] = ti.select(on, ti.min(kmin, kv), kmin)
+                sts[STAT_KV_SUM * MW + c] += ti.select(on, kv, 0.0)
+                sts[STAT_KV2_SUM * MW + c] += ti.select(on, kv * kv, 0.0)
+                sts[STAT_BACK_KV_MIN * MW + c] = ti.select(on and dback < -bb, ti.min(bmin, kv), bmin)
+                sts[STAT_D_MAX * MW + c] = ti.select(on, ti.max(dmax, dm), dmax)
+                sts[STAT_D_MIN * MW + c] = ti.select(on, ti.min(dmin, dm), dmin)
+                sts[STAT_SEP_SUM * MW + c] += ti.select(on and not first, sp, 0.0)
+                sts[STAT_BACK_SUM * MW + c] += ti.select(on and not first, bk, 0.0)
+                d_prev[c] = ti.select(on, dm, d_prev[c])
+
+    @ti.func
+    def translational_reductions(act: ti.template(), f0: ti.template(), Fcur: ti.template(), x: ti.template(),
+                                 xd: ti.template(), sups0: ti.template(), supg: ti.template(),
+                                 supk: ti.template(), supc: ti.template(), tst: ti.template()):
+        # docs/model.md (8.14), (8.18)-(8.22) at the record samples: each planet group's summed Kv, each
+        # support's |F| and each bearing pair's F^2, the sun's orbit radius^2, the axial extremes.
+        for l in range(W):
+            if act[l] == 1:
+                for gi in ti.static(range(len(groups))):
+                    sg = ti.cast(0.0, ti.f64)
+                    for mi in ti.static(groups[gi]):
+                        sg += ti.cast(Fcur[mi * W + l], ti.f64)
+                    o_ = (TL["group"] + gi) * W + l
+                    tst[o_] = ti.max(tst[o_], sg / f0[l])
+                fs = ti.Vector.zero(ti.f64, max(NSUP, 1))
+                for si in ti.static(range(NSUP)):
+                    a_ = sups0[si * W + l]
+                    ad = ti.cast(0.0, real)
+                    for j in ti.static(range(len(sup_cols[si]))):
+                        a_ += supg[(sup_off[si] + j) * W + l] * x[sup_cols[si][j] * W + l]
+                        ad += supg[(sup_off[si] + j) * W + l] * xd[sup_cols[si][j] * W + l]
+                    fs[si] = ti.cast(supk[si * W + l] * a_ + supc[si * W + l] * ad, ti.f64)
+                    o_ = (TL["sup"] + si) * W + l
+                    tst[o_] = ti.max(tst[o_], ti.abs(fs[si]))
+                for bi in ti.static(range(len(bpairs))):
+                    i, j = ti.static(bpairs[bi][0], bpairs[bi][1])
+                    o_ = (TL["bear"] + bi) * W + l
+                    tst[o_] = ti.max(tst[o_], fs[i] * fs[i] + fs[j] * fs[j])
+                if ti.static(len(orbit) == 2):
+                    xo = ti.cast(x[orbit[0] * W + l], ti.f64)
+                    yo = ti.cast(x[orbit[1] * W + l], ti.f64)
+                    o_ = TL["orbit"] * W + l
+                    tst[o_] = ti.max(tst[o_], xo * xo + yo * yo)
+                for k in ti.static(range(len(axial))):
+                    za = ti.cast(x[axial[k] * W + l], ti.f64)
+                    o1 = (TL["ax_max"] + k) * W + l
+                    o2 = (TL["ax_min"] + k) * W + l
+                    tst[o1] = ti.max(tst[o1], za)
+                    tst[o2] = ti.min(tst[o2], za)
+
+    @ti.func
+    def fold_sample(slot, fold: ti.template(), uni, Smax, act: ti.template(), Sl: ti.template(),
+                    rq: ti.template(), dcur: ti.template(), dstat: ti.template()):
+        # Single-sided DFT (5.8) at l f_m / q, folded: the phasor of sample rk depends only on rk mod q S,
+        # so each q keeps the running sums of delta - static per residue (rows Smax q (q - 1) / 2 +
+        # residue); their DFT is taken once, after the time loop.
+        dev = ti.Vector.zero(ti.f64, MW)
+        for c in ti.static(range(MW)):
+            dev[c] = ti.cast(dcur[c], ti.f64) - dstat[c]
+        if uni == 1:
+            for qi in ti.static(range(QH)):
+                fr = Smax * (qi * (qi + 1) // 2) + rq[qi * W]
+                fold[slot, fr] = fold[slot, fr] + dev
+        else:
+            for l in range(W):
+                if act[l] == 1:
+                    for qi in ti.static(range(QH)):
+                        fr = Smax * (qi * (qi + 1) // 2) + rq[qi * W + l]
+                        for mi in ti.static(range(m)):
+                            fold[slot, fr][mi * W + l] = (fold[slot, fr][mi * W + l]
+                                                          + dev[mi * W + l])
+        for l in range(W):
+            if act[l] == 1:
+                for qi in ti.static(range(QH)):
+                    nq = rq[qi * W + l] + 1
+                    rq[qi * W + l] = ti.select(nq == (qi + 1) * Sl[l], 0, nq)
+
+    @ti.func
+    def section_points(kk, act: ti.template(), TSl: ti.template(), rowl: ti.template(), rl: ti.template(),
+                       Sl: ti.template(), dcur: ti.template(), rcur: ti.template(), poinc: ti.template()):
+        # Poincare section points (5.9): the samples at the starts of the record periods.
+        for l in range(W):
+            rk_ = kk - TSl[l]
+            if act[l] == 1 and rowl[l] >= 0 and rk_ > 0 and rl[l] == 0:
+                j = rk_ // Sl[l] - 1
+                for mi in ti.static(range(m)):
+                    poinc[rowl[l], j, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                    poinc[rowl[l], j, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+
+    @ti.func
+    def series_sample(kk, act: ti.template(), TSl: ti.template(), serl: ti.template(), dec, n_series,
+                      f0: ti.template(), dcur: ti.template(), Fcur: ti.template(), x: ti.template(),
+                      xd: ti.template(), series: ti.template()):
+        # Every dec-th record sample of a lane that keeps a time series: delta and Kv per mesh;
+        # translational: the state of the sample (columns m + i: x_i, x_i'), from which the driver forms
+        # the translations and the support forces of docs/model.md (8.19).
+        for l in range(W):
+            rk_ = kk - TSl[l]
+            sl = serl[l]
+            if act[l] == 1 and sl >= 0:
+                if rk_ % dec == 0 and rk_ // dec < n_series:
+                    for mi in ti.static(range(m)):
+                        series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
+                        series[sl, rk_ // dec, mi, 1] = (ti.cast(Fcur[mi * W + l], ti.f64)
+                                                         / f0[l])
+                    if ti.static(TR):
+                        for i in ti.static(range(n)):
+                            series[sl, rk_ // dec, m + i, 0] = ti.cast(x[i * W + l], ti.f64)
+                            series[sl, rk_ // dec, m + i, 1] = ti.cast(xd[i * W + l], ti.f64)
+
+    @ti.func
+    def next_clocks(rl: ti.template(), Sl: ti.template()):
+        # One step on every lane's clock within its mesh period; returns how many lanes start a new one.
+        n_edge = 0
+        for l in range(W):
+            rl[l] += 1
+            if rl[l] == Sl[l]:
+                rl[l] = 0
+                n_edge += 1
+        return n_edge
+
+    @ti.func
+    def period_ends(kk, rl: ti.template(), ENDl: ti.template(), TSl: ti.template(), ly0l: ti.template(),
+                    h: ti.template(), bound_x: ti.template(), pw: ti.template(), phi: ti.template(),
+                    x: ti.template(), xd: ti.template(), vx: ti.template(), vxd: ti.template(),
+                    st: ti.template(), st_tau: ti.template(), lsum: ti.template()):
+        # The end of a lane's mesh period: in f32 the projector P of docs/model.md section 3 ((8.12) with
+        # several rigid-body modes), the divergence check of (5.12) on the state, and the tangent's
+        # projection and renormalisation with its log growth (5.11). Returns the lanes still running.
+        n_live = 0
+        for l in range(W):
+            if rl[l] == 0 and kk <= ENDl[l]:
+                if ti.static(is_f32):
+                    # Rounding of F_ext . phi would drift the rigid coordinate as t^2 (docs/model.md section 3).
+                    if ti.static(NRIG == 1):
+                        s1 = ti.cast(0.0, real)
+                        s2 = ti.cast(0.0, real)
+                        for i in ti.static(range(n)):
+                            s1 += pw[i * W + l] * x[i * W + l]
+                            s2 += pw[i * W + l] * xd[i * W + l]
+                        for i in ti.static(range(n)):
+                            x[i * W + l] -= phi[i * W + l] * s1
+                            xd[i * W + l] -= phi[i * W + l] * s2
+                    else:
+                        projectn(x, xd, pw, phi, l)
+                bad = 0
+                for i in ti.static(range(n)):
+                    if (non_finite(x[i * W + l]) or non_finite(xd[i * W + l])
+                            or ti.abs(ti.cast(x[i * W + l], ti.f64)) > bound_x[l]):
+                        bad = 1
+                if bad == 1 and st[l] == STATUS_OK:
+                    st[l] = STATUS_DIVERGED
+                    st_tau[l] = ti.cast(kk, ti.f64) * ti.cast(h[l], ti.f64)
+                if st[l] != STATUS_OK:
+                    # A diverged lane goes on from rest so that it never computes with infinities; its
+                    # results are discarded.
+                    for i in ti.static(range(n)):
+                        x[i * W + l] = ti.cast(0.0, real)
+                        xd[i * W + l] = ti.cast(0.0, real)
+                        vx[i * W + l] = ti.cast(0.0, real)
+                        vxd[i * W + l] = ti.cast(0.0, real)
+                if ti.static(LYAP):
+                    if kk > ly0l[l] and st[l] == STATUS_OK:
+                        s1 = ti.cast(0.0, real)
+                        s2 = ti.cast(0.0, real)
+                        for i in ti.static(range(n)):
+                            s1 += pw[i * W + l] * vx[i * W + l]
+                            s2 += pw[i * W + l] * vxd[i * W + l]
+                        nrm2 = ti.cast(0.0, ti.f64)
+                        for i in ti.static(range(n)):
+                            vx[i * W + l] -= phi[i * W + l] * s1
+                            vxd[i * W + l] -= phi[i * W + l] * s2
+                            nrm2 += ti.cast(vx[i * W + l] * vx[i * W + l]
+                                            + vxd[i * W + l] * vxd[i * W + l], ti.f64)
+                        nrm = ti.sqrt(nrm2)
+                        if kk > TSl[l]:
+                            lsum[l] += ti.log(nrm)
+                        for i in ti.static(range(n)):
+                            vx[i * W + l] = vx[i * W + l] / ti.cast(nrm, real)
+                            vxd[i * W + l] = vxd[i * W + l] / ti.cast(nrm, real)
+            if st[l] == STATUS_OK and kk <= ENDl[l]:
+                n_live += 1
+        return n_live
+
+    # ------------------------------------------------------------------ per pack: outputs
+    @ti.func
+    def harmonics(slot, fold: ti.template(), Smax, Sl: ti.template(), uni_s, hacc: ti.template()):
+        # The DFT (5.8) of the folded sums, all meshes and lanes at once: base phasor exact per residue r
+        # of q S (one per lane, shared when the lanes share S), powers by product; hacc index
+        # ((l Q + q) 2 + re/im) MW + mesh W + lane.
+        for qi in range(QH):
+            r0 = Smax * (qi * (qi + 1) // 2)
+            for r in range((qi + 1) * Smax):
+                fv = fold[slot, r0 + r]
+                zr = ti.Vector.zero(ti.f64, W)
+                zi = ti.Vector.zero(ti.f64, W)
+                if uni_s == 1:
+                    ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast((qi + 1) * Smax, ti.f64)
+                    c0 = ti.cos(ang)
+                    s0 = ti.sin(ang)
+                    for l in ti.static(range(W)):
+                        zr[l] = c0
+                        zi[l] = s0
+                else:
+                    for l in ti.static(range(W)):
+                        qS = (qi + 1) * Sl[l]
+                        if r < qS:
+                            ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast(qS, ti.f64)
+                            zr[l] = ti.cos(ang)
+                            zi[l] = ti.sin(ang)
+                pr_ = zr
+                pi_ = zi
+                for li in range(LH):
+                    hb = (li * QH + qi) * 2 * MW
+                    for c in ti.static(range(MW)):
+                        hacc[hb + c] += fv[c] * pr_[c % W]
+                        hacc[hb + MW + c] += fv[c] * pi_[c % W]
+                    tmp = pr_ * zr - pi_ * zi
+                    pi_ = pr_ * zi + pi_ * zr
+                    pr_ = tmp
+
+    @ti.func
+    def write_outputs(lint: ti.template(), g, hacc: ti.template(), sts: ti.template(), st: ti.template(),
+                      st_tau: ti.template(), lsum: ti.template(), tst: ti.template(), harm: ti.template(),
+                      stats: ti.template(), status: ti.template(), status_tau: ti.template(),
+                      lyap: ti.template(), tout: ti.template()):
+        # The outputs of the lanes that hold a variant.
+        for l in range(W):
+            row = lint[g, l, LI_ROW]
+            if row >= 0:
+                for lq in range(LH * QH):
+                    for mi in ti.static(range(m)):
+                        harm[row, lq * 2 * m + 2 * mi] = hacc[lq * 2 * MW + mi * W + l]
+                        harm[row, lq * 2 * m + 2 * mi + 1] = hacc[lq * 2 * MW + MW + mi * W + l]
+                for mi in ti.static(range(m)):
+                    for k in ti.static(range(NS)):
+                        stats[row, mi, k] = sts[k * MW + mi * W + l]
+                status[row] = st[l]
+                status_tau[row] = st_tau[l]
+                lyap[row] = lsum[l]
+                if ti.static(TR):
+                    for k in ti.static(range(NTO)):
+                        tout[row, k] = tst[k * W + l]
+
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=3), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
             lint: ti.types.ndarray(dtype=ti.i32, ndim=3), init: ti.types.ndarray(dtype=ti.f64, ndim=3),
@@ -410,14 +1105,11 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
         # One worker slot per task: without it the CPU backend hands each thread >= 512 iterations.
         ti.loop_config(block_dim=1)
         for slot in range(ktab.shape[0]):
-            # What the slot's table was filled from (steps per period and table parameters per lane):
-            # a pack whose lanes repeat it (a grid over speed, backlash, torque) reuses the table.
-            tkey = ti.Vector.zero(ti.f64, (NKEY + 1) * W)
+            tkey = ti.Vector.zero(ti.f64, (NKEY + 1) * W)    # what the slot's table was filled from
             tvalid = 0
             g = ti.atomic_add(queue[0], 1)
             while g < pr.shape[0]:
-                # Step counts per lane: lanes of one pack may differ in steps per period, transient and
-                # record window; the time loop runs to the longest, and each lane reduces its own window.
+                # ---- setup of the pack
                 Sl = ti.Vector.zero(ti.i32, W)
                 TSl = ti.Vector.zero(ti.i32, W)
                 NRl = ti.Vector.zero(ti.i32, W)
@@ -427,28 +1119,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 rq = ti.Vector.zero(ti.i32, QH * W)          # record sample index mod q S, per q and lane
                 rowl = ti.Vector.zero(ti.i32, W)             # output row of the lane (-1: padding)
                 serl = ti.Vector.zero(ti.i32, W)             # its time-series slot (-1: none)
-                has_series = 0
-                Smax = 1
-                max_end = 0
-                for l in range(W):
-                    rowl[l] = lint[g, l, LI_ROW]
-                    serl[l] = lint[g, l, LI_SERIES]
-                    if serl[l] >= 0:
-                        has_series = 1
-                    Sl[l] = lint[g, l, LI_STEPS]
-                    TSl[l] = lint[g, l, LI_TRANSIENT] * Sl[l]
-                    NRl[l] = lint[g, l, LI_RECORD] * Sl[l]
-                    ENDl[l] = TSl[l] + NRl[l]
-                    ly0l[l] = (lint[g, l, LI_TRANSIENT] // 2) * Sl[l]   # tangent starts mid-transient
-                    Smax = ti.max(Smax, Sl[l])
-                    max_end = ti.max(max_end, ENDl[l])
-                uni_s = 1                                    # one S: table rows shared by the lanes
-                uni = 1                                      # one S, transient and record: one clock
-                for l in range(W):
-                    if Sl[l] != Sl[0]:
-                        uni_s = 0
-                    if Sl[l] != Sl[0] or TSl[l] != TSl[0] or NRl[l] != NRl[0]:
-                        uni = 0
+                has_series, Smax, max_end, uni_s, uni = lane_clocks(lint, g, Sl, TSl, NRl, ENDl, ly0l, rowl, serl)
                 dec = ti.max(pint[g, PI_DECIMATE], 1)
                 n_series = series.shape[1]
 
@@ -480,122 +1151,19 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 sups0 = ti.Vector.zero(real, max(NSUP, 1) * W)
                 x = ti.Vector.zero(real, n * W)
                 xd = ti.Vector.zero(real, n * W)
-                has_te = 0
-                for l in range(W):
-                    for i in ti.static(range(n)):
-                        minv[i * W + l] = ti.cast(pr[g, O["minv"] + i, l], real)
-                        fext[i * W + l] = ti.cast(pr[g, O["fext"] + i, l], real)
-                        for k in ti.static(range(NRIG)):
-                            phi[(k * n + i) * W + l] = ti.cast(pr[g, O["phi"] + k * n + i, l], real)
-                            pw[(k * n + i) * W + l] = ti.cast(pr[g, O["proj_w"] + k * n + i, l], real)
-                        x[i * W + l] = ti.cast(init[g, i, l], real)
-                        xd[i * W + l] = ti.cast(init[g, n + i, l], real)
-                    for j in ti.static(range(NNZ)):
-                        gval[j * W + l] = ti.cast(pr[g, O["gval"] + j, l], real)
-                    for p in ti.static(range(NP)):
-                        kt[p * W + l] = ti.cast(pr[g, O["kt"] + p, l], real)
-                        ct[p * W + l] = ti.cast(pr[g, O["ct"] + p, l], real)
-                    for mi in ti.static(range(m)):
-                        cm[mi * W + l] = ti.cast(pr[g, O["cm"] + mi, l], real)
-                        dstat[mi * W + l] = pr[g, O["dstat"] + mi, l]
-                    b[l] = ti.cast(pr[g, O["b"], l], real)
-                    b64[l] = pr[g, O["b"], l]
-                    da[l] = ti.cast(pr[g, O["damp_always"], l], ti.i32)
-                    h[l] = ti.cast(pr[g, O["h"], l], real)
-                    f0[l] = pr[g, O["f0"], l]
-                    bound_x[l] = pr[g, O["bound_x"], l]
-                    bound_d[l] = pr[g, O["bound_d"], l]
-                    if pr[g, O["te_a"], l] != 0.0:
-                        has_te = 1
-                    if ti.static(TR):
-                        for j in ti.static(range(NGC_T)):
-                            gcval[j * W + l] = ti.cast(pr[g, O["gcval"] + j, l], real)
-                        for mi in ti.static(range(m)):
-                            d0v[mi * W + l] = ti.cast(pr[g, O["d0"] + mi, l], real)
-                        for e in ti.static(range(NKE)):
-                            ktv[e * W + l] = ti.cast(pr[g, O["ktv"] + e, l], real)
-                            ctv[e * W + l] = ti.cast(pr[g, O["ctv"] + e, l], real)
-                        for j in ti.static(range(NSG_T)):
-                            supg[j * W + l] = ti.cast(pr[g, O["sup_g"] + j, l], real)
-                        for si in ti.static(range(NSUP)):
-                            supk[si * W + l] = ti.cast(pr[g, O["sup_k"] + si, l], real)
-                            supc[si * W + l] = ti.cast(pr[g, O["sup_c"] + si, l], real)
-                            sups0[si * W + l] = ti.cast(pr[g, O["sup_s0"] + si, l], real)
-                # Spur jump positions in the mesh period per lane (herringbone.integrate.jumps.jump_bases):
-                # -1 where a half-mesh has none; jkind marks the kinds whose stiffness jumps.
+                has_te = load_parameters(pr, init, g, minv, fext, gval, kt, ct, cm, b, da, h, b64, f0, bound_x,
+                                         bound_d, dstat, phi, pw, gcval, d0v, ktv, ctv, supg, supk, supc, sups0, x, xd)
                 jph = ti.Vector.zero(ti.f64, NJ * W)
                 jkind = ti.Vector.zero(ti.i32, nk * W)
                 if ti.static(SPLIT):
-                    for l in range(W):
-                        for mi in ti.static(range(m)):
-                            kd = ti.static(kind_of[mi])
-                            ea = pr[g, O["wave_ea"] + kd, l]
-                            frac = ea - ti.floor(ea)
-                            jumps = (pr[g, O["wave_code"] + kd, l] == 0.0
-                                     and pr[g, O["wave_eb"] + kd, l] <= SPUR_EPS_BETA and frac > 0.0)
-                            v0 = pr[g, O["delay"] + mi, l] + 0.0
-                            v1 = pr[g, O["delay"] + mi, l] + frac
-                            jph[2 * mi * W + l] = ti.select(jumps, v0 - ti.floor(v0), -1.0)
-                            jph[(2 * mi + 1) * W + l] = ti.select(jumps, v1 - ti.floor(v1), -1.0)
-                            if jumps:
-                                jkind[kd * W + l] = 1
-
-                # Stiffness and TE depend only on the position within the current mesh period, and the
-                # stage times of every step fall on the 2 S + 1 points (r + c) / S, c in {0, 1/2, 1}, of
-                # one period: tabulate them once per pack (row t = 2 r + 2 c) in the slot's work rows.
-                # kk = p S + r gives u = (r + c) / S - gamma exactly at the period starts, so a spur jump
-                # there is always taken from the right and u keeps full precision.
-                same = tvalid
-                for l in range(W):
-                    if ti.cast(Sl[l], ti.f64) != tkey[l]:
-                        same = 0
-                    tkey[l] = ti.cast(Sl[l], ti.f64)
-                    for k in ti.static(range(NKEY)):
-                        v = pr[g, TABLE_KEY[k], l]
-                        if v != tkey[(k + 1) * W + l]:
-                            same = 0
-                        tkey[(k + 1) * W + l] = v
+                    jump_positions(pr, g, jph, jkind)
+                fill_table(pr, g, slot, ktab, tkey, tvalid, Sl, Smax)
                 tvalid = 1
-                for t in range(2 * Smax + 1):
-                    for l in range(W):
-                        if same == 0 and t <= 2 * Sl[l]:
-                            base = ti.cast(t, ti.f64) * 0.5 * (1.0 / ti.cast(Sl[l], ti.f64))
-                            te_a = pr[g, O["te_a"], l]
-                            for mi in ti.static(range(m)):
-                                kd = ti.static(kind_of[mi])
-                                u = base - pr[g, O["delay"] + mi, l]
-                                ktab[slot, t][mi * W + l] = ti.cast(ti.cast(pr[g, O["km"] + mi, l] * wave_ratio(
-                                    u, pr[g, O["wave_code"] + kd, l], pr[g, O["wave_ea"] + kd, l],
-                                    pr[g, O["wave_eb"] + kd, l], pr[g, O["wave_ratio"] + kd, l],
-                                    pr[g, O["wave_phase"] + kd, l]), real), ti.f64)
-                                e_ = ti.cast(0.0, ti.f64)
-                                ed_ = ti.cast(0.0, ti.f64)
-                                if te_a != 0.0:
-                                    arg = TWO_PI * u + pr[g, O["te_phi"], l]
-                                    e_ = ti.cast(ti.cast(te_a * ti.sin(arg), real), ti.f64)
-                                    ed_ = ti.cast(ti.cast(pr[g, O["te_r"], l] * ti.cos(arg), real), ti.f64)
-                                ktab[slot, t][MW + mi * W + l] = e_
-                                ktab[slot, t][2 * MW + mi * W + l] = ed_
-                # Running reductions (herringbone.integrate.metrics) and folded Fourier sums.
                 sts = ti.Vector.zero(ti.f64, NS * MW)            # index stat MW + mesh W + lane
-                for c in range(MW):
-                    sts[STAT_KV_MAX * MW + c] = -BIG
-                    sts[STAT_KV_MIN * MW + c] = BIG
-                    sts[STAT_BACK_KV_MIN * MW + c] = BIG
-                    sts[STAT_D_MAX * MW + c] = -BIG
-                    sts[STAT_D_MIN * MW + c] = BIG
-                for j in range(Smax * (QH * (QH + 1) // 2)):
-                    fold[slot, j] = ti.Vector.zero(ti.f64, MW)
                 d_prev = ti.Vector.zero(ti.f64, m * W)
                 dc_prev = ti.Vector.zero(ti.f64, m * W)       # coast deflection (translational)
                 tst = ti.Vector.zero(ti.f64, NTOB * W)        # translational reductions, index c W + lane
-                if ti.static(TR):
-                    for l in range(W):
-                        for gi in ti.static(range(len(groups))):
-                            tst[(TL["group"] + gi) * W + l] = -BIG
-                        for k in ti.static(range(len(axial))):
-                            tst[(TL["ax_max"] + k) * W + l] = -BIG
-                            tst[(TL["ax_min"] + k) * W + l] = BIG
+                reset_reductions(slot, fold, Smax, sts, tst)
                 st = ti.Vector.zero(ti.i32, W)
                 st_tau = ti.Vector.zero(ti.f64, W)
                 lsum = ti.Vector.zero(ti.f64, W)
@@ -621,72 +1189,16 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 stx = ti.Vector.zero(real, n * W)
                 stv = ti.Vector.zero(real, n * W)
                 if ti.static(LYAP):
-                    # A fixed, generic start: every coordinate, no rigid content, unit norm.
-                    for l in range(W):
-                        s_ = ti.cast(0.0, real)
-                        for i in ti.static(range(n)):
-                            s_ += pw[i * W + l] * ti.cast(1.0 / (i + 1.0), real)
-                        nrm2 = ti.cast(0.0, real)
-                        for i in ti.static(range(n)):
-                            vx[i * W + l] = ti.cast(1.0 / (i + 1.0), real) - phi[i * W + l] * s_
-                            nrm2 += vx[i * W + l] * vx[i * W + l]
-                        for i in ti.static(range(n)):
-                            vx[i * W + l] = vx[i * W + l] / ti.sqrt(nrm2)
+                    tangent_start(vx, pw, phi)
 
-                zero_r = ti.cast(0.0, real)
+                # ---- the time loop
                 kk = 0
                 live = 1
                 while kk <= max_end and live == 1:
-                    # Table rows of the half step and the end of this step (t1 + 1, t1 + 2, t1 = 2 r).
-                    if uni_s == 1:
-                        t1 = 2 * rl[0]
-                        if has_te == 1:
-                            rh = ktab[slot, t1 + 1]
-                            re_ = ktab[slot, t1 + 2]
-                            for c in ti.static(range(3 * MW)):
-                                kb[3 * MW + c] = ti.cast(rh[c], real)
-                                kb[6 * MW + c] = ti.cast(re_[c], real)
-                        else:
-                            for c in ti.static(range(MW)):
-                                kb[3 * MW + c] = ti.cast(ktab[slot, t1 + 1][c], real)
-                                kb[6 * MW + c] = ti.cast(ktab[slot, t1 + 2][c], real)
-                    else:
-                        for l in range(W):
-                            t1 = 2 * rl[l]
-                            for q3 in ti.static(range(3)):
-                                for mi in ti.static(range(m)):
-                                    kb[3 * MW + q3 * MW + mi * W + l] = ti.cast(
-                                        ktab[slot, t1 + 1][q3 * MW + mi * W + l], real)
-                                    kb[6 * MW + q3 * MW + mi * W + l] = ti.cast(
-                                        ktab[slot, t1 + 2][q3 * MW + mi * W + l], real)
-                    any_ly = 0
-                    n_rec = 0
-                    n_end = 0
-                    n_edge0 = 0
+                    table_rows(ktab, slot, kb, rl, uni_s, has_te)
                     act = ti.Vector.zero(ti.i32, W)          # the lane's record window holds this sample
-                    for l in range(W):
-                        rk_ = kk - TSl[l]
-                        if rk_ >= 0 and rk_ < NRl[l]:
-                            act[l] = 1
-                            n_rec += 1
-                        if kk == ENDl[l]:
-                            n_end += 1
-                        if kk >= ly0l[l] and kk < ENDl[l]:
-                            any_ly = 1
-                        if rl[l] == 0:
-                            n_edge0 += 1
-                    for c in range(n * W):
-                        xs[c] = x[c]
-                        xds[c] = xd[c]
-                        sx[c] = zero_r
-                        sv[c] = zero_r
-                        if ti.static(LYAP):
-                            vxs[c] = vx[c]
-                            vxds[c] = vxd[c]
-                            stx[c] = zero_r
-                            stv[c] = zero_r
-                    # Sub-steps between spur jumps (docs/model.md (5.21)): [sa, sb] of the step per lane,
-                    # hs its length; without a jump in the step, one sub-step, the whole step.
+                    any_ly, n_rec, n_end, n_edge0 = sample_flags(kk, TSl, NRl, ENDl, ly0l, rl, act)
+                    stage_start(x, xd, xs, xds, sx, sv, vx, vxd, vxs, vxds, stx, stv)
                     hs = h
                     sa = ti.Vector.zero(ti.f64, W)
                     sb = ti.Vector.zero(ti.f64, W)
@@ -695,431 +1207,67 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     need = ti.Vector.zero(ti.i32, W)
                     any_split = 0
                     if ti.static(SPLIT):
-                        for l in range(W):
-                            sb[l] = next_split(jph, l, rl[l], Sl[l], 0.0)
-                            e_j, s_j = step_flags(jph, l, rl[l], Sl[l])
-                            endj[l] = e_j
-                            if sb[l] < 1.0 or e_j == 1 or s_j == 1:
-                                need[l] = 1
-                                any_split = 1
-                        if any_split == 1:
-                            for c in ti.static(range(3 * MW)):
-                                kend[c] = kb[6 * MW + c]
-                            for l in range(W):
-                                if need[l] == 1:
-                                    hs[l] = h[l] * ti.cast(sb[l], real)
-                                    fill_substep(pr, g, l, rl[l], Sl[l], 0.0, sb[l], jkind, kb)
+                        any_split = first_substep(pr, g, jph, jkind, rl, Sl, h, hs, sb, endj, need, kend, kb)
                     stage = 0
                     send = 4
                     while stage < send:
+                        # ---- one RK4 stage (four per sub-step), the samples at stage 0 of a step
                         sst = stage % 4
                         po = ti.select(sst == 0, 0, ti.select(sst == 3, 2, 1)) * 3 * MW
                         wgt = ti.cast(ti.select((sst == 0) | (sst == 3), 1.0, 2.0), real)
                         cnext = ti.cast(ti.select(sst == 2, 1.0, 0.5), real)
-                        # docs/model.md (3.6) for all lanes: mesh deflections, the dead zone h(delta) of (P5), forces,
-                        # twist pairs, G^T F; then the stage's share of the RK4 sums and the next stage.
-                        for l in range(W):
-                            acc = ti.Vector.zero(real, n)
-                            for i in ti.static(range(n)):
-                                acc[i] = fext[i * W + l]
-                            if ti.static(TR):
-                                # docs/model.md (8.11): supports and twists as the sparse symmetric K_t,
-                                # C_t; both flanks along their own rows, with the pin-error offsets.
-                                tr_rhs(acc, l, l, xs, xds, kb, po, kb, po + MW, kb, po + 2 * MW, gval, gcval, d0v,
-                                       ktv, ctv, cm, b, da, dcur, dccur, rcur, Fcur)
-                            for p in ti.static(range(NP)):
-                                i, j = ti.static(pairs[p][0], pairs[p][1])
-                                fp = (kt[p * W + l] * (xs[i * W + l] - xs[j * W + l])
-                                      + ct[p * W + l] * (xds[i * W + l] - xds[j * W + l]))
-                                acc[i] -= fp
-                                acc[j] += fp
-                            for mi in ti.static(range(0 if TR else m)):
-                                d = -kb[po + MW + mi * W + l]
-                                r = -kb[po + 2 * MW + mi * W + l]
-                                for j in ti.static(range(len(g_cols[mi]))):
-                                    d += gval[(g_off[mi] + j) * W + l] * xs[g_cols[mi][j] * W + l]
-                                    r += gval[(g_off[mi] + j) * W + l] * xds[g_cols[mi][j] * W + l]
-                                F = mesh_force(d, r, kb[po + mi * W + l], b[l], cm[mi * W + l], da[l])
-                                dcur[mi * W + l] = d
-                                rcur[mi * W + l] = r
-                                Fcur[mi * W + l] = F
-                                for j in ti.static(range(len(g_cols[mi]))):
-                                    acc[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * F
-                            advance(acc, l, wgt, cnext * hs[l], minv, x, xd, xs, xds, sx, sv)
+                        state_stage(po, wgt, cnext, hs, fext, minv, kb, gval, gcval, d0v, kt, ct, ktv, ctv, cm, b,
+                                    da, x, xd, xs, xds, sx, sv, dcur, dccur, rcur, Fcur)
                         if ti.static(LYAP):
                             if any_ly == 1:
-                                # Variational equations of docs/model.md (3.6): dh/ddelta = 1 outside the gap, 0 inside.
-                                for l in range(W):
-                                    tac = ti.Vector.zero(real, n)
-                                    for p in ti.static(range(NP)):
-                                        i, j = ti.static(pairs[p][0], pairs[p][1])
-                                        fp = (kt[p * W + l] * (vxs[i * W + l] - vxs[j * W + l])
-                                              + ct[p * W + l] * (vxds[i * W + l] - vxds[j * W + l]))
-                                        tac[i] -= fp
-                                        tac[j] += fp
-                                    for mi in ti.static(range(m)):
-                                        dd = ti.cast(0.0, real)
-                                        dr = ti.cast(0.0, real)
-                                        for j in ti.static(range(len(g_cols[mi]))):
-                                            dd += gval[(g_off[mi] + j) * W + l] * vxs[g_cols[mi][j] * W + l]
-                                            dr += gval[(g_off[mi] + j) * W + l] * vxds[g_cols[mi][j] * W + l]
-                                        outside = ti.abs(dcur[mi * W + l]) > b[l]
-                                        dF = (ti.select((da[l] != 0) | outside, cm[mi * W + l] * dr,
-                                                        ti.cast(0.0, real))
-                                              + ti.select(outside, kb[po + mi * W + l] * dd, ti.cast(0.0, real)))
-                                        for j in ti.static(range(len(g_cols[mi]))):
-                                            tac[g_cols[mi][j]] -= gval[(g_off[mi] + j) * W + l] * dF
-                                    advance(tac, l, wgt, cnext * hs[l], minv, vx, vxd, vxs, vxds, stx, stv)
+                                tangent_stage(po, wgt, cnext, hs, minv, kb, gval, kt, ct, cm, b, da, dcur, vx, vxd,
+                                              vxs, vxds, stx, stv)
                         if stage == 0 and n_end > 0:
-                            # The end sample of a lane: closes its last contact interval, is its last
-                            # section point, and its state is the lane's final state.
-                            for l in range(W):
-                                if kk == ENDl[l]:
-                                    row = rowl[l]
-                                    jl = NRl[l] // Sl[l] - 1
-                                    for mi in ti.static(range(m)):
-                                        dm = ti.cast(dcur[mi * W + l], ti.f64)
-                                        sp, bk = interval(d_prev[mi * W + l], dm, b64[l])
-                                        if ti.static(TR):
-                                            sp, bk = interval2(d_prev[mi * W + l], dm, dc_prev[mi * W + l],
-                                                               ti.cast(dccur[mi * W + l], ti.f64), b64[l])
-                                        sts[STAT_SEP_SUM * MW + mi * W + l] += sp
-                                        sts[STAT_BACK_SUM * MW + mi * W + l] += bk
-                                        if row >= 0 and st[l] == STATUS_OK:
-                                            poinc[row, jl, mi, 0] = dm
-                                            poinc[row, jl, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
-                                        if st[l] == STATUS_OK and (ti.abs(dm) > bound_d[l] or non_finite64(dm)
-                                                                   or sts[STAT_D_MAX * MW + mi * W + l] > bound_d[l]
-                                                                   or sts[STAT_D_MIN * MW + mi * W + l] < -bound_d[l]):
-                                            st[l] = STATUS_DIVERGED
-                                            st_tau[l] = ti.cast(ENDl[l], ti.f64) * ti.cast(h[l], ti.f64)
-                                    if row >= 0:
-                                        for i in ti.static(range(n)):
-                                            final[row, i] = ti.cast(x[i * W + l], ti.f64)
-                                            final[row, n + i] = ti.cast(xd[i * W + l], ti.f64)
+                            end_sample(kk, ENDl, NRl, Sl, rowl, h, b64, bound_d, dcur, dccur, rcur, d_prev,
+                                       dc_prev, x, xd, sts, st, st_tau, poinc, final)
                         if stage == 0 and n_rec > 0:
-                            # Reductions over the samples at the start of every record step.
-                            for mi in ti.static(range(m)):
-                                for l in range(W):
-                                    c = mi * W + l
-                                    on = act[l] == 1
-                                    first = kk == TSl[l]
-                                    kv = ti.cast(Fcur[c], ti.f64) / f0[l]
-                                    dm = ti.cast(dcur[c], ti.f64)
-                                    bb = b64[l]
-                                    sp, bk = interval(d_prev[c], dm, bb)
-                                    dback = dm                      # the deflection of back-side contact
-                                    if ti.static(TR):
-                                        dback = ti.cast(dccur[c], ti.f64)
-                                        sp, bk = interval2(d_prev[c], dm, dc_prev[c], dback, bb)
-                                        dc_prev[c] = ti.select(on, dback, dc_prev[c])
-                                    kmax = sts[STAT_KV_MAX * MW + c]
-                                    kmin = sts[STAT_KV_MIN * MW + c]
-                                    bmin = sts[STAT_BACK_KV_MIN * MW + c]
-                                    dmax = sts[STAT_D_MAX * MW + c]
-                                    dmin = sts[STAT_D_MIN * MW + c]
-                                    sts[STAT_KV_MAX * MW + c] = ti.select(on, ti.max(kmax, kv), kmax)
-                                    sts[STAT_KV_MIN * MW + c] = ti.select(on, ti.min(kmin, kv), kmin)
-                                    sts[STAT_KV_SUM * MW + c] += ti.select(on, kv, 0.0)
-                                    sts[STAT_KV2_SUM * MW + c] += ti.select(on, kv * kv, 0.0)
-                                    sts[STAT_BACK_KV_MIN * MW + c] = ti.select(on and dback < -bb, ti.min(bmin, kv),
-                                                                               bmin)
-                                    sts[STAT_D_MAX * MW + c] = ti.select(on, ti.max(dmax, dm), dmax)
-                                    sts[STAT_D_MIN * MW + c] = ti.select(on, ti.min(dmin, dm), dmin)
-                                    sts[STAT_SEP_SUM * MW + c] += ti.select(on and not first, sp, 0.0)
-                                    sts[STAT_BACK_SUM * MW + c] += ti.select(on and not first, bk, 0.0)
-                                    d_prev[c] = ti.select(on, dm, d_prev[c])
+                            sample_reductions(kk, act, TSl, f0, b64, dcur, dccur, Fcur, d_prev, dc_prev, sts)
                             if ti.static(TR):
-                                # docs/model.md (8.14), (8.18)-(8.22) at the same samples.
-                                for l in range(W):
-                                    if act[l] == 1:
-                                        for gi in ti.static(range(len(groups))):
-                                            sg = ti.cast(0.0, ti.f64)
-                                            for mi in ti.static(groups[gi]):
-                                                sg += ti.cast(Fcur[mi * W + l], ti.f64)
-                                            o_ = (TL["group"] + gi) * W + l
-                                            tst[o_] = ti.max(tst[o_], sg / f0[l])
-                                        fs = ti.Vector.zero(ti.f64, max(NSUP, 1))
-                                        for si in ti.static(range(NSUP)):
-                                            a_ = sups0[si * W + l]
-                                            ad = ti.cast(0.0, real)
-                                            for j in ti.static(range(len(sup_cols[si]))):
-                                                a_ += supg[(sup_off[si] + j) * W + l] * x[sup_cols[si][j] * W + l]
-                                                ad += supg[(sup_off[si] + j) * W + l] * xd[sup_cols[si][j] * W + l]
-                                            fs[si] = ti.cast(supk[si * W + l] * a_ + supc[si * W + l] * ad, ti.f64)
-                                            o_ = (TL["sup"] + si) * W + l
-                                            tst[o_] = ti.max(tst[o_], ti.abs(fs[si]))
-                                        for bi in ti.static(range(len(bpairs))):
-                                            i, j = ti.static(bpairs[bi][0], bpairs[bi][1])
-                                            o_ = (TL["bear"] + bi) * W + l
-                                            tst[o_] = ti.max(tst[o_], fs[i] * fs[i] + fs[j] * fs[j])
-                                        if ti.static(len(orbit) == 2):
-                                            xo = ti.cast(x[orbit[0] * W + l], ti.f64)
-                                            yo = ti.cast(x[orbit[1] * W + l], ti.f64)
-                                            o_ = TL["orbit"] * W + l
-                                            tst[o_] = ti.max(tst[o_], xo * xo + yo * yo)
-                                        for k in ti.static(range(len(axial))):
-                                            za = ti.cast(x[axial[k] * W + l], ti.f64)
-                                            o1 = (TL["ax_max"] + k) * W + l
-                                            o2 = (TL["ax_min"] + k) * W + l
-                                            tst[o1] = ti.max(tst[o1], za)
-                                            tst[o2] = ti.min(tst[o2], za)
-                            # Single-sided DFT at l f_m / q, folded: the phasor of sample rk depends
-                            # only on rk mod q S, so each q keeps the running sums of delta - static
-                            # per residue (rows Smax q (q - 1) / 2 + residue); their DFT is taken once,
-                            # after the time loop.
-                            dev = ti.Vector.zero(ti.f64, MW)
-                            for c in ti.static(range(MW)):
-                                dev[c] = ti.cast(dcur[c], ti.f64) - dstat[c]
-                            if uni == 1:
-                                for qi in ti.static(range(QH)):
-                                    fr = Smax * (qi * (qi + 1) // 2) + rq[qi * W]
-                                    fold[slot, fr] = fold[slot, fr] + dev
-                            else:
-                                for l in range(W):
-                                    if act[l] == 1:
-                                        for qi in ti.static(range(QH)):
-                                            fr = Smax * (qi * (qi + 1) // 2) + rq[qi * W + l]
-                                            for mi in ti.static(range(m)):
-                                                fold[slot, fr][mi * W + l] = (fold[slot, fr][mi * W + l]
-                                                                              + dev[mi * W + l])
-                            for l in range(W):
-                                if act[l] == 1:
-                                    for qi in ti.static(range(QH)):
-                                        nq = rq[qi * W + l] + 1
-                                        rq[qi * W + l] = ti.select(nq == (qi + 1) * Sl[l], 0, nq)
+                                translational_reductions(act, f0, Fcur, x, xd, sups0, supg, supk, supc, tst)
+                            fold_sample(slot, fold, uni, Smax, act, Sl, rq, dcur, dstat)
                             if n_edge0 > 0:
-                                # Section points: the samples at the starts of the record periods.
-                                for l in range(W):
-                                    rk_ = kk - TSl[l]
-                                    if act[l] == 1 and rowl[l] >= 0 and rk_ > 0 and rl[l] == 0:
-                                        j = rk_ // Sl[l] - 1
-                                        for mi in ti.static(range(m)):
-                                            poinc[rowl[l], j, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
-                                            poinc[rowl[l], j, mi, 1] = ti.cast(rcur[mi * W + l], ti.f64)
+                                section_points(kk, act, TSl, rowl, rl, Sl, dcur, rcur, poinc)
                             if has_series == 1:
-                                for l in range(W):
-                                    rk_ = kk - TSl[l]
-                                    sl = serl[l]
-                                    if act[l] == 1 and sl >= 0:
-                                        if rk_ % dec == 0 and rk_ // dec < n_series:
-                                            for mi in ti.static(range(m)):
-                                                series[sl, rk_ // dec, mi, 0] = ti.cast(dcur[mi * W + l], ti.f64)
-                                                series[sl, rk_ // dec, mi, 1] = (ti.cast(Fcur[mi * W + l], ti.f64)
-                                                                                 / f0[l])
-                                            if ti.static(TR):
-                                                # The state of the sample (columns m + i: x_i, x_i'), from
-                                                # which the driver forms the translations and the support
-                                                # forces of docs/model.md (8.19).
-                                                for i in ti.static(range(n)):
-                                                    series[sl, rk_ // dec, m + i, 0] = ti.cast(x[i * W + l], ti.f64)
-                                                    series[sl, rk_ // dec, m + i, 1] = ti.cast(xd[i * W + l], ti.f64)
+                                series_sample(kk, act, TSl, serl, dec, n_series, f0, dcur, Fcur, x, xd, series)
                         if ti.static(SPLIT):
                             if sst == 3 and any_split == 1:
-                                # The end of a sub-step: lanes past their last jump go on with empty
-                                # sub-steps (no change) until every lane has reached the step's end.
-                                more = 0
-                                for l in range(W):
-                                    if sb[l] < 1.0:
-                                        more = 1
-                                if more == 1:
-                                    for l in range(W):
-                                        h6 = hs[l] / ti.cast(6.0, real)
-                                        for i in ti.static(range(n)):
-                                            x[i * W + l] += h6 * sx[i * W + l]
-                                            xd[i * W + l] += h6 * sv[i * W + l]
-                                            if ti.static(LYAP):
-                                                on_ly = kk >= ly0l[l] and kk < ENDl[l]
-                                                vx[i * W + l] += ti.select(on_ly, h6 * stx[i * W + l],
-                                                                           ti.cast(0.0, real))
-                                                vxd[i * W + l] += ti.select(on_ly, h6 * stv[i * W + l],
-                                                                            ti.cast(0.0, real))
-                                        a_ = sb[l]
-                                        b_ = ti.cast(1.0, ti.f64)
-                                        if a_ < 1.0:
-                                            b_ = next_split(jph, l, rl[l], Sl[l], a_)
-                                        sa[l] = a_
-                                        sb[l] = b_
-                                        hs[l] = h[l] * ti.cast(b_ - a_, real)
-                                        # At a jump inside a record step the force takes both one-sided
-                                        # values; the peaks (5.5) include them (docs/model.md (5.21)).
-                                        at_jump = a_ < 1.0 and act[l] == 1
-                                        dj = ti.Vector.zero(real, m)
-                                        rj = ti.Vector.zero(real, m)
-                                        if at_jump:
-                                            for mi in ti.static(range(m)):
-                                                d = -kb[7 * MW + mi * W + l]
-                                                r = -kb[8 * MW + mi * W + l]
-                                                for j in ti.static(range(len(g_cols[mi]))):
-                                                    d += gval[(g_off[mi] + j) * W + l] * x[g_cols[mi][j] * W + l]
-                                                    r += gval[(g_off[mi] + j) * W + l] * xd[g_cols[mi][j] * W + l]
-                                                dj[mi] = d
-                                                rj[mi] = r
-                                                peak_update(sts, mi * W + l, mesh_force(
-                                                    d, r, kb[6 * MW + mi * W + l], b[l], cm[mi * W + l], da[l]),
-                                                    d, b[l], f0[l])
-                                        if a_ < 1.0:
-                                            fill_substep(pr, g, l, rl[l], Sl[l], a_, b_, jkind, kb)
-                                        if at_jump:
-                                            for mi in ti.static(range(m)):
-                                                peak_update(sts, mi * W + l, mesh_force(
-                                                    dj[mi], rj[mi], kb[mi * W + l], b[l], cm[mi * W + l], da[l]),
-                                                    dj[mi], b[l], f0[l])
-                                    for c in range(n * W):
-                                        xs[c] = x[c]
-                                        xds[c] = xd[c]
-                                        sx[c] = zero_r
-                                        sv[c] = zero_r
-                                        if ti.static(LYAP):
-                                            vxs[c] = vx[c]
-                                            vxds[c] = vxd[c]
-                                            stx[c] = zero_r
-                                            stv[c] = zero_r
+                                if next_substep(pr, g, kk, jph, jkind, rl, Sl, act, h, hs, sa, sb, kb, gval, b, cm,
+                                                da, f0, sts, ly0l, ENDl, x, xd, sx, sv, vx, vxd, stx, stv) == 1:
+                                    stage_start(x, xd, xs, xds, sx, sv, vx, vxd, vxs, vxds, stx, stv)
                                     send += 4
                         stage += 1
                     for l in range(W):
-                        h6 = hs[l] / ti.cast(6.0, real)
-                        for i in ti.static(range(n)):
-                            x[i * W + l] += h6 * sx[i * W + l]
-                            xd[i * W + l] += h6 * sv[i * W + l]
-                            if ti.static(LYAP):
-                                on_ly = kk >= ly0l[l] and kk < ENDl[l]
-                                vx[i * W + l] += ti.select(on_ly, h6 * stx[i * W + l], ti.cast(0.0, real))
-                                vxd[i * W + l] += ti.select(on_ly, h6 * stv[i * W + l], ti.cast(0.0, real))
+                        rk4_combine(l, kk, hs, ly0l, ENDl, x, xd, sx, sv, vx, vxd, stx, stv)
                     if ti.static(SPLIT):
                         if any_split == 1:
                             for l in range(W):
                                 if endj[l] == 1 and act[l] == 1:
                                     # The step ends on a jump: its left-hand force joins the peaks (the
                                     # right-hand one is the next sample).
-                                    for mi in ti.static(range(m)):
-                                        d = -kb[7 * MW + mi * W + l]
-                                        r = -kb[8 * MW + mi * W + l]
-                                        for j in ti.static(range(len(g_cols[mi]))):
-                                            d += gval[(g_off[mi] + j) * W + l] * x[g_cols[mi][j] * W + l]
-                                            r += gval[(g_off[mi] + j) * W + l] * xd[g_cols[mi][j] * W + l]
-                                        peak_update(sts, mi * W + l, mesh_force(
-                                            d, r, kb[6 * MW + mi * W + l], b[l], cm[mi * W + l], da[l]), d, b[l], f0[l])
+                                    dj = ti.Vector.zero(real, m)
+                                    rj = ti.Vector.zero(real, m)
+                                    jump_deflections(l, kb, gval, x, xd, dj, rj)
+                                    jump_peaks(l, kb, 2, dj, rj, b, cm, da, f0, sts)
                             for c in ti.static(range(3 * MW)):
                                 kb[6 * MW + c] = kend[c]
                     for c in range(3 * MW):
                         kb[c] = kb[6 * MW + c]
                     kk += 1
-                    n_edge = 0
-                    for l in range(W):
-                        rl[l] += 1
-                        if rl[l] == Sl[l]:
-                            rl[l] = 0
-                            n_edge += 1
-                    if n_edge > 0:
-                        n_live = 0
-                        for l in range(W):
-                            if rl[l] == 0 and kk <= ENDl[l]:
-                                # The end of one of the lane's mesh periods.
-                                if ti.static(is_f32):
-                                    # Rounding of F_ext . phi would drift the rigid coordinate as t^2
-                                    # (docs/model.md section 3).
-                                    if ti.static(NRIG == 1):
-                                        s1 = ti.cast(0.0, real)
-                                        s2 = ti.cast(0.0, real)
-                                        for i in ti.static(range(n)):
-                                            s1 += pw[i * W + l] * x[i * W + l]
-                                            s2 += pw[i * W + l] * xd[i * W + l]
-                                        for i in ti.static(range(n)):
-                                            x[i * W + l] -= phi[i * W + l] * s1
-                                            xd[i * W + l] -= phi[i * W + l] * s2
-                                    else:
-                                        projectn(x, xd, pw, phi, l)
-                                bad = 0
-                                for i in ti.static(range(n)):
-                                    if (non_finite(x[i * W + l]) or non_finite(xd[i * W + l])
-                                            or ti.abs(ti.cast(x[i * W + l], ti.f64)) > bound_x[l]):
-                                        bad = 1
-                                if bad == 1 and st[l] == STATUS_OK:
-                                    st[l] = STATUS_DIVERGED
-                                    st_tau[l] = ti.cast(kk, ti.f64) * ti.cast(h[l], ti.f64)
-                                if st[l] != STATUS_OK:
-                                    # A diverged lane goes on from rest so that it never computes with
-                                    # infinities; its results are discarded.
-                                    for i in ti.static(range(n)):
-                                        x[i * W + l] = zero_r
-                                        xd[i * W + l] = zero_r
-                                        vx[i * W + l] = zero_r
-                                        vxd[i * W + l] = zero_r
-                                if ti.static(LYAP):
-                                    if kk > ly0l[l] and st[l] == STATUS_OK:
-                                        s1 = ti.cast(0.0, real)
-                                        s2 = ti.cast(0.0, real)
-                                        for i in ti.static(range(n)):
-                                            s1 += pw[i * W + l] * vx[i * W + l]
-                                            s2 += pw[i * W + l] * vxd[i * W + l]
-                                        nrm2 = ti.cast(0.0, ti.f64)
-                                        for i in ti.static(range(n)):
-                                            vx[i * W + l] -= phi[i * W + l] * s1
-                                            vxd[i * W + l] -= phi[i * W + l] * s2
-                                            nrm2 += ti.cast(vx[i * W + l] * vx[i * W + l]
-                                                            + vxd[i * W + l] * vxd[i * W + l], ti.f64)
-                                        nrm = ti.sqrt(nrm2)
-                                        if kk > TSl[l]:
-                                            lsum[l] += ti.log(nrm)
-                                        for i in ti.static(range(n)):
-                                            vx[i * W + l] = vx[i * W + l] / ti.cast(nrm, real)
-                                            vxd[i * W + l] = vxd[i * W + l] / ti.cast(nrm, real)
-                            if st[l] == STATUS_OK and kk <= ENDl[l]:
-                                n_live += 1
-                        if n_live == 0:
+                    if next_clocks(rl, Sl) > 0:
+                        if period_ends(kk, rl, ENDl, TSl, ly0l, h, bound_x, pw, phi, x, xd, vx, vxd, st, st_tau,
+                                       lsum) == 0:
                             live = 0                         # every lane diverged or done: leave the loop
 
-                # The DFT of the folded sums, all meshes and lanes at once: base phasor exact per
-                # residue r of q S (one per lane, shared when the lanes share S), powers by product.
-                hacc = ti.Vector.zero(ti.f64, LH * QH * 2 * MW)     # ((l Q + q) 2 + re/im) MW + mesh W + lane
-                for qi in range(QH):
-                    r0 = Smax * (qi * (qi + 1) // 2)
-                    for r in range((qi + 1) * Smax):
-                        fv = fold[slot, r0 + r]
-                        zr = ti.Vector.zero(ti.f64, W)
-                        zi = ti.Vector.zero(ti.f64, W)
-                        if uni_s == 1:
-                            ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast((qi + 1) * Smax, ti.f64)
-                            c0 = ti.cos(ang)
-                            s0 = ti.sin(ang)
-                            for l in ti.static(range(W)):
-                                zr[l] = c0
-                                zi[l] = s0
-                        else:
-                            for l in ti.static(range(W)):
-                                qS = (qi + 1) * Sl[l]
-                                if r < qS:
-                                    ang = -TWO_PI * ti.cast(r, ti.f64) / ti.cast(qS, ti.f64)
-                                    zr[l] = ti.cos(ang)
-                                    zi[l] = ti.sin(ang)
-                        pr_ = zr
-                        pi_ = zi
-                        for li in range(LH):
-                            hb = (li * QH + qi) * 2 * MW
-                            for c in ti.static(range(MW)):
-                                hacc[hb + c] += fv[c] * pr_[c % W]
-                                hacc[hb + MW + c] += fv[c] * pi_[c % W]
-                            tmp = pr_ * zr - pi_ * zi
-                            pi_ = pr_ * zi + pi_ * zr
-                            pr_ = tmp
-                # Outputs of the lanes that hold a variant.
-                for l in range(W):
-                    row = lint[g, l, LI_ROW]
-                    if row >= 0:
-                        for lq in range(LH * QH):
-                            for mi in ti.static(range(m)):
-                                harm[row, lq * 2 * m + 2 * mi] = hacc[lq * 2 * MW + mi * W + l]
-                                harm[row, lq * 2 * m + 2 * mi + 1] = hacc[lq * 2 * MW + MW + mi * W + l]
-                        for mi in ti.static(range(m)):
-                            for k in ti.static(range(NS)):
-                                stats[row, mi, k] = sts[k * MW + mi * W + l]
-                        status[row] = st[l]
-                        status_tau[row] = st_tau[l]
-                        lyap[row] = lsum[l]
-                        if ti.static(TR):
-                            for k in ti.static(range(NTO)):
-                                tout[row, k] = tst[k * W + l]
+                # ---- outputs of the pack
+                hacc = ti.Vector.zero(ti.f64, LH * QH * 2 * MW)
+                harmonics(slot, fold, Smax, Sl, uni_s, hacc)
+                write_outputs(lint, g, hacc, sts, st, st_tau, lsum, tst, harm, stats, status, status_tau, lyap,
+                              tout)
                 g = ti.atomic_add(queue[0], 1)
 
     return run
