@@ -264,7 +264,7 @@ def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics:
                        kind_of=tuple(int(k) for k in model.kind_index), n_kinds=len(model.kinds),
                        n_terms=n_terms, harmonics=harmonics, subharmonics=subharmonics,
                        precision=precision, lyapunov=bool(lyapunov),
-                       split_jumps=has_jumps(model) and not is_translational(model), **extra)
+                       split_jumps=has_jumps(model), **extra)
 
 
 def n_terms_for(models: Sequence[Model]) -> int:

@@ -142,8 +142,7 @@ def _rk4_step(f, k, S, z, h, splits=None, at_jumps=None):
 def split_table(model, S: int) -> list[tuple[list[float], bool, bool]] | None:
     """:func:`herringbone.integrate.jumps.step_cuts` of every step of one mesh period (None without spur
     jumps)."""
-    if not has_jumps(model) or getattr(model, "model_kind", "rotational") == "translational":
-        # The translational kernels do not split their steps (docs/model.md (5.21)); neither does this.
+    if not has_jumps(model):
         return None
     bases = jump_bases(model)
     return [step_cuts(bases, r, S) for r in range(S)]
@@ -245,11 +244,18 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
         zj = np.array([a[0] for a in at_jumps])
         pos = np.array([a[1] for a in at_jumps])
         qj, qdj = zj[:, : sys_.n] * sys_.L, zj[:, sys_.n:] * sys_.L * sys_.w
-        ej, edj = model.transmission_error_at_phase(pos)
-        dj = qj @ model.G.T - ej
-        rj = qdj @ model.G.T - edj
-        sides = [mesh_force(dj, rj, model.stiffness_at_phase(np.array([a[i] for a in at_jumps])), b, model.c_mesh,
-                            model.damping_always) for i in (2, 3)]
+        if tr:
+            # Both flanks (8.10) with each side's plateau; the back side where the coast deflection is below -b.
+            sides, dj = [], None
+            for i in (2, 3):
+                _, dj, fd, fc = model.flank_forces_at_phase(qj, qdj, pos, np.array([a[i] for a in at_jumps]))
+                sides.append(fd + fc)
+        else:
+            ej, edj = model.transmission_error_at_phase(pos)
+            dj = qj @ model.G.T - ej
+            rj = qdj @ model.G.T - edj
+            sides = [mesh_force(dj, rj, model.stiffness_at_phase(np.array([a[i] for a in at_jumps])), b,
+                                model.c_mesh, model.damping_always) for i in (2, 3)]
         kv_peaks = np.concatenate([kv, sides[0] / model.F0, sides[1] / model.F0])
         back_force = np.concatenate([back_force, np.where(dj < -b, sides[0], np.inf),
                                      np.where(dj < -b, sides[1], np.inf)])

@@ -275,7 +275,29 @@ def translational_functions(shape, real, lanes: int, param_lanes: int):
             for j in ti.static(range(len(gc_cols[mi]))):
                 acc[gc_cols[mi][j]] -= gcval[(gc_off[mi] + j) * PW + pl] * dfc
 
-    return SimpleNamespace(supports=supports, rhs=rhs, tangent_rhs=tangent_rhs)
+    @ti.func
+    def jump_forces(l, pl, xs: ti.template(), xds: ti.template(), kv: ti.template(), ko, ev: ti.template(), eo,
+                    rv: ti.template(), ro, gval: ti.template(), gcval: ti.template(), d0v: ti.template(),
+                    cm: ti.template(), b: ti.template(), da: ti.template(), Fj: ti.template(), dcj: ti.template()):
+        # The signed force F_drive + F_coast of (8.10) and the coast deflection of every half-mesh at one
+        # state, with the stiffness read at kv[ko + ...] (a plateau on one side of a spur jump,
+        # docs/model.md (5.21)): the one-sided values that join the Kv peaks (5.5) at a jump.
+        for mi in ti.static(range(m)):
+            d = d0v[mi * PW + pl] - ev[eo + mi * PW + pl]
+            r = -rv[ro + mi * PW + pl]
+            dc = d
+            rc = r
+            for j in ti.static(range(len(g_cols[mi]))):
+                d += gval[(g_off[mi] + j) * PW + pl] * xs[g_cols[mi][j] * W + l]
+                r += gval[(g_off[mi] + j) * PW + pl] * xds[g_cols[mi][j] * W + l]
+            for j in ti.static(range(len(gc_cols[mi]))):
+                dc += gcval[(gc_off[mi] + j) * PW + pl] * xs[gc_cols[mi][j] * W + l]
+                rc += gcval[(gc_off[mi] + j) * PW + pl] * xds[gc_cols[mi][j] * W + l]
+            fd, fc = two_flank(d, dc, r, rc, kv[ko + mi * PW + pl], b[pl], cm[mi * PW + pl], da[pl])
+            Fj[mi] = fd + fc
+            dcj[mi] = dc
+
+    return SimpleNamespace(supports=supports, rhs=rhs, tangent_rhs=tangent_rhs, jump_forces=jump_forces)
 
 
 def rotational_functions(shape, real, lanes: int, param_lanes: int):

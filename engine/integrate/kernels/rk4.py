@@ -286,7 +286,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     if TR and LYAP:
         raise ValueError("the Lyapunov tangent is not available for the translational model")
     # The translational right-hand side, shared with the shooting kernel (variants in lanes)
-    tr_rhs = translational_functions(shape, real, W, W).rhs if TR else None
+    trf = translational_functions(shape, real, W, W) if TR else None
+    tr_rhs = trf.rhs if TR else None
+    tr_jump_forces = trf.jump_forces if TR else None
     # The rotational one (docs/model.md (3.6) and its variational form), lane-wise as well
     rot = rotational_functions(shape, real, W, W)
     rot_rhs, rot_tangent = rot.rhs, rot.tangent_rhs
@@ -750,10 +752,25 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                                     cm[mi * W + l], da[l]), dj[mi], b[l], f0[l])
 
     @ti.func
+    def flank_jump_peaks(l, kq, kb: ti.template(), x: ti.template(), xd: ti.template(), gval: ti.template(),
+                         gcval: ti.template(), d0v: ti.template(), cm: ti.template(), b: ti.template(),
+                         da: ti.template(), f0: ti.template(), sts: ti.template()):
+        # The translational model's one-sided forces of lane l at a spur jump: both flanks (8.10) with
+        # the stiffness, TE and TE rate of kb's point kq (the plateau on one side), into the Kv peaks
+        # (5.5); the back-side minimum where the coast deflection is below -b, docs/model.md (5.21).
+        Fj = ti.Vector.zero(real, m)
+        dcj = ti.Vector.zero(real, m)
+        tr_jump_forces(l, l, x, xd, kb, kq * 3 * MW, kb, kq * 3 * MW + MW, kb, kq * 3 * MW + 2 * MW, gval, gcval,
+                       d0v, cm, b, da, Fj, dcj)
+        for mi in ti.static(range(m)):
+            peak_update(sts, mi * W + l, Fj[mi], dcj[mi], b[l], f0[l])
+
+    @ti.func
     def next_substep(pr: ti.template(), g, kk, jph: ti.template(), jkind: ti.template(), rl: ti.template(),
                      Sl: ti.template(), act: ti.template(), h: ti.template(), hs: ti.template(),
                      sa: ti.template(), sb: ti.template(), kb: ti.template(), gval: ti.template(),
-                     b: ti.template(), cm: ti.template(), da: ti.template(), f0: ti.template(),
+                     gcval: ti.template(), d0v: ti.template(), b: ti.template(), cm: ti.template(),
+                     da: ti.template(), f0: ti.template(),
                      sts: ti.template(), ly0l: ti.template(), ENDl: ti.template(), x: ti.template(),
                      xd: ti.template(), sx: ti.template(), sv: ti.template(), vx: ti.template(),
                      vxd: ti.template(), stx: ti.template(), stv: ti.template()):
@@ -779,12 +796,19 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 dj = ti.Vector.zero(real, m)
                 rj = ti.Vector.zero(real, m)
                 if at_jump:
-                    jump_deflections(l, kb, gval, x, xd, dj, rj)
-                    jump_peaks(l, kb, 2, dj, rj, b, cm, da, f0, sts)
+                    if ti.static(TR):
+                        flank_jump_peaks(l, 2, kb, x, xd, gval, gcval, d0v, cm, b, da, f0, sts)
+                    else:
+                        jump_deflections(l, kb, gval, x, xd, dj, rj)
+                        jump_peaks(l, kb, 2, dj, rj, b, cm, da, f0, sts)
                 if a_ < 1.0:
                     fill_substep(pr, g, l, rl[l], Sl[l], a_, b_, jkind, kb)
                 if at_jump:
-                    jump_peaks(l, kb, 0, dj, rj, b, cm, da, f0, sts)
+                    # the TE of the new sub-step's start is that of the jump's instant (the same position)
+                    if ti.static(TR):
+                        flank_jump_peaks(l, 0, kb, x, xd, gval, gcval, d0v, cm, b, da, f0, sts)
+                    else:
+                        jump_peaks(l, kb, 0, dj, rj, b, cm, da, f0, sts)
         return more
 
     # ------------------------------------------------------------------ per step: reductions
@@ -1236,8 +1260,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 series_sample(kk, act, TSl, serl, dec, n_series, f0, dcur, Fcur, x, xd, series)
                         if ti.static(SPLIT):
                             if sst == 3 and any_split == 1:
-                                if next_substep(pr, g, kk, jph, jkind, rl, Sl, act, h, hs, sa, sb, kb, gval, b, cm,
-                                                da, f0, sts, ly0l, ENDl, x, xd, sx, sv, vx, vxd, stx, stv) == 1:
+                                if next_substep(pr, g, kk, jph, jkind, rl, Sl, act, h, hs, sa, sb, kb, gval, gcval,
+                                                d0v, b, cm, da, f0, sts, ly0l, ENDl, x, xd, sx, sv, vx, vxd, stx,
+                                                stv) == 1:
                                     stage_start(x, xd, xs, xds, sx, sv, vx, vxd, vxs, vxds, stx, stv)
                                     send += 4
                         stage += 1
@@ -1249,10 +1274,13 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 if endj[l] == 1 and act[l] == 1:
                                     # The step ends on a jump: its left-hand force joins the peaks (the
                                     # right-hand one is the next sample).
-                                    dj = ti.Vector.zero(real, m)
-                                    rj = ti.Vector.zero(real, m)
-                                    jump_deflections(l, kb, gval, x, xd, dj, rj)
-                                    jump_peaks(l, kb, 2, dj, rj, b, cm, da, f0, sts)
+                                    if ti.static(TR):
+                                        flank_jump_peaks(l, 2, kb, x, xd, gval, gcval, d0v, cm, b, da, f0, sts)
+                                    else:
+                                        dj = ti.Vector.zero(real, m)
+                                        rj = ti.Vector.zero(real, m)
+                                        jump_deflections(l, kb, gval, x, xd, dj, rj)
+                                        jump_peaks(l, kb, 2, dj, rj, b, cm, da, f0, sts)
                             for c in ti.static(range(3 * MW)):
                                 kb[6 * MW + c] = kend[c]
                     for c in range(3 * MW):

@@ -81,8 +81,6 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     SPLIT = shape.split_jumps
     NJ = 2 * m
     TR = shape.translational
-    if TR and SPLIT:
-        raise ValueError("the translational model does not split steps at stiffness jumps")
     tr_orbit = translational_functions(shape, real, 1, 1) if TR else None
     tr_tan = translational_functions(shape, real, TL, 1) if TR else None
     NKE = len(shape.k_entries)
@@ -135,6 +133,20 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             stats[v, mi, SS_KV_MAX] = ti.max(stats[v, mi, SS_KV_MAX], kvv)
             stats[v, mi, SS_KV_MIN] = ti.min(stats[v, mi, SS_KV_MIN], kvv)
 
+    @ti.func
+    def jump_peaks(stats: ti.template(), v, x, xd, k, e, ed, gval, gcval: ti.template(), d0v: ti.template(), cm,
+                   b, damp_always, bv: ti.template(), dav: ti.template(), f0):
+        # The force at a spur jump with the plateau k of one side joins the Kv peaks (docs/model.md
+        # (5.21)): (P5-P7) along G, or both flanks of (8.10) in the translational model.
+        if ti.static(TR):
+            Fj = ti.Vector.zero(real, m)
+            dcj = ti.Vector.zero(real, m)
+            tr_orbit.jump_forces(0, 0, x, xd, k, 0, e, 0, ed, 0, gval, gcval, d0v, cm, bv, dav, Fj, dcj)
+            peaks(stats, v, Fj, dcj, f0)
+        else:
+            d1, _r1, F1 = forces(x, xd, k, e, ed, gval, cm, b, damp_always)
+            peaks(stats, v, F1, d1, f0)
+
     @ti.kernel
     def run(pr: ti.types.ndarray(dtype=ti.f64, ndim=2), pint: ti.types.ndarray(dtype=ti.i32, ndim=2),
             init: ti.types.ndarray(dtype=ti.f64, ndim=2), tan: ti.types.ndarray(dtype=ti.f64, ndim=3),
@@ -174,10 +186,12 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             supc = ti.Vector.zero(real, max(NSUP, 1))
             sups0 = ti.Vector.zero(real, max(NSUP, 1))
             if ti.static(TR):
-                gcval = load(pr, v, O["gcval"], NGC)
+                if ti.static(NGC > 0):
+                    gcval = load(pr, v, O["gcval"], NGC)
                 d0v = load(pr, v, O["d0"], m)
-                ktv = load(pr, v, O["ktv"], NKE)
-                ctv = load(pr, v, O["ctv"], NKE)
+                if ti.static(NKE > 0):               # a pair on its bearings alone has no K_t entry
+                    ktv = load(pr, v, O["ktv"], NKE)
+                    ctv = load(pr, v, O["ctv"], NKE)
                 for j in ti.static(range(NSG)):
                     supg[j] = pr[v, O["sup_g"] + j]
                 for si in ti.static(range(NSUP)):
@@ -439,16 +453,15 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         if needs == 1 and (sbv < 1.0 or endj == 1):
                             # A jump at the sub-step's end: the force's left-hand value joins the peaks,
                             # and at a split also the right-hand one (the next sub-step's plateau).
-                            d1, _r1, F1 = forces(x, xd, k1, e1, ed1, gval, cm, b, damp_always)
-                            peaks(stats, v, F1, d1, f0)
+                            jump_peaks(stats, v, x, xd, k1, e1, ed1, gval, gcval, d0v, cm, b, damp_always, bv, dav, f0)
                             if sbv < 1.0:
                                 nxt = next_split(jph, r_, S, sbv)
                                 knext, _e, _ed = sub_excitation((ti.cast(r_, ti.f64) + sbv) * inv_S,
                                                                 (ti.cast(r_, ti.f64) + 0.5 * (sbv + nxt)) * inv_S, jk,
                                                                 delay, km, wcode, wea, web, wra, wph, te_a, te_r,
                                                                 te_phi)
-                                d2, _r2, F2 = forces(x, xd, knext, e1, ed1, gval, cm, b, damp_always)
-                                peaks(stats, v, F2, d2, f0)
+                                jump_peaks(stats, v, x, xd, knext, e1, ed1, gval, gcval, d0v, cm, b, damp_always, bv,
+                                           dav, f0)
                     sa = sbv
                     if ti.static(SPLIT):
                         if sa < 1.0:
