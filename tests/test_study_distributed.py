@@ -115,18 +115,24 @@ def sweep_study() -> dict:
                       solver={"chunk_variants": 2})
 
 
+def mixed_study() -> dict:
+    """Both models side by side, one variant per chunk: the translational chunks on the workers too."""
+    return study_dict("dist-mixed", {"model": ["rotational", "translational"], "speed_rpm": [8000, 11000]},
+                      solver={"chunk_variants": 1}, outputs={"time_series": {"rows": [0, 3], "decimate": 4}})
+
+
 @pytest.fixture(scope="module")
 def local_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("local")
     out = {}
-    for name, data in (("plain", plain_study()), ("sweep", sweep_study())):
+    for name, data in (("plain", plain_study()), ("sweep", sweep_study()), ("mixed", mixed_study())):
         p = write_study(root / f"{name}.yaml", data)
         assert run_inprocess(p, root / name) == 0
         out[name] = (p, root / name)
     return out
 
 
-@pytest.mark.parametrize("which", ["plain", "sweep"])
+@pytest.mark.parametrize("which", ["plain", "sweep", "mixed"])
 def test_scheduler_and_two_workers_give_the_local_bits(dask_cluster, local_runs, tmp_path, which):
     address, root = dask_cluster
     p, local = local_runs[which]

@@ -459,6 +459,34 @@ def test_sigint_stops_after_the_chunk_in_flight_and_resume_completes(resume_refe
     assert_results_identical(ref, B)
 
 
+def test_mixed_model_study_killed_then_resumed_is_bit_identical(tmp_path):
+    """The translational model's chunks (their support, bearing and orbit columns, the state columns of
+    their time series) survive a kill -9 and a resume like the rotational ones: the resumed run of a
+    study with both models gives the bits of an uninterrupted one."""
+    p = write_study(tmp_path / "mixed.yaml", study_dict(
+        "mixed-resume", {"model": ["rotational", "translational"], "speed_rpm": [6000, 8000, 10000, 12000]},
+        solver={"chunk_variants": 1, "transient_periods": 1500},
+        outputs={"time_series": {"rows": [1, 6], "decimate": 8}}))
+    A = tmp_path / "A"
+    proc = cli("run", p, "--out", A, "--no-report", timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    s = pd.read_parquet(A / "summary.parquet")
+    assert sorted(s["model"].unique()) == ["rotational", "translational"]
+    assert s.loc[s["model"] == "translational", "k_gamma_dyn_rp"].notna().all()
+    B = tmp_path / "B"
+    proc = popen("run", p, "--out", B, "--no-report")
+    wait_for(B / "chunks" / "000000.parquet", proc)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=600)
+    assert proc.returncode == -signal.SIGKILL, "the first run ended before the kill"
+    assert 1 <= _done_chunks(B) < 8
+    proc = cli("run", p, "--out", B, "--resume", "--no-report", timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    assert "resuming:" in proc.stderr
+    assert_results_identical(A, B)
+
+
 def test_resume_counts_chunks_from_the_files(tmp_path):
     """A kill between a chunk's files and the manifest update: the resumed manifest counts the files."""
     p = write_study(tmp_path / "s.yaml", study_dict("count", {"speed_rpm": [6000, 8000]},
