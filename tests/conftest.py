@@ -32,3 +32,19 @@ def herringbone_exe() -> str:
     if found is None:
         pytest.skip("console script 'herringbone' is not installed")
     return found
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    """One Playwright and one headless Chromium per test module (Playwright's sync API runs one at a
+    time); the browser and its flags: tests/browser_helpers.py."""
+    from browser_helpers import CHROMIUM, FLAGS, LIMIT_S, need_browser
+
+    need_browser()
+    from playwright.sync_api import sync_playwright
+
+    pw = sync_playwright().start()
+    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS, timeout=LIMIT_S * 1000)
+    yield browser
+    browser.close()
+    pw.stop()
