@@ -347,3 +347,43 @@ def test_drawn_pair_teeth_do_not_interpenetrate():
                 assert len(_inside_beyond(near_g, pin, tol)) == 0, (side, k, "gear in pinion")
                 near_p = pin[np.linalg.norm(pin - pose.centres[0], axis=1) < kin.f["planet"].r_a + 1.0]
                 assert len(_inside_beyond(near_p, gear, tol)) == 0, (side, k, "pinion in gear")
+
+
+def test_translational_markers_move_with_the_mean_of_their_two_bodies_translations():
+    """A mesh's contact-zone marker goes with its line of action: with the sun alone translated laterally
+    and axially, every sun-planet marker moves by half the sun's drawn translation and the ring-planet
+    markers stay; with one planet alone translated, its two meshes' markers move by half of its drawn
+    translation; with no translation every marker is where the rotational model puts it."""
+    gs = load_gearset("paper2016").replace(model="translational")     # floating sun, planets on bearings
+    model = assemble(gs)
+    kin = Kinematics(model, build(gs, model.geometry))
+    rot = assemble(load_gearset("paper2016"))
+    kin_rot = Kinematics(rot, build(load_gearset("paper2016"), rot.geometry))
+    c = kin.coords
+    assert min(*c.sun_xy, c.sun_z, *c.planet_xy[0]) >= 0
+    t, mag = 1.3e-4, 200.0
+    H = len(kin.sides)
+    n_sp = kin.N * H
+    nominal = kin.marker_layout(kin.pose(t, np.zeros(model.n_coords), mag))[0]
+    np.testing.assert_allclose(nominal, kin_rot.marker_layout(kin_rot.pose(t))[0], rtol=0, atol=1e-12)
+
+    q = np.zeros(model.n_coords)
+    q[list(c.sun_xy)] = (12e-6, -7e-6)
+    q[c.sun_z] = 5e-6
+    pose = kin.pose(t, q, mag)
+    assert np.linalg.norm(pose.sun_offset) > 1.0                       # mm: a shift worth drawing
+    moved = kin.marker_layout(pose)[0] - nominal
+    np.testing.assert_allclose(moved[:n_sp], np.tile(0.5 * pose.sun_offset, (n_sp, 1)), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(moved[n_sp:], 0.0, atol=1e-9)
+
+    q = np.zeros(model.n_coords)
+    q[list(c.planet_xy[0])] = (9e-6, 4e-6)
+    pose = kin.pose(t, q, mag)
+    shift = pose.centres[0] - kin.a * np.array([math.cos(pose.psi[0]), math.sin(pose.psi[0])])
+    assert np.linalg.norm(shift) > 1.0
+    moved = kin.marker_layout(pose)[0] - nominal
+    rows = [k * n_sp + s for k in range(len(kin.kinds)) for s in range(H)]    # planet 1's markers
+    for r in range(len(moved)):
+        want = 0.5 * shift if r in rows else np.zeros(2)
+        np.testing.assert_allclose(moved[r, :2], want, rtol=0, atol=1e-9)
+        assert abs(moved[r, 2]) < 1e-12

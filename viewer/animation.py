@@ -317,15 +317,24 @@ class Kinematics:
     # ---- markers
     def marker_layout(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Centres (4N, 3) mm, angles (4N,) about z and sizes (4N, 3) mm of the contact-zone markers,
-        in the model's mesh order (sp1L, sp1R, ..., spNR, rp1L, ..., rpNR; a pair's L, R)."""
+        in the model's mesh order (sp1L, sp1R, ..., spNR, rp1L, ..., rpNR; a pair's L, R).
+
+        With the translational model's magnified translations in the pose a mesh's marker moves by the
+        mean of its two bodies' drawn translations (the sun's or the ring's and the planet's): the line
+        of action goes with both centres, and its tilt when they move apart is second order, not drawn."""
         centres, angles, sizes = [], [], []
+        # the planets' (the pair's gear's) drawn translations: their centres less the nominal ones
+        moved = pose.centres - self.a * np.stack([np.cos(pose.psi), np.sin(pose.psi)], axis=1)
+        moved_z = np.zeros(self.N) if pose.planet_z is None else np.asarray(pose.planet_z, dtype=float)
         for kind in (("sp",) if self.pair else ("sp", "rp")):
+            other = pose.sun_offset if kind == "sp" else pose.ring_offset
             for i in range(self.N):
                 A, d = self.line_of_action(kind, float(pose.psi[i]))
-                mid = A + 0.5 * self.g[kind] * d
+                mid = A + 0.5 * self.g[kind] * d + 0.5 * (moved[i] + other[:2])
+                dz = 0.5 * (moved_z[i] + other[2])
                 for s in self.sides:
                     z0, z1 = half_z_range(s, self.B, self.gap, self.halves)
-                    centres.append([mid[0], mid[1], 0.5 * (z0 + z1)])
+                    centres.append([mid[0], mid[1], 0.5 * (z0 + z1) + dz])
                     angles.append(math.atan2(d[1], d[0]))
                     sizes.append([self.g[kind], 2.5 * self.model.gearset.module_mm,
                                   self.B + 2.0 * MARKER_PROTRUSION_MM])
