@@ -219,3 +219,21 @@ def test_named_helix_angles_sit_exactly_on_case_2():
     a0 = resolve_row(s, rows[0], 0)[0].helix_angle_deg
     a3 = resolve_row(s, rows[3], 3)[0].helix_angle_deg
     assert a0 != a3
+
+
+def test_a_variant_asked_for_again_is_the_same_and_its_columns_are_the_callers():
+    """The runner checks every variant before the chunks ask for them again: the second answer is the
+    first's gear set with a fresh column dict (changing it changes nothing kept), and another study
+    object (other levels) never gets the first study's variants."""
+    from herringbone.study.execute import variant
+
+    a = make({"speed_rpm": [2000, 4000], "backlash_um": [0, 10]})
+    first = [variant(a, i) for i in range(4)]
+    first[0][1]["speed_rpm"] = -1.0
+    again = [variant(a, i) for i in range(4)]
+    for (g1, _), (g2, c2) in zip(first, again):
+        assert g1 is g2 and c2 == {"speed_rpm": g2.speed_rpm, "backlash_um": g2.backlash_um}
+    assert again[0][1] is not first[0][1] and again[0][1]["speed_rpm"] == 2000.0
+    b = make({"speed_rpm": [3000, 5000], "backlash_um": [0, 10]})
+    assert [variant(b, i)[0].speed_rpm for i in range(4)] == [3000.0, 3000.0, 5000.0, 5000.0]
+    assert [variant(a, i)[0] for i in range(4)] == [g for g, _ in first]

@@ -29,21 +29,36 @@ class ChunkOutput:
 
 
 _TABLES: dict[str, tuple] = {}
+# The study object last seen, its design rows and its variants as resolved so far: the runner checks
+# every variant before the first chunk and the chunks then ask for them again (the study is frozen, so
+# the same object always resolves to the same variants; the fingerprint is a hash of the whole study).
+_LAST: dict = {"study": None, "rows": (), "resolved": {}}
+RESOLVED_CACHE_MAX = 65536          # variants kept per study (a few kB each); beyond, resolved again
 
 
 def _table(study: Study) -> tuple:
     """The study's design rows, built once per process (per study fingerprint)."""
+    if study is _LAST["study"]:
+        return _LAST["rows"]
     key = study.fingerprint()
     if key not in _TABLES:
         if len(_TABLES) > 4:
             _TABLES.clear()
         _TABLES[key] = tuple(design_table(study))
+    _LAST.update(study=study, rows=_TABLES[key], resolved={})
     return _TABLES[key]
 
 
 def variant(study: Study, index: int):
     """(GearSet, factor columns) of one variant."""
-    return resolve_row(study, _table(study)[index], index)
+    rows = _table(study)
+    done = _LAST["resolved"]
+    out = done.get(index)
+    if out is None:
+        out = resolve_row(study, rows[index], index)
+        if len(done) < RESOLVED_CACHE_MAX:
+            done[index] = out
+    return out[0], dict(out[1])          # the gear set is frozen; the columns are the caller's to change
 
 
 def run_settings_for(study: Study, cols: dict) -> RunSettings:
