@@ -199,8 +199,15 @@ class Preparation:
     def group_key(self, v: int, harmonics: int, subharmonics: int) -> tuple:
         """The kernel-shape key of run_batch (sparsity of G, twist pairs, kinds, L, Q) of variant v."""
         mdl = self.models[v]
-        # The waveform (spur jumps or not) is not part of the structure key: it is keyed here.
-        k = (self.skeys[v], mdl.kind_index.tobytes(), len(mdl.kinds), has_jumps(mdl))
+        # The waveform (spur jumps or not) is not part of the structure key: it is keyed here. A rotational
+        # shape key reads only the zero patterns of G, K_t and C_t: a design that varies the inertias or
+        # the helix angle has one pattern over many structures.
+        if is_translational(mdl):
+            k = (self.skeys[v], mdl.kind_index.tobytes(), len(mdl.kinds), has_jumps(mdl))
+        else:
+            k = ("rotational", mdl.G.shape, (mdl.G != 0.0).tobytes(),
+                 ((mdl.K_t != 0.0) | (mdl.C_t != 0.0)).tobytes(), mdl.kind_index.tobytes(), len(mdl.kinds),
+                 has_jumps(mdl))
         base = self._group.get(k)
         if base is None:
             base = self._group[k] = shape_key(mdl)

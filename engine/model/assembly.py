@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.linalg import null_space
+from scipy.linalg import get_lapack_funcs, null_space
 
 from herringbone.model.geometry import Geometry, check_gearset, mesh_frequency_rad_s
 from herringbone.model.mesh_force import mesh_force
@@ -101,7 +101,7 @@ class Model:
         """Phi (n, n-1): Phi^T M Phi = I and Phi^T M phi = 0; q = Phi y + (rigid part)."""
         sq = np.sqrt(self.mass)
         v = sq * self.rigid_mode
-        W = null_space(v[None, :] / np.linalg.norm(v))
+        W = _null_space(v[None, :] / np.linalg.norm(v))
         return W / sq[:, None]
 
     def reduce(self, q: np.ndarray) -> np.ndarray:
@@ -179,6 +179,32 @@ class Model:
         see :meth:`mesh_forces_at_phase`)."""
         _, F = self.mesh_forces_at_phase(q, qd, base, stiffness_base)
         return (self.f_ext - self.C_t @ qd - self.K_t @ q - self.G.T @ F) / self.mass
+
+
+_GESDD: dict = {}
+
+
+def _null_space(A: np.ndarray) -> np.ndarray:
+    """scipy.linalg.null_space(A): the same LAPACK routine (gesdd, full matrices) with the same work
+    size and rank cut, without the wrapper's per-call overhead, which is most of the cost of the basis
+    of a model (tests/test_assembly.py compares the bits)."""
+    if A.dtype != np.float64 or A.ndim != 2 or not np.isfinite(A).all():
+        return null_space(A)
+    key = A.shape
+    fn = _GESDD.get(key)
+    if fn is None:
+        gesdd, gesdd_lwork = get_lapack_funcs(("gesdd", "gesdd_lwork"), (A,), ilp64="preferred")
+        work, info = gesdd_lwork(A.shape[0], A.shape[1], compute_uv=1, full_matrices=1)
+        if info != 0:
+            return null_space(A)
+        fn = _GESDD[key] = (gesdd, int(work.real))
+    gesdd, lwork = fn
+    u, s, vh, info = gesdd(A, compute_uv=1, lwork=lwork, full_matrices=1, overwrite_a=0)
+    if info != 0:
+        return null_space(A)                      # its error
+    rcond = np.finfo(s.dtype).eps * max(u.shape[0], vh.shape[1])
+    num = np.sum(s > np.amax(s, initial=0.0) * rcond, dtype=int)
+    return vh[num:, :].T.conj()
 
 
 def _twist(n: int, i: int, j: int, value: float, mat: np.ndarray) -> None:

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eig, eigh
+from scipy.linalg import eig, eigh, lapack
 
 from herringbone.model.assembly import Model
 from herringbone.model.geometry import mesh_frequency_per_rpm_hz
@@ -68,13 +68,51 @@ def _label(model: Model, shape: np.ndarray) -> tuple[str, str]:
     return kind, family
 
 
+# LAPACK work sizes per matrix order, as scipy.linalg asks for them before each call.
+_WORK: dict = {}
+
+
+def _work_sizes(name: str, n: int) -> tuple[int, ...]:
+    key = (name, n)
+    sizes = _WORK.get(key)
+    if sizes is None:
+        if name == "syevr":
+            *ws, info = lapack.dsyevr_lwork(n, lower=1)
+        else:
+            *ws, info = lapack.dgeev_lwork(n, compute_vl=0, compute_vr=0)
+        if info != 0:
+            raise ValueError(f"LAPACK {name} work size query failed ({info})")
+        sizes = _WORK[key] = tuple(int(w.real) for w in ws)
+    return sizes
+
+
+def _eigh(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """scipy.linalg.eigh(a, check_finite=False) of a real symmetric matrix: the same LAPACK routine
+    (dsyevr, lower triangle) with the same work sizes, without the wrapper's per-call checks, which
+    cost several times the decomposition at this size (tests/test_modes.py compares the bits)."""
+    lw, liw = _work_sizes("syevr", a.shape[0])
+    w, v, _, _, info = lapack.dsyevr(a, compute_v=1, lower=1, lwork=lw, liwork=liw, overwrite_a=0)
+    if info != 0:
+        return eigh(a, check_finite=False)           # its error message
+    return w, v
+
+
+def _eigvals(a: np.ndarray) -> np.ndarray:
+    """scipy.linalg.eig(a, right=False, check_finite=False) of a real matrix (dgeev, no vectors)."""
+    (lw,) = _work_sizes("geev", a.shape[0])
+    wr, wi, _, _, info = lapack.dgeev(a, compute_vl=0, compute_vr=0, lwork=lw, overwrite_a=0)
+    if info != 0:
+        return eig(a, right=False, check_finite=False)
+    return wr + 1j * wi
+
+
 def spectrum(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(natural frequencies in Hz, damping ratios, undamped reduced mode shapes Y), sorted by frequency:
     the numbers of :func:`modal_analysis` without its labels (what the run settings need, docs/model.md section 5)."""
     K_red, C_red = model.reduced_matrices()
     # The matrices are built from checked finite parameters: LAPACK's own result is the same without
-    # scipy's finite scan, which cost as much as the decomposition at this size.
-    lam, Y = eigh(K_red, check_finite=False)
+    # scipy's finite scan.
+    lam, Y = _eigh(K_red)
     lam = np.maximum(lam, 0.0)
     omega = np.sqrt(lam)
     # Damping ratios from the damped state matrix, matched to the undamped modes by frequency.
@@ -83,12 +121,14 @@ def spectrum(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     A[:n, n:] = np.eye(n)
     A[n:, :n] = -K_red
     A[n:, n:] = -C_red
-    ev = eig(A, right=False, check_finite=False)
+    ev = _eigvals(A)
     ev = ev[np.imag(ev) > 0]
-    zetas = np.empty(n)
-    for j in range(n):
-        k = int(np.argmin(np.abs(np.abs(ev) - omega[j]))) if ev.size else 0
-        zetas[j] = float(-ev[k].real / abs(ev[k])) if ev.size else 0.0
+    if not ev.size:
+        return omega / (2.0 * math.pi), np.zeros(n), Y
+    # for each undamped mode the damped eigenvalue of nearest modulus (the first of equals)
+    k = np.argmin(np.abs(np.abs(ev)[None, :] - omega[:, None]), axis=1)
+    # scalar abs (hypot), as each ratio was always taken: numpy's array abs of complex may use other code
+    zetas = np.array([float(-ev[j].real / abs(ev[j])) for j in k.tolist()])
     return omega / (2.0 * math.pi), zetas, Y
 
 
