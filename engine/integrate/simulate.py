@@ -85,17 +85,22 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
               ) -> tuple[list[GearSet | None], list[dict], list[str]]:
     """(gear sets or None where invalid, run-setting overrides per row, error text per row).
 
-    Rows equal but for the operating point (speed, backlash) are parsed and checked once; ``geometry``
-    runs the physics check once per distinct geometry."""
+    Rows equal but for the operating point (speed, backlash) are parsed and checked once; rows equal
+    but for plain numbers (a design over inertias, stiffnesses, angles) are parsed once and the numbers
+    of each further row checked on their own (:func:`_from_family`); ``geometry`` runs the physics
+    check once per distinct geometry."""
     geometry = geometry or GeometryCache()
     parsed: dict = {}
+    families: dict = {}
     if isinstance(variants, GearSet):
         variants = [variants]
     if isinstance(variants, (list, tuple)) and all(isinstance(v, (GearSet, Mapping)) for v in variants):
         rows = list(variants)
+        _check_columns([r for r in rows if not isinstance(r, GearSet)])
     else:
         rows = _table_rows(variants)
-    _check_columns([r for r in rows if not isinstance(r, GearSet)])
+        # every row of a table has its columns (a table without rows has nothing to check)
+        _check_columns([dict.fromkeys(rows[0])] if rows else [])
     out, runs, errs = [], [], []
     for i, row in enumerate(rows):
         if isinstance(row, GearSet):
@@ -116,10 +121,17 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
             if first is not None:
                 gs = _with_operating_point(first, merged)
             else:
-                gs = gearset_from_mapping(merged, source=f"variant {i}", check_physics=False)
+                fkey = _family_key(merged)
+                family = families.get(fkey) if fkey is not None else None
+                if family is not None:
+                    gs = _from_family(family, merged, f"variant {i}")
+                else:
+                    gs = gearset_from_mapping(merged, source=f"variant {i}", check_physics=False)
                 geometry(gs)
                 if key is not None:
                     parsed[key] = gs
+                if family is None and fkey is not None:
+                    families[fkey] = (gs, merged)
             out.append(gs)
             errs.append("")
         except InputError as exc:
@@ -140,12 +152,74 @@ def _parse_key(data: dict):
     return key
 
 
+# Parameters that gearset_from_values reads across fields (the topology, the number of halves, the
+# model, the planet count that the pin-error lists are checked against): a family shares their values.
+_CROSS_CHECKED = frozenset(("topology", "halves", "model", "n_planets"))
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _family_key(data: dict):
+    """The row's parameter names, value types and every value but its plain numbers (hashable), or None.
+
+    gearset_from_values checks a plain number on its own (type and range, :func:`check_value`) and reads
+    it in no check across parameters (those read names, None-ness and the values of :data:`_CROSS_CHECKED`
+    and of lists), so rows with one family key pass or fail those checks alike."""
+    try:
+        key = tuple((k, type(v).__name__,
+                     None if k not in _CROSS_CHECKED and _is_number(v) else repr(v) if isinstance(v, list) else v)
+                    for k, v in data.items())
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
+def _same_number(a: Any, b: Any) -> bool:
+    """a and b the same number, 0.0 and -0.0 told apart (NaN never reaches here: it is a missing value)."""
+    return a == b and (a != 0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+def _from_family(family: tuple, data: dict, source: str) -> GearSet:
+    """The gear set gearset_from_values makes of ``data``, from ``family`` = (gear set, its row) of the
+    same family key: the numbers that differ are checked as gearset_from_values checks them, in the
+    row's order (the first bad one is the error it would raise), the rest are the family's checked values."""
+    first, raw = family
+    changes = {}
+    for k, v in data.items():
+        r = raw[k]
+        if v is r or not _is_number(v) or _same_number(v, r):
+            continue
+        try:
+            changes[k] = check_value(k, v)
+        except InputError as exc:
+            raise exc.located(source=source, lines=None) from None
+    return _copy_with(first, changes)
+
+
+def _copy_with(gs: GearSet, changes: dict) -> GearSet:
+    """dataclasses.replace(gs, **changes) for checked values: GearSet has no __post_init__, and
+    replace re-runs __init__ over all its fields, the larger part of parsing a row that repeats another."""
+    new = object.__new__(GearSet)
+    new.__dict__.update(gs.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
 def _with_operating_point(first: GearSet, data: dict) -> GearSet:
     """``first`` (parsed and checked from a row equal to this one but for speed and backlash) with this
     row's speed and backlash, each validated as gearset_from_mapping validates it (the geometry does not
     read them, so the physics check of ``first`` holds)."""
-    return replace(first, **{f: check_value(f, data[f]) if f in data else GearSet.__dataclass_fields__[f].default
-                             for f in OPERATING_POINT_FIELDS})
+    return _copy_with(first, {f: check_value(f, data[f]) if f in data else GearSet.__dataclass_fields__[f].default
+                              for f in OPERATING_POINT_FIELDS})
+
+
+def _parameter_row(gs: GearSet) -> dict:
+    """gs.to_dict() (tuples as lists), read from the instance's fields in their order."""
+    d = gs.__dict__
+    return {f: list(v) if isinstance(v, tuple) else v for f in PARAMETER_NAMES for v in (d[f],)}
 
 
 def _solver_options(solver: str | Mapping[str, Any] | None) -> tuple[str, RunSettings, dict]:
@@ -216,7 +290,7 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
         if gs is None:
             rows[i] = {"status": "failed", "status_detail": err}
             continue
-        row = dict(gs.to_dict())
+        row = _parameter_row(gs)
         if row.get("planet_angles_deg") is not None:
             row["planet_angles_deg"] = list(row["planet_angles_deg"])
         try:
