@@ -93,6 +93,63 @@ def structural_row(model: Model, shape, lay: dict) -> np.ndarray:
     return row
 
 
+def structural_rows(models, shape, lay: dict) -> np.ndarray:
+    """:func:`structural_row` of each of ``models`` (one kernel shape), as rows of one array: for the
+    rotational model every field over the stacked arrays with the same elementwise operations (and the
+    same scalar dot product per model), so each row equals its model's structural_row bit for bit."""
+    V = len(models)
+    size = lay["_size"][0]
+    if shape.translational or V < 2:
+        return np.array([structural_row(m, shape, lay) for m in models]).reshape(V, size)
+    rows = np.zeros((V, size))
+    w = np.array([m.omega_ref for m in models])
+    ww = w * w
+
+    def put(name, val):
+        o, n = lay[name]
+        val = np.asarray(val, dtype=float).reshape(V, -1)
+        if val.shape[1] != n:
+            raise ValueError(f"{name}: expected {n} values, got {val.shape[1]}")
+        rows[:, o:o + n] = val
+
+    mass = np.array([m.mass for m in models])
+    G = np.array([m.G for m in models])
+    put("minv", 1.0 / mass)
+    put("gval", np.concatenate([G[:, mi, list(cols)] for mi, cols in enumerate(shape.g_cols)], axis=1))
+    if shape.pairs:
+        put("kt", _pair_values_stacked(np.array([m.K_t for m in models]), shape.pairs) / ww[:, None])
+        put("ct", _pair_values_stacked(np.array([m.C_t for m in models]), shape.pairs) / w[:, None])
+    put("km", np.array([m.k_mean for m in models]) / ww[:, None])
+    put("cm", np.array([m.c_mesh for m in models]) / w[:, None])
+    put("delay", np.array([m.delays for m in models]))
+    for f in ("code", "ea", "eb", "ratio", "phase"):
+        put(f"wave_{f}", [[getattr(wf, f) for wf in m.waveforms] for m in models])
+    put("damp_always", [1.0 if m.damping_always else 0.0 for m in models])
+    phi = np.array([m.rigid_mode for m in models])
+    den = np.array([float(m.rigid_mode @ (m.mass * m.rigid_mode)) for m in models])
+    put("proj_w", phi * mass / den[:, None])
+    put("phi", phi)
+    put("t_per_tau", 1.0 / w)
+    return rows
+
+
+def _pair_values_stacked(mats: np.ndarray, pairs) -> np.ndarray:
+    """:func:`pair_values` of stacked matrices (V, n, n): (V, pairs), the same sums in the same order."""
+    ii = [i for i, _ in pairs]
+    jj = [j for _, j in pairs]
+    vals = -mats[:, ii, jj]
+    rebuilt = np.zeros_like(mats)
+    for p, (i, j) in enumerate(pairs):
+        k = vals[:, p]
+        rebuilt[:, i, i] += k
+        rebuilt[:, j, j] += k
+        rebuilt[:, i, j] -= k
+        rebuilt[:, j, i] -= k
+    if not bool(np.all(np.abs(rebuilt - mats) <= 1e-12 * np.abs(mats))):
+        raise ValueError("twist matrix is not a sum of two-coordinate springs; the kernel cannot represent it")
+    return vals
+
+
 def pack_variant(model: Model, run: ResolvedRun, shape, previous=None) -> tuple[np.ndarray, np.ndarray]:
     """(real parameter row, initial scaled state) of one variant, in the kernel's layout."""
     from herringbone.integrate.kernels.rk4 import param_layout

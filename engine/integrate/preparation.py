@@ -27,12 +27,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from collections.abc import Sequence
 
 import numpy as np
 
 from herringbone.integrate.jumps import has_jumps
-from herringbone.integrate.packing import DIVERGENCE_FACTOR, structural_row
+from herringbone.integrate.packing import DIVERGENCE_FACTOR, structural_rows
 from herringbone.model.assembly import UM, Model, assemble, mesh_frequency_rad_s, static_solution
 from herringbone.model.geometry import check_gearset
 from herringbone.model.modes import spectrum
@@ -105,6 +106,7 @@ class GeometryCache:
 # speed only through omega_m, backlash only through b and the length scale b_hat (docs/model.md section 3, P12).
 OPERATING_POINT_FIELDS = ("speed_rpm", "backlash_um")
 _STRUCTURE_FIELDS = tuple(f.name for f in dataclasses.fields(GearSet) if f.name not in OPERATING_POINT_FIELDS)
+_STRUCTURE_OF = operator.attrgetter(*_STRUCTURE_FIELDS)       # the tuple of those fields' values
 
 
 class ModelCache:
@@ -120,7 +122,7 @@ class ModelCache:
         self._base: dict = {}
 
     def __call__(self, gs: GearSet) -> Model:
-        key = tuple(getattr(gs, f) for f in _STRUCTURE_FIELDS)
+        key = _STRUCTURE_OF(gs)
         base = self._base.get(key)
         if base is None:
             model = assemble(gs, self.geometry(gs))
@@ -255,19 +257,27 @@ class Preparation:
         return z
 
     # ------------------------------------------------------------------ kernel parameter rows
-    def _template(self, v: int, shape, lay) -> np.ndarray:
-        """The parameters of variant v that depend on its structure alone (the rest left zero)."""
-
+    def _template_key(self, v: int) -> tuple:
+        """What the structural part of variant v's parameter row reads (for one kernel shape)."""
         mdl = self.models[v]
-        w = mdl.omega_ref
-        key = (self.skeys[v], w, mdl.delays.tobytes(), mdl.damping_always, mdl.kind_index.tobytes(),
-               tuple((wf.code, wf.ea, wf.eb, wf.ratio, wf.phase) for wf in mdl.waveforms), shape)
-        row = self._templates.get(key)
-        if row is not None:
-            return row
-        row = structural_row(mdl, shape, lay)
-        self._templates[key] = row
-        return row
+        return (self.skeys[v], mdl.omega_ref, mdl.delays.tobytes(), mdl.damping_always, mdl.kind_index.tobytes(),
+                tuple((wf.code, wf.ea, wf.eb, wf.ratio, wf.phase) for wf in mdl.waveforms))
+
+    def _templates_of(self, idx: Sequence[int], shape, lay) -> np.ndarray:
+        """The structural parameter rows of variants ``idx`` (structural_row), one per distinct template
+        key, the missing ones computed together (:func:`structural_rows`)."""
+        templates = self._templates.get(shape)
+        if templates is None:
+            templates = self._templates[shape] = {}
+        keys = [self._template_key(v) for v in idx]
+        missing: dict = {}
+        for v, k in zip(idx, keys):
+            if k not in templates and k not in missing:
+                missing[k] = v
+        if missing:
+            rows = structural_rows([self.models[v] for v in missing.values()], shape, lay)
+            templates.update(zip(missing, rows))
+        return np.array([templates[k] for k in keys]).reshape(len(idx), lay["_size"][0])
 
     def pack(self, idx: Sequence[int], runs, shape, prev) -> tuple[np.ndarray, np.ndarray]:
         """(parameter rows, initial scaled states) of variants ``idx``: equal, bit for bit, to
@@ -277,7 +287,7 @@ class Preparation:
         lay = param_layout(shape)
         Vc = len(idx)
         models = [self.models[v] for v in idx]
-        pr = np.array([self._template(v, shape, lay) for v in idx]).reshape(Vc, lay["_size"][0])
+        pr = self._templates_of(idx, shape, lay)
         n, m = shape.n, shape.m
         L = np.array([mdl.length_scale_m for mdl in models])
         w = np.array([mdl.omega_ref for mdl in models])

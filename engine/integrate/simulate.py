@@ -12,6 +12,7 @@ solver key is an InputError naming it.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from typing import Any
@@ -32,15 +33,6 @@ RUN_SETTING_COLUMNS = setting_names(("run",))          # run settings a table ma
 OUTPUT_GROUPS = ("summary", "harmonics", "poincare", "final_state")
 METHODS = ("taichi", "reference", "rk4", "dop853")
 CALL_OPTIONS = ("method", "settings", "threads", "initial_states", "time_series_rows", "decimate")
-
-
-def _is_missing(v: Any) -> bool:
-    if v is None:
-        return True
-    try:
-        return isinstance(v, float) and math.isnan(v)
-    except TypeError:
-        return False
 
 
 def _table_rows(table: Any) -> list[dict]:
@@ -108,9 +100,11 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
             runs.append({})
             errs.append("")
             continue
-        data = {k: v for k, v in row.items() if not _is_missing(v)}
-        run = {k: data.pop(k) for k in RUN_SETTING_COLUMNS if k in data}
-        data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items()}
+        # a missing value: None, or a float that is NaN
+        data = {k: v for k, v in row.items() if not (v is None or (isinstance(v, float) and v != v))}
+        run = {k: data.pop(k) for k in RUN_SETTING_COLUMNS if k in data} if not _RUN_SET.isdisjoint(data) else {}
+        if any(isinstance(v, np.ndarray) for v in data.values()):
+            data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items()}
         if base and data.get("topology", base.get("topology")) != base.get("topology"):
             merged = data                 # another topology: the base's parameters do not apply
         else:
@@ -142,14 +136,27 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
 
 
 def _parse_key(data: dict):
-    """The row's parameters other than the operating point (hashable), or None if they cannot be a key."""
+    """The row's parameters other than the operating point (hashable), or None if they cannot be a key:
+    names, value type names and values (lists as tuples), equal exactly when those of the rows are."""
+    items = [(k, v) for k, v in data.items() if k not in OPERATING_POINT_FIELDS]
+    values = tuple(v for _, v in items)
     try:
-        key = tuple((k, type(v).__name__, tuple(v) if isinstance(v, list) else v)
-                    for k, v in data.items() if k not in OPERATING_POINT_FIELDS)
+        key = (tuple(k for k, _ in items), tuple(map(_TYPE_NAME, values)), values)
+        hash(key)
+        return key
+    except TypeError:
+        pass
+    try:
+        key = (tuple(k for k, _ in items), tuple(map(_TYPE_NAME, values)),
+               tuple(tuple(v) if isinstance(v, list) else v for v in values))
         hash(key)
     except TypeError:
         return None
     return key
+
+
+_TYPE_NAME = operator.attrgetter("__class__.__name__")
+_RUN_SET = frozenset(RUN_SETTING_COLUMNS)
 
 
 # Parameters that gearset_from_values reads across fields (the topology, the number of halves, the
