@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from herringbone.integrate.jumps import has_jumps
-from herringbone.integrate.metrics import PER_MESH_METRICS, detect_period, kind_columns, mesh_columns, regime_of
+from herringbone.integrate.metrics import PER_MESH_METRICS, detect_periods, kind_columns, mesh_columns, regime_of
 from herringbone.integrate.packing import pack_variant
 from herringbone.integrate.preparation import (
     Preparation,
@@ -553,12 +553,17 @@ def run_batch(items: Sequence[GearSet | Model], settings: RunSettings | Sequence
                                    STATUS_OK=STATUS_OK, STAT=(STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM,
                                                               STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX,
                                                               STAT_D_MIN, STAT_SEP_SUM, STAT_BACK_SUM)))
+    # docs/model.md (5.10) for the variants that ran, over the stacked points of equal record window and meshes
+    by_window: dict = {}
     for v in range(V):
         if status[v] == "ok":
-            P = runs[v].record_periods
-            m = models[v].n_meshes
-            period[v] = detect_period(pdefl[v, :P, :m], prate[v, :P, :m], runs[v].period_tol, runs[v].period_max,
-                                        omega_m=models[v].omega_m)
+            by_window.setdefault((runs[v].record_periods, models[v].n_meshes), []).append(v)
+    for (P, m), vs in by_window.items():
+        iv = np.asarray(vs, dtype=np.int64)
+        period[iv] = detect_periods(pdefl[iv, :P, :m], prate[iv, :P, :m],
+                                    np.array([runs[v].period_tol for v in vs], dtype=float),
+                                    np.array([runs[v].period_max for v in vs], dtype=np.int64),
+                                    np.array([models[v].omega_m for v in vs], dtype=float))
     return BatchResult(models=models, runs=runs, mesh_names=[m.mesh_names for m in models], per_mesh=per_mesh,
                        poincare_defl_um=pdefl, poincare_rate_mm_s=prate, harmonics_um=harm_out, final_q_m=fq,
                        final_qd_m_s=fqd, status=status, status_detail=detail, diverged_at_s=div_t,

@@ -81,6 +81,32 @@ def detect_period(defl: np.ndarray, rate: np.ndarray, tol: float, q_max: int,
     return 0
 
 
+def detect_periods(defl: np.ndarray, rate: np.ndarray, tol: np.ndarray, q_max: np.ndarray,
+                   omega_m: np.ndarray) -> np.ndarray:
+    """:func:`detect_period` with ``omega_m`` of many variants at once: ``defl``, ``rate`` (variants,
+    points, meshes), ``tol``, ``q_max``, ``omega_m`` per variant. The same elementwise operations and
+    maxima (exact in any order), so each entry is the variant's own detect_period."""
+    V, n, _ = defl.shape
+    out = np.zeros(V, dtype=np.int64)
+    if not V:
+        return out
+    block = np.concatenate([defl, rate * 1e3 / omega_m[:, None, None]], axis=2)
+    scale = np.abs(block[:, -1]).max(axis=1)
+    scale = np.where(scale > 0.0, scale, 1.0)
+    lim = tol * scale
+    undecided = np.ones(V, dtype=bool)
+    for q in range(1, int(q_max.max()) + 1):
+        if n < q + 4:
+            break
+        ok = undecided & (q <= q_max)
+        for m in range(4):
+            # a NaN maximum compares False, as in detect_period
+            ok &= ~(np.abs(block[:, n - 1 - m] - block[:, n - 1 - m - q]).max(axis=1) > lim)
+        out[ok] = q
+        undecided &= ~ok
+    return out
+
+
 def kind_columns(per_mesh: dict[str, np.ndarray], kind_index: np.ndarray, kinds: tuple[str, ...]) -> dict:
     """Per-kind columns from per-mesh metrics of shape (variants, meshes)."""
     out = {}
