@@ -174,19 +174,19 @@ def _family_key(data: dict):
     gearset_from_values checks a plain number on its own (type and range, :func:`check_value`) and reads
     it in no check across parameters (those read names, None-ness and the values of :data:`_CROSS_CHECKED`
     and of lists), so rows with one family key pass or fail those checks alike."""
+    values = tuple(data.values())
+    types = tuple(map(_TYPE_NAME, values))
     try:
-        key = tuple((k, type(v).__name__,
-                     None if k not in _CROSS_CHECKED and _is_number(v) else repr(v) if isinstance(v, list) else v)
-                    for k, v in data.items())
+        key = (tuple(data), types,
+               tuple(None if t in _PLAIN and k not in _CROSS_CHECKED else repr(v) if t == "list" else v
+                     for k, t, v in zip(data, types, values)))
         hash(key)
     except TypeError:
         return None
     return key
 
 
-def _same_number(a: Any, b: Any) -> bool:
-    """a and b the same number, 0.0 and -0.0 told apart (NaN never reaches here: it is a missing value)."""
-    return a == b and (a != 0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+_PLAIN = frozenset(("float", "int"))
 
 
 def _from_family(family: tuple, data: dict, source: str) -> GearSet:
@@ -197,8 +197,11 @@ def _from_family(family: tuple, data: dict, source: str) -> GearSet:
     changes = {}
     for k, v in data.items():
         r = raw[k]
-        if v is r or not _is_number(v) or _same_number(v, r):
+        # equal values are the family's, but for the sign of a zero (0.0 and -0.0 are equal)
+        if v == r and (v != 0 or not _is_number(v) or math.copysign(1.0, v) == math.copysign(1.0, r)):
             continue
+        if not _is_number(v):
+            continue                  # not a plain number: equal to the family's by the family key
         try:
             changes[k] = check_value(k, v)
         except InputError as exc:

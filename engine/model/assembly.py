@@ -182,6 +182,7 @@ class Model:
 
 
 _GESDD: dict = {}
+_EPS = float(np.finfo(np.float64).eps)
 
 
 def _null_space(A: np.ndarray) -> np.ndarray:
@@ -202,8 +203,10 @@ def _null_space(A: np.ndarray) -> np.ndarray:
     u, s, vh, info = gesdd(A, compute_uv=1, lwork=lwork, full_matrices=1, overwrite_a=0)
     if info != 0:
         return null_space(A)                      # its error
-    rcond = np.finfo(s.dtype).eps * max(u.shape[0], vh.shape[1])
-    num = np.sum(s > np.amax(s, initial=0.0) * rcond, dtype=int)
+    # the rank cut of null_space on the few singular values as Python floats (the same comparisons)
+    sv = s.tolist()
+    tol = max([0.0, *sv]) * (_EPS * max(u.shape[0], vh.shape[1]))
+    num = sum(1 for x in sv if x > tol)
     return vh[num:, :].T.conj()
 
 
