@@ -131,12 +131,19 @@ class ModelCache:
         b = gs.backlash_um * UM
         # dataclasses.replace re-runs __init__ over every field; the copy below sets the same values
         # (Model has no __post_init__) and leaves out the base's cached properties.
-        values = {f.name: base.__dict__[f.name] for f in dataclasses.fields(base)}
+        names = _MODEL_FIELDS.get(type(base))
+        if names is None:
+            names = _MODEL_FIELDS[type(base)] = tuple(f.name for f in dataclasses.fields(base))
+        d = base.__dict__
+        values = {k: d[k] for k in names}
         values.update(gearset=gs, omega_m=mesh_frequency_rad_s(gs), backlash_m=b,
                       length_scale_m=b if b > 0.0 else UM)
         model = object.__new__(type(base))
         model.__dict__.update(values)
         return model
+
+
+_MODEL_FIELDS: dict = {}          # the dataclass field names of each model class
 
 
 def assemble_all(items: Sequence[GearSet | Model], models: ModelCache | None = None) -> list[Model]:

@@ -24,6 +24,7 @@ from herringbone.errors import InputError, nearest
 from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.preparation import OPERATING_POINT_FIELDS, GeometryCache, ModelCache
 from herringbone.integrate.reference import simulate_reference
+from herringbone.model.assembly import Model
 from herringbone.model.derived import summary_columns
 from herringbone.parameters.gearset import PARAMETER_NAMES, GearSet, check_value
 from herringbone.parameters.loading import gearset_from_mapping, gearset_mapping
@@ -84,6 +85,7 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
     geometry = geometry or GeometryCache()
     parsed: dict = {}
     families: dict = {}
+    layouts: dict = {}
     if isinstance(variants, GearSet):
         variants = [variants]
     if isinstance(variants, (list, tuple)) and all(isinstance(v, (GearSet, Mapping)) for v in variants):
@@ -103,14 +105,15 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
         # a missing value: None, or a float that is NaN
         data = {k: v for k, v in row.items() if not (v is None or (isinstance(v, float) and v != v))}
         run = {k: data.pop(k) for k in RUN_SETTING_COLUMNS if k in data} if not _RUN_SET.isdisjoint(data) else {}
-        if any(isinstance(v, np.ndarray) for v in data.values()):
+        if not _SCALAR_TYPES.issuperset(map(type, data.values())) and \
+                any(isinstance(v, np.ndarray) for v in data.values()):
             data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items()}
         if base and data.get("topology", base.get("topology")) != base.get("topology"):
             merged = data                 # another topology: the base's parameters do not apply
         else:
             merged = {**base, **data}
         try:
-            key = _parse_key(merged)
+            key = _parse_key(merged, layouts)
             first = parsed.get(key) if key is not None else None
             if first is not None:
                 gs = _with_operating_point(first, merged)
@@ -135,28 +138,37 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
     return out, runs, errs
 
 
-def _parse_key(data: dict):
+def _parse_key(data: dict, layouts: dict | None = None):
     """The row's parameters other than the operating point (hashable), or None if they cannot be a key:
-    names, value type names and values (lists as tuples), equal exactly when those of the rows are."""
-    items = [(k, v) for k, v in data.items() if k not in OPERATING_POINT_FIELDS]
-    values = tuple(v for _, v in items)
+    names, value type names and values (lists as tuples), equal exactly when those of the rows are.
+    ``layouts`` keeps, per tuple of row names, the key's names and the operating point's positions."""
+    names = tuple(data)
+    layouts = {} if layouts is None else layouts
+    layout = layouts.get(names)
+    if layout is None:
+        drop = [i for i, k in enumerate(names) if k in OPERATING_POINT_FIELDS]
+        layout = layouts[names] = (tuple(k for k in names if k not in OPERATING_POINT_FIELDS), drop[::-1])
+    kept, drop = layout
+    values = list(data.values())
+    for i in drop:
+        del values[i]
+    values = tuple(values)
     try:
-        key = (tuple(k for k, _ in items), tuple(map(_TYPE_NAME, values)), values)
+        key = (kept, tuple(map(_TYPE_NAME, values)), values)
         hash(key)
         return key
     except TypeError:
         pass
     try:
-        key = (tuple(k for k, _ in items), tuple(map(_TYPE_NAME, values)),
-               tuple(tuple(v) if isinstance(v, list) else v for v in values))
+        key = (kept, tuple(map(_TYPE_NAME, values)), tuple(tuple(v) if isinstance(v, list) else v for v in values))
         hash(key)
     except TypeError:
         return None
     return key
 
-
 _TYPE_NAME = operator.attrgetter("__class__.__name__")
 _RUN_SET = frozenset(RUN_SETTING_COLUMNS)
+_SCALAR_TYPES = frozenset((float, int, str, bool, list, type(None)))
 
 
 # Parameters that gearset_from_values reads across fields (the topology, the number of halves, the
@@ -294,6 +306,7 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     model_of = ModelCache()
     gsets, run_over, errs = _variants(variants, base_params, model_of.geometry)
     settings_of: dict = {}
+    summaries: dict = {}
     rows: list[dict] = [{} for _ in gsets]
     ok_idx, models, settings = [], [], []
     for i, (gs, over, err) in enumerate(zip(gsets, run_over, errs)):
@@ -305,7 +318,7 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
             row["planet_angles_deg"] = list(row["planet_angles_deg"])
         try:
             model = model_of(gs)
-            row.update(summary_columns(model))
+            row.update(_summary(model, summaries))
             st = _row_settings(base, over, settings_of) if over else base
         except (InputError, ValueError, np.linalg.LinAlgError) as exc:
             row.update(status="failed", status_detail=str(exc))
@@ -326,6 +339,23 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     # Seconds of the ensemble's preparation, kernel and result reduction (bench/throughput.py reads them).
     frame.attrs["timings_s"] = dict(timings)
     return frame
+
+
+def _summary(model, cache: dict) -> dict:
+    """summary_columns(model), computed once per geometry, mesh stiffness and load of a batch: of what
+    it reads, speed enters only mesh_frequency_hz, set per row (the models of a batch are alive while
+    ``cache`` is, so the id of a geometry names it)."""
+    if type(model) is not Model:
+        return summary_columns(model)
+    key = (id(model.geometry), model.kinds, model.k_mean.tobytes(), model.kind_index.tobytes(), model.F0,
+           model.n_dof)
+    out = cache.get(key)
+    if out is None:
+        out = cache[key] = summary_columns(model)
+        return out
+    out = dict(out)
+    out["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
+    return out
 
 
 def _row_settings(base: RunSettings, over: dict, cache: dict) -> RunSettings:
