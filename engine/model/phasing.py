@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 from herringbone.model.geometry import Geometry
 from herringbone.parameters.gearset import GearSet
@@ -61,34 +62,48 @@ def mesh_sides(gs: GearSet) -> tuple[str, ...]:
     return ("L", "R") if gs.halves == 2 else ("L",)
 
 
+@lru_cache(maxsize=256)
+def _mesh_layout(planetary: bool, n_planets: int | None, sides: tuple[str, ...]) -> tuple[tuple, ...]:
+    """(names, kinds, planets, sides) of the half-meshes, in the order of the rows of G."""
+    names, kinds, planets, sides_out = [], [], [], []
+    for kind in (("sp", "rp") if planetary else ("",)):
+        for i in range(n_planets if planetary else 1):
+            for side in sides:
+                names.append(f"{kind}{i + 1}{side}" if planetary else side)
+                kinds.append(kind)
+                planets.append(i + 1 if planetary else 0)
+                sides_out.append(side)
+    return tuple(names), tuple(kinds), tuple(planets), tuple(sides_out)
+
+
+@lru_cache(maxsize=256)
+def _planet_phases(psi: tuple[float, ...], z_sun: int, z_ring: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(gamma_s, gamma_r) per planet: the tooth counts and carrier angles alone, shared by the sets of a
+    design that varies anything else (docs/model.md section 2)."""
+    return (tuple(frac(z_sun * p / (2.0 * math.pi)) for p in psi),
+            tuple(frac(-z_ring * p / (2.0 * math.pi)) for p in psi))
+
+
 def phasing(gs: GearSet, geo: Geometry) -> Phasing:
     sides = mesh_sides(gs)
     s = gs.stagger
-    names, kinds, planets, sides_out, delays = [], [], [], [], []
+    delays = []
+    names, kinds, planets, sides_out = _mesh_layout(gs.is_planetary, gs.n_planets, sides)
     if gs.is_planetary:
         psi = planet_angles_rad(gs)
-        gamma_s = tuple(frac(gs.z_sun * p / (2.0 * math.pi)) for p in psi)
-        gamma_r = tuple(frac(-gs.z_ring * p / (2.0 * math.pi)) for p in psi)
+        gamma_s, gamma_r = _planet_phases(psi, gs.z_sun, gs.z_ring)
         g_rs_derived = derived_gamma_rs(gs, geo)
         g_rs = g_rs_derived if gs.gamma_rs is None else frac(gs.gamma_rs)
         for kind in ("sp", "rp"):
             for i in range(gs.n_planets):
                 base = gamma_s[i] if kind == "sp" else frac(gamma_r[i] + g_rs)
                 for side in sides:
-                    names.append(f"{kind}{i + 1}{side}")
-                    kinds.append(kind)
-                    planets.append(i + 1)
-                    sides_out.append(side)
                     delays.append(frac(base + (s if side == "R" else 0.0)))
     else:
         psi, gamma_s, gamma_r = (), (), ()
         g_rs = g_rs_derived = 0.0
         for side in sides:
-            names.append(side)
-            kinds.append("")
-            planets.append(0)
-            sides_out.append(side)
             delays.append(frac(s if side == "R" else 0.0))
-    return Phasing(names=tuple(names), kinds=tuple(kinds), planets=tuple(planets), sides=tuple(sides_out),
+    return Phasing(names=names, kinds=kinds, planets=planets, sides=sides_out,
                    delays=tuple(delays), psi_rad=tuple(psi), gamma_s=gamma_s, gamma_r=gamma_r,
                    gamma_rs=g_rs, gamma_rs_derived=g_rs_derived, stagger=s)
