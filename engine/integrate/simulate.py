@@ -41,7 +41,13 @@ def _table_rows(table: Any) -> list[dict]:
     if hasattr(table, "to_pylist"):                      # pyarrow.Table
         return table.to_pylist()
     if isinstance(table, pd.DataFrame):
-        return table.to_dict(orient="records")
+        if not table.columns.is_unique:
+            return table.to_dict(orient="records")
+        # pandas' column lists (the same boxed values as its records) zipped into rows: cheaper than
+        # its records for a table of many rows
+        cols = table.to_dict(orient="list")
+        names = list(cols)
+        return [dict(zip(names, r)) for r in zip(*cols.values())]
     if isinstance(table, Mapping):
         cols = {k: list(v) for k, v in table.items()}
         n = {len(v) for v in cols.values()}
