@@ -12,6 +12,7 @@ solver key is an InputError naming it.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from typing import Any
@@ -23,6 +24,7 @@ from herringbone.errors import InputError, nearest
 from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.preparation import OPERATING_POINT_FIELDS, GeometryCache, ModelCache
 from herringbone.integrate.reference import simulate_reference
+from herringbone.model.assembly import Model
 from herringbone.model.derived import summary_columns
 from herringbone.parameters.gearset import PARAMETER_NAMES, GearSet, check_value
 from herringbone.parameters.loading import gearset_from_mapping, gearset_mapping
@@ -34,21 +36,18 @@ METHODS = ("taichi", "reference", "rk4", "dop853")
 CALL_OPTIONS = ("method", "settings", "threads", "initial_states", "time_series_rows", "decimate")
 
 
-def _is_missing(v: Any) -> bool:
-    if v is None:
-        return True
-    try:
-        return isinstance(v, float) and math.isnan(v)
-    except TypeError:
-        return False
-
-
 def _table_rows(table: Any) -> list[dict]:
     """Rows of a pandas DataFrame, a pyarrow Table or a dict of equal-length columns."""
     if hasattr(table, "to_pylist"):                      # pyarrow.Table
         return table.to_pylist()
     if isinstance(table, pd.DataFrame):
-        return table.to_dict(orient="records")
+        if not table.columns.is_unique:
+            return table.to_dict(orient="records")
+        # pandas' column lists (the same boxed values as its records) zipped into rows: cheaper than
+        # its records for a table of many rows
+        cols = table.to_dict(orient="list")
+        names = list(cols)
+        return [dict(zip(names, r)) for r in zip(*cols.values())]
     if isinstance(table, Mapping):
         cols = {k: list(v) for k, v in table.items()}
         n = {len(v) for v in cols.values()}
@@ -85,17 +84,23 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
               ) -> tuple[list[GearSet | None], list[dict], list[str]]:
     """(gear sets or None where invalid, run-setting overrides per row, error text per row).
 
-    Rows equal but for the operating point (speed, backlash) are parsed and checked once; ``geometry``
-    runs the physics check once per distinct geometry."""
+    Rows equal but for the operating point (speed, backlash) are parsed and checked once; rows equal
+    but for plain numbers (a design over inertias, stiffnesses, angles) are parsed once and the numbers
+    of each further row checked on their own (:func:`_from_family`); ``geometry`` runs the physics
+    check once per distinct geometry."""
     geometry = geometry or GeometryCache()
     parsed: dict = {}
+    families: dict = {}
+    layouts: dict = {}
     if isinstance(variants, GearSet):
         variants = [variants]
     if isinstance(variants, (list, tuple)) and all(isinstance(v, (GearSet, Mapping)) for v in variants):
         rows = list(variants)
+        _check_columns([r for r in rows if not isinstance(r, GearSet)])
     else:
         rows = _table_rows(variants)
-    _check_columns([r for r in rows if not isinstance(r, GearSet)])
+        # every row of a table has its columns (a table without rows has nothing to check)
+        _check_columns([dict.fromkeys(rows[0])] if rows else [])
     out, runs, errs = [], [], []
     for i, row in enumerate(rows):
         if isinstance(row, GearSet):
@@ -103,23 +108,33 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
             runs.append({})
             errs.append("")
             continue
-        data = {k: v for k, v in row.items() if not _is_missing(v)}
-        run = {k: data.pop(k) for k in RUN_SETTING_COLUMNS if k in data}
-        data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items()}
+        # a missing value: None, or a float that is NaN
+        data = {k: v for k, v in row.items() if not (v is None or (isinstance(v, float) and v != v))}
+        run = {k: data.pop(k) for k in RUN_SETTING_COLUMNS if k in data} if not _RUN_SET.isdisjoint(data) else {}
+        if not _SCALAR_TYPES.issuperset(map(type, data.values())) and \
+                any(isinstance(v, np.ndarray) for v in data.values()):
+            data = {k: (list(v) if isinstance(v, np.ndarray) else v) for k, v in data.items()}
         if base and data.get("topology", base.get("topology")) != base.get("topology"):
             merged = data                 # another topology: the base's parameters do not apply
         else:
             merged = {**base, **data}
         try:
-            key = _parse_key(merged)
+            key = _parse_key(merged, layouts)
             first = parsed.get(key) if key is not None else None
             if first is not None:
                 gs = _with_operating_point(first, merged)
             else:
-                gs = gearset_from_mapping(merged, source=f"variant {i}", check_physics=False)
+                fkey = _family_key(merged)
+                family = families.get(fkey) if fkey is not None else None
+                if family is not None:
+                    gs = _from_family(family, merged, f"variant {i}")
+                else:
+                    gs = gearset_from_mapping(merged, source=f"variant {i}", check_physics=False)
                 geometry(gs)
                 if key is not None:
                     parsed[key] = gs
+                if family is None and fkey is not None:
+                    families[fkey] = (gs, merged)
             out.append(gs)
             errs.append("")
         except InputError as exc:
@@ -129,23 +144,110 @@ def _variants(variants: Any, base: dict, geometry: GeometryCache | None = None
     return out, runs, errs
 
 
-def _parse_key(data: dict):
-    """The row's parameters other than the operating point (hashable), or None if they cannot be a key."""
+def _parse_key(data: dict, layouts: dict | None = None):
+    """The row's parameters other than the operating point (hashable), or None if they cannot be a key:
+    names, value type names and values (lists as tuples), equal exactly when those of the rows are.
+    ``layouts`` keeps, per tuple of row names, the key's names and the operating point's positions."""
+    names = tuple(data)
+    layouts = {} if layouts is None else layouts
+    layout = layouts.get(names)
+    if layout is None:
+        drop = [i for i, k in enumerate(names) if k in OPERATING_POINT_FIELDS]
+        layout = layouts[names] = (tuple(k for k in names if k not in OPERATING_POINT_FIELDS), drop[::-1])
+    kept, drop = layout
+    values = list(data.values())
+    for i in drop:
+        del values[i]
+    values = tuple(values)
     try:
-        key = tuple((k, type(v).__name__, tuple(v) if isinstance(v, list) else v)
-                    for k, v in data.items() if k not in OPERATING_POINT_FIELDS)
+        key = (kept, tuple(map(_TYPE_NAME, values)), values)
+        hash(key)
+        return key
+    except TypeError:
+        pass
+    try:
+        key = (kept, tuple(map(_TYPE_NAME, values)), tuple(tuple(v) if isinstance(v, list) else v for v in values))
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+_TYPE_NAME = operator.attrgetter("__class__.__name__")
+_RUN_SET = frozenset(RUN_SETTING_COLUMNS)
+_SCALAR_TYPES = frozenset((float, int, str, bool, list, type(None)))
+
+
+# Parameters that gearset_from_values reads across fields (the topology, the number of halves, the
+# model, the planet count that the pin-error lists are checked against): a family shares their values.
+_CROSS_CHECKED = frozenset(("topology", "halves", "model", "n_planets"))
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _family_key(data: dict):
+    """The row's parameter names, value types and every value but its plain numbers (hashable), or None.
+
+    gearset_from_values checks a plain number on its own (type and range, :func:`check_value`) and reads
+    it in no check across parameters (those read names, None-ness and the values of :data:`_CROSS_CHECKED`
+    and of lists), so rows with one family key pass or fail those checks alike."""
+    values = tuple(data.values())
+    types = tuple(map(_TYPE_NAME, values))
+    try:
+        key = (tuple(data), types,
+               tuple(None if t in _PLAIN and k not in _CROSS_CHECKED else repr(v) if t == "list" else v
+                     for k, t, v in zip(data, types, values)))
         hash(key)
     except TypeError:
         return None
     return key
 
 
+_PLAIN = frozenset(("float", "int"))
+
+
+def _from_family(family: tuple, data: dict, source: str) -> GearSet:
+    """The gear set gearset_from_values makes of ``data``, from ``family`` = (gear set, its row) of the
+    same family key: the numbers that differ are checked as gearset_from_values checks them, in the
+    row's order (the first bad one is the error it would raise), the rest are the family's checked values."""
+    first, raw = family
+    changes = {}
+    for k, v in data.items():
+        r = raw[k]
+        # equal values are the family's, but for the sign of a zero (0.0 and -0.0 are equal)
+        if v == r and (v != 0 or not _is_number(v) or math.copysign(1.0, v) == math.copysign(1.0, r)):
+            continue
+        if not _is_number(v):
+            continue                  # not a plain number: equal to the family's by the family key
+        try:
+            changes[k] = check_value(k, v)
+        except InputError as exc:
+            raise exc.located(source=source, lines=None) from None
+    return _copy_with(first, changes)
+
+
+def _copy_with(gs: GearSet, changes: dict) -> GearSet:
+    """dataclasses.replace(gs, **changes) for checked values: GearSet has no __post_init__, and
+    replace re-runs __init__ over all its fields, the larger part of parsing a row that repeats another."""
+    new = object.__new__(GearSet)
+    new.__dict__.update(gs.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
 def _with_operating_point(first: GearSet, data: dict) -> GearSet:
     """``first`` (parsed and checked from a row equal to this one but for speed and backlash) with this
     row's speed and backlash, each validated as gearset_from_mapping validates it (the geometry does not
     read them, so the physics check of ``first`` holds)."""
-    return replace(first, **{f: check_value(f, data[f]) if f in data else GearSet.__dataclass_fields__[f].default
-                             for f in OPERATING_POINT_FIELDS})
+    return _copy_with(first, {f: check_value(f, data[f]) if f in data else GearSet.__dataclass_fields__[f].default
+                              for f in OPERATING_POINT_FIELDS})
+
+
+def _parameter_row(gs: GearSet) -> dict:
+    """gs.to_dict() (tuples as lists), read from the instance's fields in their order."""
+    d = gs.__dict__
+    return {f: list(v) if isinstance(v, tuple) else v for f in PARAMETER_NAMES for v in (d[f],)}
 
 
 def _solver_options(solver: str | Mapping[str, Any] | None) -> tuple[str, RunSettings, dict]:
@@ -210,18 +312,19 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     model_of = ModelCache()
     gsets, run_over, errs = _variants(variants, base_params, model_of.geometry)
     settings_of: dict = {}
+    summaries: dict = {}
     rows: list[dict] = [{} for _ in gsets]
     ok_idx, models, settings = [], [], []
     for i, (gs, over, err) in enumerate(zip(gsets, run_over, errs)):
         if gs is None:
             rows[i] = {"status": "failed", "status_detail": err}
             continue
-        row = dict(gs.to_dict())
+        row = _parameter_row(gs)
         if row.get("planet_angles_deg") is not None:
             row["planet_angles_deg"] = list(row["planet_angles_deg"])
         try:
             model = model_of(gs)
-            row.update(summary_columns(model))
+            row.update(_summary(model, summaries))
             st = _row_settings(base, over, settings_of) if over else base
         except (InputError, ValueError, np.linalg.LinAlgError) as exc:
             row.update(status="failed", status_detail=str(exc))
@@ -242,6 +345,23 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     # Seconds of the ensemble's preparation, kernel and result reduction (bench/throughput.py reads them).
     frame.attrs["timings_s"] = dict(timings)
     return frame
+
+
+def _summary(model, cache: dict) -> dict:
+    """summary_columns(model), computed once per geometry, mesh stiffness and load of a batch: of what
+    it reads, speed enters only mesh_frequency_hz, set per row (the models of a batch are alive while
+    ``cache`` is, so the id of a geometry names it)."""
+    if type(model) is not Model:
+        return summary_columns(model)
+    key = (id(model.geometry), model.kinds, model.k_mean.tobytes(), model.kind_index.tobytes(), model.F0,
+           model.n_dof)
+    out = cache.get(key)
+    if out is None:
+        out = cache[key] = summary_columns(model)
+        return out
+    out = dict(out)
+    out["mesh_frequency_hz"] = model.omega_m / (2.0 * math.pi)
+    return out
 
 
 def _row_settings(base: RunSettings, over: dict, cache: dict) -> RunSettings:
