@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from orbit_helpers import monodromy_and_differences
 
 from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.jumps import JUMP_TOL, has_jumps, jump_bases, step_cuts
@@ -142,18 +143,8 @@ def test_shooting_on_a_spur_pair_matches_brute_force_and_its_monodromy_is_the_pe
     assert res.converged[0]
     assert abs(res.kv_max[0].max() - brute.per_mesh["kv_max"][0].max()) < 1e-7
     assert abs(res.kv_min[0].min() - brute.per_mesh["kv_min"][0].min()) < 1e-7
-    batch = ShootingBatch([spur_pair], st)
-    u = res.u[0]
-    _, mono, _, _ = batch.integrate(u[None, :], 1, tangents=True)
-    eps = 1e-6 * max(np.abs(u).max(), 1.0)
-    fd = np.empty_like(mono[0])
-    for j in range(u.size):
-        du = np.zeros_like(u)
-        du[j] = eps
-        up, _, _, _ = batch.integrate((u + du)[None, :], 1, tangents=False)
-        um, _, _, _ = batch.integrate((u - du)[None, :], 1, tangents=False)
-        fd[:, j] = (up[0] - um[0]) / (2 * eps)
-    assert np.abs(fd - mono[0]).max() < 1e-6 * np.abs(mono[0]).max()
+    mono, fd = monodromy_and_differences(ShootingBatch([spur_pair], st), res.u[0])
+    assert np.abs(fd - mono).max() < 1e-6 * np.abs(mono).max()
 
 
 @pytest.mark.slow

@@ -117,10 +117,12 @@ def test_pair_is_drawn_pinion_and_gear_with_markers_in_their_force_colours(chrom
 
 
 def _orange(img) -> np.ndarray:
-    """Sun-orange pixels: red well above green and green well above blue (viridis yellow, a bearing
-    disc's colour, has green near red; the planets are blue, the carrier and ring grey)."""
+    """Sun-orange pixels, by hue rather than by level: red above green above blue, red well above blue
+    and green nearer blue than red, however bright the page's lighting draws it (a pale sun is still
+    orange). Viridis yellow, a bearing disc's colour, has green near red; the planets are blue, the
+    carrier and ring grey."""
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    return (r > g + 40) & (g > b + 30) & (r > 120)
+    return (r > g) & (g > b) & (r - b > 40) & (r - g > 0.3 * (r - b)) & (r > 120)
 
 
 @pytest.mark.browser
@@ -150,16 +152,22 @@ def test_translational_sun_centre_is_drawn_moved_by_the_magnified_translation(ch
         page.goto(app.url)
         wait_for(app.server.get_clients, "the page to connect to the viser server")
         client = next(iter(app.server.get_clients().values()))
-        t_set = time.time()           # before the camera is set: a report, however quick, comes after it
-        client.camera.position = position
-        client.camera.look_at = (0.0, 0.0, 0.0)
-        client.camera.up_direction = (0.0, 1.0, 0.0)
-        wait_for(lambda: camera_reported(client, t_set, position), "the page to report the test's camera "
-                  "(top view of the sun, +y up)",
-                  lambda: f"last report: position {client.camera.position}, look_at {client.camera.look_at}, "
-                          f"image {client.camera.image_width}x{client.camera.image_height}")
+        def set_camera():
+            """The test's camera (top view of the sun, +y up), set and reported back by the page."""
+            t_set = time.time()       # before the camera is set: a report, however quick, comes after it
+            client.camera.position = position
+            client.camera.look_at = (0.0, 0.0, 0.0)
+            client.camera.up_direction = (0.0, 1.0, 0.0)
+            wait_for(lambda: camera_reported(client, t_set, position), "the page to report the test's camera "
+                     "(top view of the sun, +y up)",
+                     lambda: f"last report: position {client.camera.position}, look_at {client.camera.look_at}, "
+                             f"image {client.camera.image_width}x{client.camera.image_height}")
+
         wait_for(lambda: app.data.series is not None or app.data.status.startswith("integration failed"),
                   "the on-demand series of the translational set", lambda: app.data.status, poll=0.25)
+        # after the variant is loaded: loading it sets the server's initial camera, which a page that
+        # is still starting may take as its own
+        set_camera()
         d = app.data
         assert d.series is not None, d.status
         assert d.bearing_bodies == ("carrier", "p1", "p2", "p3")     # the sun floats: no sun bearing
@@ -208,6 +216,9 @@ def test_translational_sun_centre_is_drawn_moved_by_the_magnified_translation(ch
             tol = max(1.5, 0.1 * float(np.linalg.norm(want)))
 
             def problems(img, want=want, tol=tol, mag=mag, shown=shown):
+                if not np.allclose(client.camera.position, position, atol=1e-3):
+                    set_camera()
+                    return [f"the page's camera moved to {client.camera.position}; set again"]
                 if app.frames != shown[0][0]:
                     shown[0] = show(mag)
                     return ["a frame other than sample k was sent after the pause"]

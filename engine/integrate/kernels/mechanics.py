@@ -215,6 +215,24 @@ def translational_functions(shape, real, lanes: int, param_lanes: int):
                 acc[j] -= ktv[e * PW + pl] * xs[i * W + l] + ctv[e * PW + pl] * xds[i * W + l]
 
     @ti.func
+    def flank_state(mi: ti.template(), l, pl, xs: ti.template(), xds: ti.template(), ev: ti.template(), eo,
+                    rv: ti.template(), ro, gval: ti.template(), gcval: ti.template(), d0v: ti.template()):
+        # Half-mesh mi's drive and coast deflections and rates (8.10): each flank along its own row
+        # (G, G_coast) with the pin-error offset, less the TE and its rate read at ev[eo + ...],
+        # rv[ro + ...].
+        d = d0v[mi * PW + pl] - ev[eo + mi * PW + pl]
+        r = -rv[ro + mi * PW + pl]
+        dc = d
+        rc = r
+        for j in ti.static(range(len(g_cols[mi]))):
+            d += gval[(g_off[mi] + j) * PW + pl] * xs[g_cols[mi][j] * W + l]
+            r += gval[(g_off[mi] + j) * PW + pl] * xds[g_cols[mi][j] * W + l]
+        for j in ti.static(range(len(gc_cols[mi]))):
+            dc += gcval[(gc_off[mi] + j) * PW + pl] * xs[gc_cols[mi][j] * W + l]
+            rc += gcval[(gc_off[mi] + j) * PW + pl] * xds[gc_cols[mi][j] * W + l]
+        return d, r, dc, rc
+
+    @ti.func
     def rhs(acc: ti.template(), l, pl, xs: ti.template(), xds: ti.template(), kv: ti.template(), ko,
             ev: ti.template(), eo, rv: ti.template(), ro, gval: ti.template(), gcval: ti.template(),
             d0v: ti.template(), ktv: ti.template(), ctv: ti.template(), cm: ti.template(), b: ti.template(),
@@ -225,16 +243,7 @@ def translational_functions(shape, real, lanes: int, param_lanes: int):
         # drive rate and the signed mesh force of each half-mesh into dcur, dccur, rcur, Fcur.
         supports(acc, l, pl, xs, xds, ktv, ctv)
         for mi in ti.static(range(m)):
-            d = d0v[mi * PW + pl] - ev[eo + mi * PW + pl]
-            r = -rv[ro + mi * PW + pl]
-            dc = d
-            rc = r
-            for j in ti.static(range(len(g_cols[mi]))):
-                d += gval[(g_off[mi] + j) * PW + pl] * xs[g_cols[mi][j] * W + l]
-                r += gval[(g_off[mi] + j) * PW + pl] * xds[g_cols[mi][j] * W + l]
-            for j in ti.static(range(len(gc_cols[mi]))):
-                dc += gcval[(gc_off[mi] + j) * PW + pl] * xs[gc_cols[mi][j] * W + l]
-                rc += gcval[(gc_off[mi] + j) * PW + pl] * xds[gc_cols[mi][j] * W + l]
+            d, r, dc, rc = flank_state(mi, l, pl, xs, xds, ev, eo, rv, ro, gval, gcval, d0v)
             fd, fc = two_flank(d, dc, r, rc, kv[ko + mi * PW + pl], b[pl], cm[mi * PW + pl], da[pl])
             dcur[mi * PW + pl] = d
             dccur[mi * PW + pl] = dc
@@ -283,16 +292,7 @@ def translational_functions(shape, real, lanes: int, param_lanes: int):
         # state, with the stiffness read at kv[ko + ...] (a plateau on one side of a spur jump,
         # docs/model.md (5.21)): the one-sided values that join the Kv peaks (5.5) at a jump.
         for mi in ti.static(range(m)):
-            d = d0v[mi * PW + pl] - ev[eo + mi * PW + pl]
-            r = -rv[ro + mi * PW + pl]
-            dc = d
-            rc = r
-            for j in ti.static(range(len(g_cols[mi]))):
-                d += gval[(g_off[mi] + j) * PW + pl] * xs[g_cols[mi][j] * W + l]
-                r += gval[(g_off[mi] + j) * PW + pl] * xds[g_cols[mi][j] * W + l]
-            for j in ti.static(range(len(gc_cols[mi]))):
-                dc += gcval[(gc_off[mi] + j) * PW + pl] * xs[gc_cols[mi][j] * W + l]
-                rc += gcval[(gc_off[mi] + j) * PW + pl] * xds[gc_cols[mi][j] * W + l]
+            d, r, dc, rc = flank_state(mi, l, pl, xs, xds, ev, eo, rv, ro, gval, gcval, d0v)
             fd, fc = two_flank(d, dc, r, rc, kv[ko + mi * PW + pl], b[pl], cm[mi * PW + pl], da[pl])
             Fj[mi] = fd + fc
             dcj[mi] = dc
