@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import subprocess
 import time
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from conftest import herringbone_exe
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
+from rrd_helpers import read  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -59,21 +59,6 @@ def res(study_dir):
     import herringbone.results
 
     return herringbone.results.open(study_dir)
-
-
-def read(path: Path) -> dict:
-    """entity path -> {'static': merged static components, 'rows': record batches of temporal chunks}."""
-    out: dict = defaultdict(lambda: {"static": {}, "batches": []})
-    for chunk in RrdReader(path).store().stream().to_chunks():
-        rb = chunk.to_record_batch()
-        e = out[chunk.entity_path]
-        if chunk.is_static:
-            for name in rb.schema.names:
-                if not name.startswith("rerun."):
-                    e["static"][name] = rb.column(name).to_pylist()[0]
-        else:
-            e["batches"].append(rb)
-    return dict(out)
 
 
 def column(entity: dict, name: str, sort_by: str | None = None):

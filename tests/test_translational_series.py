@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rrd_helpers import read as read_rrd
 
 from herringbone.integrate.ensemble import run_batch
 from herringbone.integrate.reference import simulate_reference
@@ -162,29 +163,6 @@ def test_rotational_rows_keep_only_the_mesh_series(batch):
 
 
 # ------------------------------------------------------------------------------------ recordings
-def _read_rrd(path):
-    """entity path -> {'static': static components, 'table': the temporal rows as one pyarrow table}."""
-    from collections import defaultdict
-
-    import pyarrow as pa
-    from rerun.chunk import RrdReader
-
-    out: dict = defaultdict(lambda: {"static": {}, "batches": []})
-    for chunk in RrdReader(path).store().stream().to_chunks():
-        rb = chunk.to_record_batch()
-        e = out[chunk.entity_path]
-        if chunk.is_static:
-            for name in rb.schema.names:
-                if not name.startswith("rerun."):
-                    e["static"][name] = rb.column(name).to_pylist()[0]
-        else:
-            e["batches"].append(rb)
-    for e in out.values():
-        table = pa.Table.from_batches(e["batches"]) if e["batches"] else None
-        e["table"] = table.sort_by("time") if table is not None and "time" in table.column_names else table
-    return dict(out)
-
-
 def _time_ns(e):
     import pyarrow as pa
 
@@ -204,7 +182,7 @@ def test_recording_of_the_bodies_reads_back_as_the_stored_series(batch, tmp_path
     ts = batch.series[v]
     model = batch.models[v]
     path = record_series(tmp_path / "run.rrd", ts, mesh_names=model.mesh_names, T_m=model.T_m, name=name)
-    rec = _read_rrd(path)
+    rec = read_rrd(path, tables=True)
     base = f"/variants/{name}"
     t_ns = np.round(ts["t_s"] * 1e9).astype(np.int64)
     np.testing.assert_array_equal(np.array(rec[f"{base}/kv"]["table"].column("Scalars:scalars").to_pylist()),
@@ -239,7 +217,8 @@ def test_recording_of_a_rotational_row_has_no_bodies(batch, tmp_path):
     from herringbone.sinks.rerun_sink import record_series
 
     model = batch.models[2]
-    rec = _read_rrd(record_series(tmp_path / "rot.rrd", batch.series[2], mesh_names=model.mesh_names, T_m=model.T_m))
+    rec = read_rrd(record_series(tmp_path / "rot.rrd", batch.series[2], mesh_names=model.mesh_names, T_m=model.T_m),
+                   tables=True)
     assert "/variants/run/delta_um" in rec
     assert not any("/bodies" in p for p in rec)
 
@@ -309,7 +288,7 @@ def test_a_translational_study_records_and_views_its_bodies(tmp_path):
                         "--rerun", "save"], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     res = herringbone.results.open(out)
-    rec = _read_rrd(out / "recording.rrd")
+    rec = read_rrd(out / "recording.rrd", tables=True)
     for v in (0, 1):
         ts = res.time_series(v)
         bearing = series_group(ts, BEARING_PREFIX)
