@@ -77,7 +77,9 @@ def test_with_no_stored_series_it_opens_on_row_0_and_integrates_it(dirs):
             assert time.monotonic() < deadline, "the on-demand integration of row 0 did not finish in 300 s"
             assert app.data.status.startswith("integrat"), app.data.status
             time.sleep(0.1)
-        assert app.data.status.startswith("integrated on demand"), app.data.status
+        with app.lock:                # the worker sets the series and then the status under the lock
+            status = app.data.status
+        assert status.startswith("integrated on demand"), status
         assert np.all(np.isfinite(app.data.series["delta_um"]))
     finally:
         app.stop()
