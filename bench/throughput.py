@@ -98,6 +98,7 @@ def dense_blocks(models, shape, pr, z0):
 # ------------------------------------------------------------------------------------------ numba peers
 def build_numba(shape):
     import numba as nb
+    from step_points import build_step_extremes
 
     from herringbone.integrate.kernels.rk4 import param_layout
 
@@ -180,8 +181,23 @@ def build_numba(shape):
                         harm[v, mi, li, qi, 1] += dev * pi_
                     pr_, pi_ = pr_ * zr - pi_ * zi, pr_ * zi + pi_ * zr
 
+    step_extremes = build_step_extremes()
+
     @nb.njit(inline="always", fastmath=True)
-    def reduce(v, rk, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r):
+    def interior(v, p, d, r, kv, h, b, f0, dprev, rprev, kprev, stats):
+        for mi in range(m):
+            hi, lo = step_extremes(dprev[mi], rprev[mi], kprev[mi], d[mi], r[mi], kv[mi], h, b, p[o_cm + mi], True,
+                                   False)
+            stats[v, mi, 0] = max(stats[v, mi, 0], hi / f0)
+            stats[v, mi, 1] = min(stats[v, mi, 1], lo / f0)
+
+    @nb.njit(inline="always", fastmath=True)
+    def reduce(v, rk, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r, p, ks, h, rprev, kprev):
+        if rk > 0:
+            interior(v, p, d, r, ks, h, b, f0, dprev, rprev, kprev, stats)
+        for mi in range(m):
+            rprev[mi] = r[mi]
+            kprev[mi] = ks[mi]
         for mi in range(m):
             kv = F[mi] / f0
             stats[v, mi, 0] = max(stats[v, mi, 0], kv)
@@ -226,6 +242,7 @@ def build_numba(shape):
             xs = np.empty(n); xds = np.empty(n); acc = np.empty(n); sx = np.empty(n); sv = np.empty(n)
             k0 = np.empty(m); kh = np.empty(m); k1 = np.empty(m)
             d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
+            rprev = np.zeros(m); kprev = np.zeros(m)
             for mi in range(m):
                 stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
             for j in range(fold.shape[1]):
@@ -249,7 +266,8 @@ def build_numba(shape):
                     kv = k0 if stage == 0 else (k1 if stage == 3 else kh)
                     forces_sparse(p, xs, xds, kv, b, d, r, F)
                     if stage == 0 and kk >= TS:
-                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r)
+                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r, p, kv, h, rprev,
+                               kprev)
                     accel_sparse(p, xs, xds, F, acc)
                     wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
                     c = h if stage == 2 else 0.5 * h
@@ -264,6 +282,7 @@ def build_numba(shape):
                 for mi in range(m):
                     k0[mi] = k1[mi]
             forces_sparse(p, x, xd, k0, b, d, r, F)
+            interior(v, p, d, r, k0, h, b, f0, dprev, rprev, kprev, stats)
             for mi in range(m):
                 poinc[v, P - 1, mi, 0] = d[mi]
                 poinc[v, P - 1, mi, 1] = r[mi]
@@ -305,6 +324,7 @@ def build_numba(shape):
             sx = np.empty(r_dim); sv = np.empty(r_dim)
             k0 = np.empty(m); kh = np.empty(m); k1 = np.empty(m)
             d = np.empty(m); r = np.empty(m); F = np.empty(m); dprev = np.zeros(m)
+            rprev = np.zeros(m); kprev = np.zeros(m)
             for mi in range(m):
                 stats[v, mi, 0] = -1e300; stats[v, mi, 1] = 1e300; stats[v, mi, 5] = -1e300; stats[v, mi, 6] = 1e300
             for j in range(fold.shape[1]):
@@ -328,7 +348,8 @@ def build_numba(shape):
                     kv = k0 if stage == 0 else (k1 if stage == 3 else kh)
                     dense_rhs(GP, KR, CR, FR, p, ys, yds, kv, b, d, r, F, acc)
                     if stage == 0 and kk >= TS:
-                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r)
+                        reduce(v, kk - TS, S, d, F, f0, b, dstat, dprev, stats, fold, poinc, r, p, kv, h, rprev,
+                               kprev)
                     wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
                     c = h if stage == 2 else 0.5 * h
                     for i in range(r_dim):
@@ -342,6 +363,7 @@ def build_numba(shape):
                 for mi in range(m):
                     k0[mi] = k1[mi]
             dense_rhs(GP, KR, CR, FR, p, y, yd, k0, b, d, r, F, acc)
+            interior(v, p, d, r, k0, h, b, f0, dprev, rprev, kprev, stats)
             for mi in range(m):
                 poinc[v, P - 1, mi, 0] = d[mi]
                 poinc[v, P - 1, mi, 1] = r[mi]
@@ -403,12 +425,19 @@ def run_numpy(shape, pr, z0, S, T, P):
         acc -= (gv * F[:, :, None]).reshape(V, -1) @ scat
         return d, r, F, acc * minv
 
+    def interior(d0, r0, k0_, d1, r1, k1_):
+        # The engine's interpolated points of the step (docs/model.md (5.22)), damper everywhere.
+        from herringbone.integrate.metrics import interpolated_force_points
+        for F_, _D in interpolated_force_points(d0, r0, d1, r1, k0_, k1_, h, b, cm, True):
+            stats[:, :, 0] = np.maximum(stats[:, :, 0], F_ / f0)
+            stats[:, :, 1] = np.minimum(stats[:, :, 1], F_ / f0)
+
     stats = np.zeros((V, m, 9))
     stats[:, :, 0] = stats[:, :, 5] = -1e300
     stats[:, :, 1] = stats[:, :, 6] = 1e300
     harm = np.zeros((V, m, L_HARM, Q_SUB), dtype=complex)
     poinc = np.zeros((V, P, m, 2))
-    dprev = None
+    dprev = rprev = kprev = None
     k0 = stiff(0.0)
     TS = T * S
     fold = [np.zeros((V, m, (qi + 1) * S)) for qi in range(Q_SUB)]
@@ -430,7 +459,8 @@ def run_numpy(shape, pr, z0, S, T, P):
                 sp, bk = interval_fractions(dprev, d, b)   # b per variant broadcasts as (V, 1)
                 stats[:, :, 7] += sp
                 stats[:, :, 8] += bk
-            dprev = d
+                interior(dprev, rprev, kprev, d, r, k0)
+            dprev, rprev, kprev = d, r, k0
             dev = d - dstat       # folded DFT, as the engine: sums per residue of rk mod q S
             for qi in range(Q_SUB):
                 fold[qi][:, :, rk % ((qi + 1) * S)] += dev
@@ -445,6 +475,8 @@ def run_numpy(shape, pr, z0, S, T, P):
         x = x + h / 6.0 * (xd + 2 * xd2 + 2 * xd3 + xd4)
         xd = xd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
         k0 = k1
+    d, r, _F, _a = rhs(x, xd, k0)
+    interior(dprev, rprev, kprev, d, r, k0)
     for qi in range(Q_SUB):
         rr = np.arange((qi + 1) * S)
         ph = np.exp(-2j * np.pi * np.outer(np.arange(1, L_HARM + 1), rr) / ((qi + 1) * S))   # (L, q S)
@@ -546,9 +578,42 @@ def build_jax(shape, S: int, T: int, P: int):
 
         x, xd, k0 = lax.fori_loop(0, T * S, transient, (z0[:n], z0[n:], ktab[0]))
 
+        def points(d0, r0, q0, d1, r1, q1):
+            # The engine's interpolated points of the step (docs/model.md (5.22)), the same operations.
+            a1 = h * r0
+            a2 = 3.0 * (d1 - d0) - h * (2.0 * r0 + r1)
+            a3 = 2.0 * (d0 - d1) + h * (r0 + r1)
+            kmean = 0.5 * (q0 + q1)
+            ch = cm / h
+            A = 3.0 * kmean * a3
+            B = 2.0 * kmean * a2 + 6.0 * ch * a3
+            C = kmean * a1 + 2.0 * ch * a2
+            qq = -0.5 * (B + jnp.where(B >= 0.0, 1.0, -1.0) * jnp.sqrt(jnp.maximum(B * B - 4.0 * A * C, 0.0)))
+            out = []
+            for th in (jnp.where(A != 0.0, qq / jnp.where(A != 0.0, A, 1.0), 0.0),
+                       jnp.where(qq != 0.0, C / jnp.where(qq != 0.0, qq, 1.0), 0.0),
+                       jnp.where(a3 != 0.0, -a2 / jnp.where(a3 != 0.0, 3.0 * a3, 1.0), 0.0)):
+                th = jnp.clip(th, 0.0, 1.0)
+                D = d0 + th * (a1 + th * (a2 + th * a3))
+                Dt = (a1 + th * (2.0 * a2 + 3.0 * th * a3)) / h
+                out.append((cm * Dt + (q0 + (q1 - q0) * th) * (D - jnp.clip(D, -b, b))) / f0)
+            f_start = (cm * r0 + q0 * (d0 - jnp.clip(d0, -b, b))) / f0
+            for level in (b, -b):            # the contact side's force where delta crosses +-b
+                cross = (d0 - level) * (d1 - level) < 0.0
+                th = jnp.where(cross, (level - d0) / jnp.where(d1 != d0, d1 - d0, 1.0), 0.0)
+                gs = a1 + th * (2.0 * a2 + 3.0 * th * a3)
+                g = d0 + th * (a1 + th * (a2 + th * a3)) - level
+                th = jnp.clip(jnp.where(cross & (gs != 0.0), th - g / jnp.where(gs != 0.0, gs, 1.0), th), 0.0, 1.0)
+                out.append(jnp.where(cross, cm * (a1 + th * (2.0 * a2 + 3.0 * th * a3)) / h / f0, f_start))
+            hi, lo = out[0], out[0]
+            for o in out[1:]:
+                hi, lo = jnp.maximum(hi, o), jnp.minimum(lo, o)
+            return hi, lo
+
         def record(rk, c):
-            x, xd, k0, stats, fold, poinc, dprev = c
+            x, xd, k0, stats, fold, poinc, dprev, rprev, kprev = c
             x1, xd1, k1, d, r, F = step(T * S + rk, x, xd, k0)
+            pmax, pmin = points(dprev, rprev, kprev, d, r, k0)
             kv = F / f0
             dd = d - dprev
             flat = dd == 0.0
@@ -558,7 +623,9 @@ def build_jax(shape, S: int, T: int, P: int):
             bk = jnp.where(flat, (dprev < -b) * 1.0, jnp.where(dd > 0.0, tb, 1.0 - tb))
             un = jnp.where(flat, (dprev < b) * 1.0, jnp.where(dd > 0.0, tu, 1.0 - tu))
             first = rk == 0
-            stats = jnp.stack([jnp.maximum(stats[:, 0], kv), jnp.minimum(stats[:, 1], kv), stats[:, 2] + kv,
+            kv_hi = jnp.where(first, kv, jnp.maximum(kv, pmax))
+            kv_lo = jnp.where(first, kv, jnp.minimum(kv, pmin))
+            stats = jnp.stack([jnp.maximum(stats[:, 0], kv_hi), jnp.minimum(stats[:, 1], kv_lo), stats[:, 2] + kv,
                                stats[:, 3] + kv * kv, stats[:, 4], jnp.maximum(stats[:, 5], d),
                                jnp.minimum(stats[:, 6], d),
                                stats[:, 7] + jnp.where(first, 0.0, jnp.maximum(un - bk, 0.0)),
@@ -569,13 +636,16 @@ def build_jax(shape, S: int, T: int, P: int):
             at = jnp.maximum(rk // S - 1, 0)
             put = (rk > 0) & (rk % S == 0)
             poinc = poinc.at[at].set(jnp.where(put, jnp.stack([d, r], axis=1), poinc[at]))
-            return x1, xd1, k1, stats, fold, poinc, d
+            return x1, xd1, k1, stats, fold, poinc, d, r, k0
 
         big = 1e300
         stats0 = jnp.zeros((m, 9)).at[:, 0].set(-big).at[:, 1].set(big).at[:, 5].set(-big).at[:, 6].set(big)
-        carry = (x, xd, k0, stats0, jnp.zeros((n_fold, m)), jnp.zeros((P, m, 2)), jnp.zeros(m))
-        x, xd, k0, stats, fold, poinc, _ = lax.fori_loop(0, P * S, record, carry)
+        carry = (x, xd, k0, stats0, jnp.zeros((n_fold, m)), jnp.zeros((P, m, 2)), jnp.zeros(m), jnp.zeros(m),
+                 jnp.zeros(m))
+        x, xd, k0, stats, fold, poinc, dprev, rprev, kprev = lax.fori_loop(0, P * S, record, carry)
         d, r, _ = forces(x, xd, k0)
+        pmax, pmin = points(dprev, rprev, kprev, d, r, k0)
+        stats = stats.at[:, 0].max(pmax).at[:, 1].min(pmin)
         poinc = poinc.at[P - 1].set(jnp.stack([d, r], axis=1))
         harm = jnp.stack([jnp.asarray(phasors[qi]) @ fold[rows_q[qi]:rows_q[qi] + (qi + 1) * S]
                           for qi in range(Q_SUB)], axis=-1)          # (L, m, Q)
@@ -767,11 +837,19 @@ def flops_dense(shape, S, T, P) -> float:
     return stages + stiff_flops(shape, S, T, P) + reduction_flops(m, S, T, P)
 
 
+# The interpolated points of one step and mesh (docs/model.md (5.22)): the cubic's and the quadratic's
+# coefficients 23, the three stationary points 10 (a square root and three divisions counted one each),
+# per point the clamp, the cubic, its slope, the stiffness and the force 21, per crossing of +-b the
+# chord, one Newton step and the slope 22, and the ten extreme updates.
+POINT_FLOPS = 23 + 10 + 3 * 21 + 2 * 22 + 10
+
+
 def reduction_flops(m, S, T, P) -> float:
     """Record-window reductions per step, amortised over T + P periods: per sample the Kv and deflection
-    statistics, the contact fractions and Q folded sums per mesh; once per variant the DFT of the
+    statistics with the interpolated points of its step, the contact fractions and Q folded sums per
+    mesh; once per variant the DFT of the
     folded sums (S Q (Q + 1) / 2 residues x L harmonics x m complex products, and the phasor powers)."""
-    per_sample = m * (8 + 12) + m * Q_SUB * 2
+    per_sample = m * (8 + 12) + m * Q_SUB * 2 + m * POINT_FLOPS
     dft = S * Q_SUB * (Q_SUB + 1) // 2 * L_HARM * (4 * m + 6)
     return P / (T + P) * per_sample + dft / ((T + P) * S)
 

@@ -71,9 +71,11 @@ def build_numba_translational(shape, harmonics: int, subharmonics: int):
     """run(pr, z0, S, T, P, stats, harm, poinc, fold, tout): prange over variants, RK4 with k(t)
     tabulated once per variant at the 2 S + 1 stage times of a mesh period (as the engine)."""
     import numba as nb
+    from step_points import build_step_extremes
 
     from herringbone.integrate.kernels.rk4 import param_layout
 
+    step_extremes = build_step_extremes()
     lay = param_layout(shape)
     O = {k: v[0] for k, v in lay.items()}
     n, m, NT = shape.n, shape.m, shape.n_terms
@@ -171,7 +173,23 @@ def build_numba_translational(shape, harmonics: int, subharmonics: int):
         return max(un - bk, 0.0), bk
 
     @nb.njit(inline="always", fastmath=True)
-    def reduce(v, rk, S, p, x, xd, d, dc, F, f0, b, dprev, cprev, stats, fold, poinc, r, tout, fs):
+    def interior(v, p, d, dc, r, kv, h, b, da, f0, dprev, cprev, rprev, kprev, stats):
+        # docs/model.md (5.22): the drive flank's points where the coast flank is out of contact
+        for mi in range(m):
+            if cprev[mi] >= -b and dc[mi] >= -b:
+                hi, lo = step_extremes(dprev[mi], rprev[mi], kprev[mi], d[mi], r[mi], kv[mi], h, b, p[o_cm + mi],
+                                       da != 0.0, True)
+                stats[v, mi, 0] = max(stats[v, mi, 0], hi / f0)
+                stats[v, mi, 1] = min(stats[v, mi, 1], lo / f0)
+
+    @nb.njit(inline="always", fastmath=True)
+    def reduce(v, rk, S, p, x, xd, d, dc, F, f0, b, dprev, cprev, stats, fold, poinc, r, tout, fs, kv, h, da,
+               rprev, kprev):
+        if rk > 0:
+            interior(v, p, d, dc, r, kv, h, b, da, f0, dprev, cprev, rprev, kprev, stats)
+        for mi in range(m):
+            rprev[mi] = r[mi]
+            kprev[mi] = kv[mi]
         for mi in range(m):
             kvv = F[mi] / f0
             stats[v, mi, 0] = max(stats[v, mi, 0], kvv)
@@ -250,6 +268,7 @@ def build_numba_translational(shape, harmonics: int, subharmonics: int):
             k0 = np.empty(m); kh = np.empty(m); k1 = np.empty(m)
             d = np.empty(m); dc = np.empty(m); r = np.empty(m); F = np.empty(m)
             dprev = np.zeros(m); cprev = np.zeros(m); fs = np.zeros(max(nsup, 1))
+            rprev = np.zeros(m); kprev = np.zeros(m)
             for mi in range(m):
                 stats[v, mi, 0] = -BIG; stats[v, mi, 1] = BIG; stats[v, mi, 5] = -BIG; stats[v, mi, 6] = BIG
             for gi in range(ngrp):
@@ -278,7 +297,7 @@ def build_numba_translational(shape, harmonics: int, subharmonics: int):
                     rhs(p, xs, xds, kv, b, da, d, dc, r, F, acc)
                     if stage == 0 and kk >= TS:
                         reduce(v, kk - TS, S, p, x, xd, d, dc, F, f0, b, dprev, cprev, stats, fold, poinc, r,
-                               tout, fs)
+                               tout, fs, kv, h, da, rprev, kprev)
                     wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
                     c = h if stage == 2 else 0.5 * h
                     for i in range(n):
@@ -292,6 +311,7 @@ def build_numba_translational(shape, harmonics: int, subharmonics: int):
                 for mi in range(m):
                     k0[mi] = k1[mi]
             rhs(p, x, xd, k0, b, da, d, dc, r, F, acc)
+            interior(v, p, d, dc, r, k0, h, b, da, f0, dprev, cprev, rprev, kprev, stats)
             for mi in range(m):
                 poinc[v, P - 1, mi, 0] = d[mi]
                 poinc[v, P - 1, mi, 1] = r[mi]

@@ -269,13 +269,16 @@ def test_f32_agrees_with_f64(paper):
 
 
 def test_time_series_and_previous_state(paper):
-    """The decimated series of a chosen row reproduces the on-the-fly peak Kv (every step kept), and a
-    run continued from a neighbour's end state (initial_state: previous) equals the longer run."""
+    """The decimated series of a chosen row (every step kept) bounds the on-the-fly peak Kv from below:
+    the peak also takes the interpolated points between the samples (docs/model.md (5.22)), so it is
+    the largest sample or a little above it; and a run continued from a neighbour's end state
+    (initial_state: previous) equals the longer run."""
     st = RunSettings(transient_periods=20, record_periods=12, steps_per_period=64)
     a = run_batch([paper, paper.replace(speed_rpm=7000.0)], st, time_series_rows=[1])
     ser = a.series[1]
     assert 0 not in a.series and ser["kv"].shape == (12 * 64, 12)
-    np.testing.assert_array_equal(ser["kv"].max(axis=0), a.per_mesh["kv_max"][1])
+    assert np.all(a.per_mesh["kv_max"][1] >= ser["kv"].max(axis=0))
+    np.testing.assert_allclose(a.per_mesh["kv_max"][1], ser["kv"].max(axis=0), rtol=5e-4)
     np.testing.assert_allclose(ser["force_n"], ser["kv"] * a.models[1].F0)
     cont = run_batch([paper], RunSettings(initial_state="previous", transient_periods=0, record_periods=12,
                                           steps_per_period=64), initial_states=[a.final_state(0)])

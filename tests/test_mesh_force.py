@@ -115,3 +115,56 @@ def test_kernel_and_numpy_two_flank_force_agree(precision, damp_always):
     tol = 1e-5 if precision == "f32" else 1e-14
     np.testing.assert_allclose(out[:, 0], fd, rtol=tol, atol=tol * B * k)
     np.testing.assert_allclose(out[:, 1], fc, rtol=tol, atol=tol * B * k)
+
+
+def test_interpolated_points_find_a_damped_harmonic_force_peak_between_coarse_samples():
+    """For delta = d_m + A cos(w t), always in contact, F = k (delta - b) + c delta' peaks at
+    k (d_m - b) + A sqrt(k^2 + c^2 w^2). With the peak midway between two samples the samples miss it by
+    1 - cos(pi / n) of the amplitude (n samples per period, second order); the interpolated points of
+    docs/model.md (5.22) (the force of delta's cubic Hermite interpolant at its stationary points) find
+    it at fourth order: the error falls 16-fold per halved step."""
+    from herringbone.integrate.metrics import interpolated_force_points
+
+    A, w, k, c, b = 30e-6, 2 * np.pi * 1000.0, 2e8, 4e3, 5e-6
+    d_mean = 60e-6
+    amp = A * np.hypot(k, c * w)
+    exact = k * (d_mean - b) + amp
+    t_peak = (2 * np.pi - np.arctan2(c * w, k)) / w
+    errors = []
+    for n in (16, 32, 64):
+        t = t_peak - 0.5e-3 + (np.arange(n + 1) + 0.5) * 1e-3 / n
+        d = d_mean + A * np.cos(w * t)
+        r = -A * w * np.sin(w * t)
+        sampled = (c * r + k * (d - b)).max()
+        points = interpolated_force_points(d[:-1], r[:-1], d[1:], r[1:], k, k, t[1] - t[0], b, c, True)
+        found = max(sampled, *(F.max() for F, _D in points))
+        assert (exact - sampled) / amp == pytest.approx(1 - np.cos(np.pi / n), rel=1e-6)
+        errors.append(abs(found - exact) / amp)
+    assert errors[0] < 1e-4
+    assert errors[0] / errors[1] > 14 and errors[1] / errors[2] > 14
+
+
+def test_interpolated_points_find_the_contact_side_force_where_the_teeth_separate():
+    """With the damper in contact only, a tooth pair that separates (delta falling through b) leaves
+    contact with F = c delta' < 0, a value between two samples at a kink of the force. The crossing
+    point of docs/model.md (5.22) (the interpolant's crossing of b, one Newton step from the chord's)
+    finds that smallest force to 2e-4 of c |delta'| at 16 samples per period, and at third order (the
+    interpolant's slope); the samples miss it by more than 5 %."""
+    from herringbone.integrate.metrics import interpolated_force_points
+
+    A, w, k, c, b = 10e-6, 2 * np.pi * 1000.0, 2e8, 4e3, 5e-6
+    d_mean = 8e-6
+    t_cross = np.arccos((b - d_mean) / A) / w               # delta = b, falling
+    exact = c * (-A * w * np.sin(w * t_cross))
+    errors = []
+    for n in (16, 32):
+        t = t_cross - 0.37e-3 / n + np.arange(n + 1) * 1e-3 / n   # the crossing inside a step, off its ends
+        d = d_mean + A * np.cos(w * t)
+        r = -A * w * np.sin(w * t)
+        sampled = np.where(np.abs(d) > b, c * r, 0.0) + k * (d - np.clip(d, -b, b))
+        points = interpolated_force_points(d[:-1], r[:-1], d[1:], r[1:], k, k, t[1] - t[0], b, c, False)
+        found = min(sampled.min(), *(F.min() for F, _D in points))
+        assert sampled.min() - exact > 0.05 * abs(exact)
+        errors.append(abs(found - exact) / abs(exact))
+    assert errors[0] < 2e-4
+    assert errors[0] / errors[1] > 6

@@ -113,22 +113,49 @@ def test_ensemble_equals_the_numpy_reference_at_equal_split_steps(case, spur_pai
         assert ref.row["regime"] != "no_impact"
 
 
+PAIR_CASES = {  # speed_rpm, te_amplitude_um: the contact regimes of the spur pair (docs/validation.md)
+    "no_impact": (6000.0, 0.0),
+    "no_impact_te": (6000.0, 10.0),
+    "single_sided": (12000.0, 0.0),
+    "single_sided_te": (14000.0, 5.0),
+    "double_sided": (12000.0, 10.0),
+}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["pair_spur", "paper2016_spur"])
-def test_default_steps_give_converged_peaks_on_spur_sets(name, spur_pair, spur_planetary):
-    """At the default steps per period, peak Kv is within 3e-4 of its value at 8 times the steps (itself
-    converged to 1e-8 there); kv_min within 3e-3 on the pair (the sampling of its smooth trough at 77
-    steps) and 1e-4 on the planetary set."""
-    gs = spur_pair if name == "pair_spur" else spur_planetary
-    base = run_batch([gs], RunSettings())
+def test_default_steps_give_converged_peaks_on_the_spur_pair_in_every_contact_regime(spur_pair):
+    """At the default steps per period (128 for a set whose stiffness jumps, docs/model.md (5.1)), peak Kv
+    is within 3e-4 and kv_min within 1e-3 of their values at 2 464 steps, without impacts and with
+    single- and double-sided impacts, where the force has kinks no step meets; the contact regime is
+    the converged one. Before, 77 (64 at 12 000 r/min) steps and peaks of the samples alone gave a
+    kv_min 2.8e-3 high in the smooth trough at 6 000 r/min and peaks 2.5e-3 and 4.1e-3 low with impacts."""
+    sets = [spur_pair.replace(speed_rpm=sp, te_amplitude_um=te) for sp, te in PAIR_CASES.values()]
+    st = RunSettings(transient_periods=300, record_periods=24)
+    base = run_batch(sets, st)
+    fine = run_batch(sets, dataclasses.replace(st, steps_per_period=2464))
+    assert all(r.steps_per_period == 128 for r in base.runs)
+    regimes = [r["regime"] for r in fine.rows()]
+    assert regimes == [name.removesuffix("_te") for name in PAIR_CASES]
+    for v, name in enumerate(PAIR_CASES):
+        assert base.status[v] == fine.status[v] == "ok"
+        dpeak = base.per_mesh["kv_max"][v].max() - fine.per_mesh["kv_max"][v].max()
+        dlow = base.per_mesh["kv_min"][v].min() - fine.per_mesh["kv_min"][v].min()
+        assert abs(dpeak) < 3e-4, (name, dpeak)
+        assert abs(dlow) < 1e-3, (name, dlow)
+    assert [r["regime"] for r in base.rows()] == regimes
+
+
+@pytest.mark.slow
+def test_default_steps_give_converged_peaks_on_the_spur_planetary_set(spur_planetary):
+    """The paper's set with straight teeth at its default steps (290, from its highest mode): peak Kv within
+    3e-4 and kv_min within 1e-4 of 8 times the steps, the same contact regime."""
+    base = run_batch([spur_planetary], RunSettings())
     S, T = base.runs[0].steps_per_period, base.runs[0].transient_periods
-    fine = run_batch([gs], RunSettings(steps_per_period=8 * S, transient_periods=T))
+    fine = run_batch([spur_planetary], RunSettings(steps_per_period=8 * S, transient_periods=T))
     for b in (base, fine):
         assert b.status[0] == "ok"
-    peak = [b.per_mesh["kv_max"][0].max() for b in (base, fine)]
-    low = [b.per_mesh["kv_min"][0].min() for b in (base, fine)]
-    assert abs(peak[0] - peak[1]) < 3e-4
-    assert abs(low[0] - low[1]) < (3e-3 if name == "pair_spur" else 1e-4)
+    assert abs(base.per_mesh["kv_max"][0].max() - fine.per_mesh["kv_max"][0].max()) < 3e-4
+    assert abs(base.per_mesh["kv_min"][0].min() - fine.per_mesh["kv_min"][0].min()) < 1e-4
     assert base.rows()[0]["regime"] == fine.rows()[0]["regime"]
 
 

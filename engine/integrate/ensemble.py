@@ -243,7 +243,8 @@ class BatchResult:
 def resolve_for(model: Model, settings: RunSettings) -> ResolvedRun:
     """Steps from the highest natural frequency, transient from the slowest modal decay (docs/model.md (5.1), (5.2))."""
     modes = modal_analysis(model)
-    return resolve_run(settings, model.T_m, max(m.frequency_hz for m in modes), slowest_decay_rate(modes))
+    return resolve_run(settings, model.T_m, max(m.frequency_hz for m in modes), slowest_decay_rate(modes),
+                       has_jumps(model))
 
 
 def kernel_shape_of(model: Model, *, n_terms: int, harmonics: int, subharmonics: int, precision: str,

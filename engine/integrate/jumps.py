@@ -58,3 +58,20 @@ def step_cuts(bases: np.ndarray, r: int, steps_per_period: int) -> tuple[list[fl
     end = bool(np.any(np.abs(pos - 1.0) <= JUMP_TOL) or np.any(np.abs(pos + S - 1.0) <= JUMP_TOL))
     start = bool(np.any((pos > 0.0) & (pos <= JUMP_TOL)))
     return out, end, bool(out) or end or start
+
+
+def steps_touching_jumps(model, steps_per_period: int) -> np.ndarray:
+    """(S, meshes) bool: whether step r of S meets a stiffness jump of that half-mesh, inside it or on
+    either end (within :data:`JUMP_TOL`). The force of such a mesh jumps within the step, so the
+    interpolated Kv extremes of docs/model.md (5.22) skip it (its one-sided forces at the jump are
+    peaks already, (5.21)); the kernels make the same test."""
+    S = float(steps_per_period)
+    r = np.arange(steps_per_period, dtype=float)[:, None]
+    out = np.zeros((steps_per_period, len(model.delays)), dtype=bool)
+    for mi, kind in enumerate(np.asarray(model.kind_index)):
+        for w in model.waveforms[int(kind)].jumps:
+            v = float(model.delays[mi]) + w
+            pos = (v - math.floor(v)) * S - r[:, 0]
+            for p in (pos, pos + S, pos - S):
+                out[:, mi] |= (p >= -JUMP_TOL) & (p <= 1.0 + JUMP_TOL)
+    return out

@@ -3,13 +3,16 @@
 The definitions here are the contract that every integrator (the numpy reference, the Taichi kernels)
 implements: samples at the start of each of the P*S fixed steps of the record window, means by the
 rectangle rule (exact trapezoid for a periodic window), contact-regime fractions time-weighted with the
-crossing times located by linear interpolation of delta within each step, harmonic amplitudes
-a = 2 |c| of the single-sided DFT of delta at l f_m / q.
+crossing times located by linear interpolation of delta within each step, Kv extremes that also take
+the cubic Hermite interpolant of delta between the samples at its force's stationary points (5.22),
+harmonic amplitudes a = 2 |c| of the single-sided DFT of delta at l f_m / q.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from herringbone.model.mesh_force import mesh_force
 
 PER_MESH_METRICS = ("kv_max", "kv_min", "kv_mean", "kv_rms", "kv_back_max", "dpp_um", "sep_frac", "back_frac")
 PER_KIND_METRICS = ("kv_max", "kv_peak_mean", "kv_mean", "kv_rms", "kv_min", "kv_back_max", "dpp_um",
@@ -35,6 +38,54 @@ def interval_fractions(d0: np.ndarray, d1: np.ndarray, b: float) -> tuple[np.nda
     sep = under_b - back
     return np.maximum(sep, 0.0), back
 
+
+
+def interpolated_force_points(d0, r0, d1, r1, k0, k1, h, b, c, damping_always: bool):
+    """The mesh force at the points of one step, docs/model.md (5.22), where the force of the cubic Hermite
+    interpolant of delta (values d0, d1 and rates r0, r1 at the step's ends) is stationary, in contact
+    (two) and in the gap (the damper's, at the inflection), and where the interpolant crosses +b and -b
+    (the contact side's force there, with the deflection returned as +-b itself; without a crossing the
+    step's start): five (F, D) pairs, each a force and its deflection, broadcast over the inputs.
+
+    The stiffness within the step is linear between k0 and k1; ``h`` is the step in the units the rates
+    are per (any consistent set of units gives the same forces). The points are clamped to the step, so
+    each is a point of the interpolant (or the contact side's limit at a crossing): a Kv extreme that
+    takes them moves towards the interpolant's extreme, never beyond it. The kernels do the same
+    operations."""
+    d0, r0, d1, r1 = (np.asarray(a, dtype=float) for a in (d0, r0, d1, r1))
+    k0, k1 = np.asarray(k0, dtype=float), np.asarray(k1, dtype=float)
+    a1 = h * r0
+    a2 = 3.0 * (d1 - d0) - h * (2.0 * r0 + r1)
+    a3 = 2.0 * (d0 - d1) + h * (r0 + r1)
+    km = 0.5 * (k0 + k1)
+    ch = c / h
+    A = 3.0 * km * a3
+    B = 2.0 * km * a2 + 6.0 * ch * a3
+    C = km * a1 + 2.0 * ch * a2
+    disc = np.maximum(B * B - 4.0 * A * C, 0.0)
+    qq = -0.5 * (B + np.where(B >= 0.0, 1.0, -1.0) * np.sqrt(disc))
+    th1 = np.where(A != 0.0, qq / np.where(A != 0.0, A, 1.0), 0.0)
+    th2 = np.where(qq != 0.0, C / np.where(qq != 0.0, qq, 1.0), 0.0)
+    th3 = np.where(a3 != 0.0, -a2 / np.where(a3 != 0.0, 3.0 * a3, 1.0), 0.0)
+    out = []
+    for th in (th1, th2, th3):
+        th = np.minimum(np.maximum(th, 0.0), 1.0)
+        D = d0 + th * (a1 + th * (a2 + th * a3))
+        Dt = (a1 + th * (2.0 * a2 + 3.0 * th * a3)) / h
+        out.append((mesh_force(D, Dt, k0 + (k1 - k0) * th, b, c, damping_always), D))
+    f_start = mesh_force(d0, r0, k0, b, c, damping_always)
+    dd = d1 - d0
+    for level in (b, -b):
+        # where delta crosses +-b: the contact side's force c D_theta / h (the spring's is zero there)
+        cross = (d0 - level) * (d1 - level) < 0.0
+        th = np.where(cross, (level - d0) / np.where(dd != 0.0, dd, 1.0), 0.0)
+        g = d0 + th * (a1 + th * (a2 + th * a3)) - level
+        gs = a1 + th * (2.0 * a2 + 3.0 * th * a3)
+        th = np.where(cross & (gs != 0.0), th - g / np.where(gs != 0.0, gs, 1.0), th)     # one Newton step
+        th = np.minimum(np.maximum(th, 0.0), 1.0)
+        Dt = (a1 + th * (2.0 * a2 + 3.0 * th * a3)) / h
+        out.append((np.where(cross, c * Dt, f_start), np.where(cross, level, d0)))
+    return tuple(out)
 
 
 def two_flank_interval_fractions(d0: np.ndarray, d1: np.ndarray, c0: np.ndarray, c1: np.ndarray,

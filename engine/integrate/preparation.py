@@ -197,10 +197,11 @@ class Preparation:
             if spec is None:
                 spec = self._spectral[sk] = _decay_and_fmax(mdl)
             f_max, decay = spec
-            key = (st, mdl.T_m, f_max, decay)
+            jumps = has_jumps(mdl)
+            key = (st, mdl.T_m, f_max, decay, jumps)
             run = self._resolved.get(key)
             if run is None:
-                run = self._resolved[key] = resolve_run(st, mdl.T_m, f_max, decay)
+                run = self._resolved[key] = resolve_run(st, mdl.T_m, f_max, decay, jumps)
             runs.append(run)
         return runs
 

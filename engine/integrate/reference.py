@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from herringbone.integrate.jumps import has_jumps, jump_bases, step_cuts
+from herringbone.integrate.jumps import has_jumps, jump_bases, step_cuts, steps_touching_jumps
 from herringbone.integrate.metrics import (
     detect_period,
+    interpolated_force_points,
     interval_fractions,
     kind_columns,
     mesh_columns,
@@ -54,7 +55,8 @@ class ReferenceResult:
 
 def resolve_for(model: Model, settings: RunSettings) -> ResolvedRun:
     modes = modal_analysis(model)
-    return resolve_run(settings, model.T_m, max(m.frequency_hz for m in modes), slowest_decay_rate(modes))
+    return resolve_run(settings, model.T_m, max(m.frequency_hz for m in modes), slowest_decay_rate(modes),
+                       has_jumps(model))
 
 
 def initial_state(model: Model, how: str, previous: tuple[np.ndarray, np.ndarray] | None = None):
@@ -239,6 +241,20 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
         sep_i, back_i = interval_fractions(delta[:-1], delta[1:], b)
     back_force = np.where(coast[:-1] < -b, force[:-1], np.inf)
     kv_peaks = kv
+    # Between the samples: the force of delta's cubic Hermite interpolant at its stationary points
+    # (docs/model.md (5.22)), except in a step where the mesh's own stiffness jumps (the one-sided forces
+    # at the jump below are its peaks there); translational: the drive flank's, where the coast flank is
+    # out of contact at both ends and the point is not in back-side contact.
+    skip = np.zeros((n_rec, model.n_meshes), dtype=bool)
+    if has_jumps(model):
+        skip = steps_touching_jumps(model, S)[k_glob[:-1] % S]
+    if tr:
+        skip |= (coast[:-1] < -b) | (coast[1:] < -b)
+    for fi, di in interpolated_force_points(delta[:-1], rate[:-1], delta[1:], rate[1:], k_t[:-1], k_t[1:],
+                                            h_t, b, model.c_mesh, model.damping_always):
+        off = skip | (di <= -b) if tr else skip
+        kv_peaks = np.concatenate([kv_peaks, np.where(off, kv, fi / model.F0)])
+        back_force = np.concatenate([back_force, np.where(~off & (di < -b), fi, np.inf)])
     if at_jumps:
         # The one-sided forces at the spur jumps of the record steps join the peaks (docs/model.md (5.21)).
         zj = np.array([a[0] for a in at_jumps])
@@ -256,7 +272,7 @@ def simulate_reference(gs: GearSet | Model, settings: RunSettings | None = None,
             rj = qdj @ model.G.T - edj
             sides = [mesh_force(dj, rj, model.stiffness_at_phase(np.array([a[i] for a in at_jumps])), b,
                                 model.c_mesh, model.damping_always) for i in (2, 3)]
-        kv_peaks = np.concatenate([kv, sides[0] / model.F0, sides[1] / model.F0])
+        kv_peaks = np.concatenate([kv_peaks, sides[0] / model.F0, sides[1] / model.F0])
         back_force = np.concatenate([back_force, np.where(dj < -b, sides[0], np.inf),
                                      np.where(dj < -b, sides[1], np.inf)])
     per_mesh = {

@@ -257,7 +257,7 @@ class ShootingResult:
     status_detail: list
     monodromy: np.ndarray            # (V, nr, nr)
     floquet: Floquet
-    kv_max: np.ndarray               # (V, m) per mesh, over the orbit (samples at step starts)
+    kv_max: np.ndarray               # (V, m) per mesh, over the orbit (step starts and the points of (5.22))
     kv_min: np.ndarray
     dpp_um: np.ndarray               # (V, m) deflection peak-to-peak
     stats: np.ndarray | None = None  # (V, m, batch.stats_width): the kernel's reductions over the orbit

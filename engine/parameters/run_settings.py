@@ -25,6 +25,7 @@ PRECISIONS = ("f64", "f32")
 MIN_TRANSIENT_PERIODS = 200        # docs/model.md (5.2): at least 200 mesh periods ...
 DECAY_TIME_CONSTANTS = 20.0        # ... and 20 / min(zeta_j omega_j) seconds
 MIN_STEPS_PER_PERIOD = 64
+MIN_STEPS_PER_PERIOD_SPUR = 128    # sets whose mesh stiffness jumps (spur teeth): docs/model.md (5.1)
 STEPS_PER_FASTEST_MODE = 32        # RK4 steps per period of the highest natural frequency
 # One default for every entry point (simulate, run_batch, studies): a chunk of 1 GB of kernel arrays
 # keeps a few thousand planetary variants in flight, and a study's chunk plan depends on it, so it is
@@ -195,17 +196,21 @@ def lcm_upto(q: int) -> int:
     return out
 
 
-def auto_steps_per_period(f_max_hz: float, T_m: float) -> int:
-    return max(MIN_STEPS_PER_PERIOD, int(math.ceil(STEPS_PER_FASTEST_MODE * f_max_hz * T_m)))
+def auto_steps_per_period(f_max_hz: float, T_m: float, stiffness_jumps: bool = False) -> int:
+    """docs/model.md (5.1): 32 steps per period of the highest mode, at least 64 per mesh period, or 128
+    where a mesh stiffness jumps (spur teeth), whose impacts' kinks need the finer step."""
+    floor = MIN_STEPS_PER_PERIOD_SPUR if stiffness_jumps else MIN_STEPS_PER_PERIOD
+    return max(floor, int(math.ceil(STEPS_PER_FASTEST_MODE * f_max_hz * T_m)))
 
 
 def default_transient_periods(decay_rate: float, T_m: float) -> int:
     return max(MIN_TRANSIENT_PERIODS, int(math.ceil(DECAY_TIME_CONSTANTS / decay_rate / T_m)))
 
 
-def resolve_run(settings: RunSettings, T_m: float, f_max_hz: float, decay_rate: float) -> ResolvedRun:
+def resolve_run(settings: RunSettings, T_m: float, f_max_hz: float, decay_rate: float,
+                stiffness_jumps: bool = False) -> ResolvedRun:
     """Apply the defaults of docs/model.md (5.1)-(5.3): transient from the slowest modal decay, record window a multiple
-    of lcm(1..Q), steps per period from the highest natural frequency."""
+    of lcm(1..Q), steps per period from the highest natural frequency (and whether a mesh stiffness jumps)."""
     notes = []
     needed = default_transient_periods(decay_rate, T_m)
     if settings.transient_periods is None:
@@ -224,7 +229,7 @@ def resolve_run(settings: RunSettings, T_m: float, f_max_hz: float, decay_rate: 
     if record < needed_points:
         notes.append(f"record window of {record} periods is too short to test periods up to "
                      f"{settings.period_max}; period is tested up to {record - 4}")
-    steps = settings.steps_per_period or auto_steps_per_period(f_max_hz, T_m)
+    steps = settings.steps_per_period or auto_steps_per_period(f_max_hz, T_m, stiffness_jumps)
     return ResolvedRun(steps_per_period=steps, transient_periods=transient, record_periods=record,
                        harmonics=settings.harmonics, subharmonics=settings.subharmonics,
                        period_max=min(settings.period_max, max(record - 4, 1)),

@@ -180,9 +180,56 @@ def mesh_functions(shape, real):
         _sep_c, back_c = interval(c0, c1, b)
         return ti.max(sep_d + back_d - back_c, 0.0), back_c
 
+    @ti.func
+    def force_points(d0, r0, d1, r1, k0, k1, hh, b, c, damp_always):
+        """The force of delta's cubic Hermite interpolant over one step at the three points where its force
+        is stationary (two in contact, the damper's in the gap) and where it crosses +b and -b (the contact
+        side's), docs/model.md (5.22): (F_1, D_1, ..., F_5, D_5), in f64, the operations of
+        metrics.interpolated_force_points. Branch-free, so that it vectorises across lanes."""
+        a1 = hh * r0
+        a2 = 3.0 * (d1 - d0) - hh * (2.0 * r0 + r1)
+        a3 = 2.0 * (d0 - d1) + hh * (r0 + r1)
+        km = 0.5 * (k0 + k1)
+        ch = c / hh
+        A = 3.0 * km * a3
+        B = 2.0 * km * a2 + 6.0 * ch * a3
+        C = km * a1 + 2.0 * ch * a2
+        disc = ti.max(B * B - 4.0 * A * C, 0.0)
+        qq = -0.5 * (B + ti.select(B >= 0.0, 1.0, -1.0) * ti.sqrt(disc))
+        th1 = ti.select(A != 0.0, qq / ti.select(A != 0.0, A, 1.0), 0.0)
+        th2 = ti.select(qq != 0.0, C / ti.select(qq != 0.0, qq, 1.0), 0.0)
+        th3 = ti.select(a3 != 0.0, -a2 / ti.select(a3 != 0.0, 3.0 * a3, 1.0), 0.0)
+        th1 = ti.min(ti.max(th1, 0.0), 1.0)
+        th2 = ti.min(ti.max(th2, 0.0), 1.0)
+        th3 = ti.min(ti.max(th3, 0.0), 1.0)
+        D1 = d0 + th1 * (a1 + th1 * (a2 + th1 * a3))
+        D2 = d0 + th2 * (a1 + th2 * (a2 + th2 * a3))
+        D3 = d0 + th3 * (a1 + th3 * (a2 + th3 * a3))
+        F1 = mesh_force(D1, (a1 + th1 * (2.0 * a2 + 3.0 * th1 * a3)) / hh, k0 + (k1 - k0) * th1, b, c, damp_always)
+        F2 = mesh_force(D2, (a1 + th2 * (2.0 * a2 + 3.0 * th2 * a3)) / hh, k0 + (k1 - k0) * th2, b, c, damp_always)
+        F3 = mesh_force(D3, (a1 + th3 * (2.0 * a2 + 3.0 * th3 * a3)) / hh, k0 + (k1 - k0) * th3, b, c, damp_always)
+        f_start = mesh_force(d0, r0, k0, b, c, damp_always)
+        F4, D4 = crossing(d0, d1, a1, a2, a3, b, hh, c, f_start)
+        F5, D5 = crossing(d0, d1, a1, a2, a3, -b, hh, c, f_start)
+        return F1, D1, F2, D2, F3, D3, F4, D4, F5, D5
+
+    @ti.func
+    def crossing(d0, d1, a1, a2, a3, level, hh, c, f_start):
+        # Where delta's interpolant crosses ``level`` (+-b): the contact side's force c D_theta / h, one
+        # Newton step from the chord's crossing; without a crossing, the step's start (F, d0).
+        dd = d1 - d0
+        cross = (d0 - level) * (d1 - level) < 0.0
+        th = ti.select(cross, (level - d0) / ti.select(dd != 0.0, dd, 1.0), 0.0)
+        g = d0 + th * (a1 + th * (a2 + th * a3)) - level
+        gs = a1 + th * (2.0 * a2 + 3.0 * th * a3)
+        th = ti.select(cross and gs != 0.0, th - g / ti.select(gs != 0.0, gs, 1.0), th)
+        th = ti.min(ti.max(th, 0.0), 1.0)
+        Dt = (a1 + th * (2.0 * a2 + 3.0 * th * a3)) / hh
+        return ti.select(cross, c * Dt, f_start), ti.select(cross, level, d0)
+
     return SimpleNamespace(mesh_force=mesh_force, interval2=interval2, non_finite=non_finite, non_finite64=non_finite64,
                            wave_ratio=wave_ratio, excitation=excitation, forces=forces, accel=accel, load=load,
-                           interval=interval)
+                           interval=interval, force_points=force_points)
 
 
 def translational_functions(shape, real, lanes: int, param_lanes: int):

@@ -280,6 +280,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     f = mesh_functions(shape, real)
     non_finite, non_finite64, wave_ratio, interval = f.non_finite, f.non_finite64, f.wave_ratio, f.interval
     mesh_force = f.mesh_force
+    force_points = f.force_points
     interval2 = f.interval2
     # Translational model (docs/model.md section 8): compile-time patterns, empty for the rotational one.
     TR = shape.translational
@@ -817,7 +818,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                    h: ti.template(), b64: ti.template(), bound_d: ti.template(), dcur: ti.template(),
                    dccur: ti.template(), rcur: ti.template(), d_prev: ti.template(), dc_prev: ti.template(),
                    x: ti.template(), xd: ti.template(), sts: ti.template(), st: ti.template(),
-                   st_tau: ti.template(), poinc: ti.template(), final: ti.template()):
+                   st_tau: ti.template(), poinc: ti.template(), final: ti.template(), kb: ti.template(),
+                   r_prev: ti.template(), k_prev: ti.template(), jtouch: ti.template(), cm: ti.template(),
+                   da: ti.template(), f0: ti.template()):
         # The end sample of a lane: closes its last contact interval (5.6), is its last section point
         # (5.9), is checked against the bounds of (5.12), and its state is the lane's final state.
         for l in range(W):
@@ -826,6 +829,12 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 jl = NRl[l] // Sl[l] - 1
                 for mi in ti.static(range(m)):
                     dm = ti.cast(dcur[mi * W + l], ti.f64)
+                    pts = jtouch[mi * W + l] == 0
+                    if ti.static(TR):
+                        pts = (pts and dc_prev[mi * W + l] >= -b64[l]
+                               and ti.cast(dccur[mi * W + l], ti.f64) >= -b64[l])
+                    step_points(mi * W + l, pts, rcur, kb, d_prev, r_prev, k_prev, dcur, h[l], b64[l],
+                                cm[mi * W + l], da[l], f0[l], sts)
                     sp, bk = interval(d_prev[mi * W + l], dm, b64[l])
                     if ti.static(TR):
                         sp, bk = interval2(d_prev[mi * W + l], dm, dc_prev[mi * W + l],
@@ -848,15 +857,23 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     @ti.func
     def sample_reductions(kk, act: ti.template(), TSl: ti.template(), f0: ti.template(), b64: ti.template(),
                           dcur: ti.template(), dccur: ti.template(), Fcur: ti.template(), d_prev: ti.template(),
-                          dc_prev: ti.template(), sts: ti.template()):
+                          dc_prev: ti.template(), sts: ti.template(), rcur: ti.template(), kb: ti.template(),
+                          r_prev: ti.template(), k_prev: ti.template(), jtouch: ti.template(), h: ti.template(),
+                          cm: ti.template(), da: ti.template()):
         # The running reductions of one record sample (herringbone.integrate.metrics): Kv and deflection
-        # extremes and sums (5.5), back-side Kv minimum, the contact-interval shares of the step that
-        # ends here (5.6); translational: the coast flank's back-side contact (8.10).
+        # extremes and sums (5.5), with the interpolated points of the step that ends here (5.22),
+        # back-side Kv minimum, the contact-interval shares of that step (5.6); translational: the coast
+        # flank's back-side contact (8.10).
         for mi in ti.static(range(m)):
             for l in range(W):
                 c = mi * W + l
                 on = act[l] == 1
                 first = kk == TSl[l]
+                pts = on and not first and jtouch[c] == 0
+                if ti.static(TR):
+                    # the drive flank's law alone: the coast flank out of contact at both ends (5.22)
+                    pts = pts and dc_prev[c] >= -b64[l] and ti.cast(dccur[c], ti.f64) >= -b64[l]
+                step_points(c, pts, rcur, kb, d_prev, r_prev, k_prev, dcur, h[l], b64[l], cm[c], da[l], f0[l], sts)
                 kv = ti.cast(Fcur[c], ti.f64) / f0[l]
                 dm = ti.cast(dcur[c], ti.f64)
                 bb = b64[l]
@@ -881,6 +898,56 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 sts[STAT_SEP_SUM * MW + c] += ti.select(on and not first, sp, 0.0)
                 sts[STAT_BACK_SUM * MW + c] += ti.select(on and not first, bk, 0.0)
                 d_prev[c] = ti.select(on, dm, d_prev[c])
+                r_prev[c] = ti.select(on, ti.cast(rcur[c], ti.f64), r_prev[c])
+                k_prev[c] = ti.select(on, ti.cast(kb[c], ti.f64), k_prev[c])
+
+    @ti.func
+    def step_points(c, on, rcur: ti.template(), kb: ti.template(), d_prev: ti.template(), r_prev: ti.template(),
+                    k_prev: ti.template(), dcur: ti.template(), hl, bb, cc, dal, f0l, sts: ti.template()):
+        # The Kv extremes of mesh-lane c take the forces of delta's Hermite interpolant over the step that
+        # ends at this sample, at its stationary points and its crossings of +-b (docs/model.md (5.22));
+        # kb's point 0 holds the stiffness of this sample.
+        F1, D1, F2, D2, F3, D3, F4, D4, F5, D5 = force_points(
+            d_prev[c], r_prev[c], ti.cast(dcur[c], ti.f64), ti.cast(rcur[c], ti.f64), k_prev[c],
+            ti.cast(kb[c], ti.f64), ti.cast(hl, ti.f64), bb, ti.cast(cc, ti.f64), dal)
+        kmax = sts[STAT_KV_MAX * MW + c]
+        kmin = sts[STAT_KV_MIN * MW + c]
+        bmin = sts[STAT_BACK_KV_MIN * MW + c]
+        kmax, kmin, bmin = with_point(kmax, kmin, bmin, F1, D1, on, bb, f0l)
+        kmax, kmin, bmin = with_point(kmax, kmin, bmin, F2, D2, on, bb, f0l)
+        kmax, kmin, bmin = with_point(kmax, kmin, bmin, F3, D3, on, bb, f0l)
+        kmax, kmin, bmin = with_point(kmax, kmin, bmin, F4, D4, on, bb, f0l)
+        kmax, kmin, bmin = with_point(kmax, kmin, bmin, F5, D5, on, bb, f0l)
+        sts[STAT_KV_MAX * MW + c] = kmax
+        sts[STAT_KV_MIN * MW + c] = kmin
+        sts[STAT_BACK_KV_MIN * MW + c] = bmin
+
+    @ti.func
+    def with_point(kmax, kmin, bmin, F_, D_, on, bb, f0l):
+        # (Kv max, min, back-side min) with one interpolated point of (5.22) where ``on``
+        kv_ = F_ / f0l
+        oni = on
+        if ti.static(TR):
+            oni = on and D_ > -bb                # the translational drive flank: no back-side point
+        return (ti.select(oni, ti.max(kmax, kv_), kmax), ti.select(oni, ti.min(kmin, kv_), kmin),
+                ti.select(oni and D_ < -bb, ti.min(bmin, kv_), bmin))
+
+    @ti.func
+    def touch_flags(jtouch: ti.template(), jph: ti.template(), rl: ti.template(), Sl: ti.template()):
+        # Whether the step starting now meets a stiffness jump of each half-mesh, inside it or on either
+        # end: herringbone.integrate.jumps.steps_touching_jumps, the same test.
+        for mi in ti.static(range(m)):
+            for l in range(W):
+                Sf = ti.cast(Sl[l], ti.f64)
+                t_ = 0
+                for j in ti.static(range(2)):
+                    ph = jph[(2 * mi + j) * W + l]
+                    pos = ph * Sf - ti.cast(rl[l], ti.f64)
+                    for sh in ti.static(range(3)):
+                        p_ = pos + (sh - 1) * Sf
+                        if ph >= 0.0 and p_ >= -JUMP_TOL and p_ <= 1.0 + JUMP_TOL:
+                            t_ = 1
+                jtouch[mi * W + l] = t_
 
     @ti.func
     def translational_reductions(act: ti.template(), f0: ti.template(), Fcur: ti.template(), x: ti.template(),
@@ -1186,6 +1253,9 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 sts = ti.Vector.zero(ti.f64, NS * MW)            # index stat MW + mesh W + lane
                 d_prev = ti.Vector.zero(ti.f64, m * W)
                 dc_prev = ti.Vector.zero(ti.f64, m * W)       # coast deflection (translational)
+                r_prev = ti.Vector.zero(ti.f64, m * W)        # rate and stiffness of the last record sample
+                k_prev = ti.Vector.zero(ti.f64, m * W)
+                jtouch = ti.Vector.zero(ti.i32, m * W)        # the last step met a jump of the half-mesh
                 tst = ti.Vector.zero(ti.f64, NTOB * W)        # translational reductions, index c W + lane
                 reset_reductions(slot, fold, Smax, sts, tst)
                 st = ti.Vector.zero(ti.i32, W)
@@ -1248,9 +1318,13 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                               vxs, vxds, stx, stv)
                         if stage == 0 and n_end > 0:
                             end_sample(kk, ENDl, NRl, Sl, rowl, h, b64, bound_d, dcur, dccur, rcur, d_prev,
-                                       dc_prev, x, xd, sts, st, st_tau, poinc, final)
+                                       dc_prev, x, xd, sts, st, st_tau, poinc, final, kb, r_prev, k_prev, jtouch,
+                                       cm, da, f0)
                         if stage == 0 and n_rec > 0:
-                            sample_reductions(kk, act, TSl, f0, b64, dcur, dccur, Fcur, d_prev, dc_prev, sts)
+                            sample_reductions(kk, act, TSl, f0, b64, dcur, dccur, Fcur, d_prev, dc_prev, sts, rcur,
+                                              kb, r_prev, k_prev, jtouch, h, cm, da)
+                            if ti.static(SPLIT):
+                                touch_flags(jtouch, jph, rl, Sl)
                             if ti.static(TR):
                                 translational_reductions(act, f0, Fcur, x, xd, sups0, supg, supk, supc, tst)
                             fold_sample(slot, fold, uni, Smax, act, Sl, rq, dcur, dstat)

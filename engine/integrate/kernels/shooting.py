@@ -77,6 +77,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     NP = len(pairs)
     f = mesh_functions(shape, real)
     non_finite, excitation, forces, accel, load = f.non_finite, f.excitation, f.forces, f.accel, f.load
+    force_points = f.force_points
     wave_ratio = f.wave_ratio
     SPLIT = shape.split_jumps
     NJ = 2 * m
@@ -125,6 +126,42 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 kv[mi] = ti.cast(km[mi] * wave_ratio(mid - delay[mi], wcode[kd], wea[kd], web[kd], wra[kd], wph[kd]),
                                  real)
         return kv, e, ed
+
+    @ti.func
+    def touches(jph: ti.template(), mi, r, S):
+        # herringbone.integrate.jumps.steps_touching_jumps for half-mesh mi and step r of S
+        t_ = 0
+        Sf = ti.cast(S, ti.f64)
+        for j in ti.static(range(2)):
+            ph = jph[2 * mi + j]
+            pos = ph * Sf - ti.cast(r, ti.f64)
+            for sh in ti.static(range(3)):
+                p_ = pos + (sh - 1) * Sf
+                if ph >= 0.0 and p_ >= -JUMP_TOL and p_ <= 1.0 + JUMP_TOL:
+                    t_ = 1
+        return t_
+
+    @ti.func
+    def step_points(stats: ti.template(), v, mi, dp, rp, kp, d, r, k, h, b, c, damp_always, f0):
+        # The forces of delta's Hermite interpolant over the step that ends here at its two stationary
+        # points join the Kv peaks (docs/model.md (5.22)), as in the ensemble kernel.
+        F1, D1, F2, D2, F3, D3, F4, D4, F5, D5 = force_points(dp, rp, ti.cast(d, ti.f64), ti.cast(r, ti.f64), kp,
+                                                              ti.cast(k, ti.f64), h, b, ti.cast(c, ti.f64),
+                                                              damp_always)
+        point_peak(stats, v, mi, F1, D1, b, f0)
+        point_peak(stats, v, mi, F2, D2, b, f0)
+        point_peak(stats, v, mi, F3, D3, b, f0)
+        point_peak(stats, v, mi, F4, D4, b, f0)
+        point_peak(stats, v, mi, F5, D5, b, f0)
+
+    @ti.func
+    def point_peak(stats: ti.template(), v, mi, F_, D_, b, f0):
+        oni = 1
+        if ti.static(TR):                          # the translational drive flank: no back-side point
+            oni = ti.select(D_ > -b, 1, 0)
+        if oni == 1:
+            stats[v, mi, SS_KV_MAX] = ti.max(stats[v, mi, SS_KV_MAX], F_ / f0)
+            stats[v, mi, SS_KV_MIN] = ti.min(stats[v, mi, SS_KV_MIN], F_ / f0)
 
     @ti.func
     def peaks(stats: ti.template(), v, F, d, f0):
@@ -255,6 +292,11 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
             c3 = ti.Vector.zero(real, m)
             kk = 0
             first = 1
+            dprev = ti.Vector.zero(ti.f64, m)       # deflection, rate and stiffness of the last sample
+            rprev = ti.Vector.zero(ti.f64, m)
+            kprev = ti.Vector.zero(ti.f64, m)
+            cprev = ti.Vector.zero(ti.f64, m)       # its coast deflection (translational)
+            tflag = ti.Vector.zero(ti.i32, m)       # its step met a jump of the half-mesh
             while kk < NSTEP:
                 for ev in range(1 - first, 3):
                     kv_, e_, ed_ = excitation((ti.cast(kk % S, ti.f64) + 0.5 * ev) * inv_S, delay, km, wcode, wea,
@@ -303,6 +345,8 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                         elif stage == 3:
                             ks, es, eds = k1, e1, ed1
                         d1 = ti.Vector.zero(real, m)
+                        rate1 = ti.Vector.zero(real, m)
+                        dcs = ti.Vector.zero(real, m)         # coast deflection (translational)
                         F1 = ti.Vector.zero(real, m)
                         acc = ti.Vector.zero(real, n)
                         out1 = ti.Vector.zero(real, m)
@@ -314,17 +358,33 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                             tr_orbit.rhs(acc, 0, 0, xs, xds, ks, 0, es, 0, eds, 0, gval, gcval, d0v, ktv, ctv, cm,
                                          bv, dav, d1, dc1, r1, F1)
                             acc = acc * minv
+                            rate1 = r1
+                            dcs = dc1
                             for mi in ti.static(range(m)):
                                 out1[mi] = ti.select(d1[mi] > b, 1.0, 0.0)
                                 outc[mi] = ti.select(dc1[mi] < -b, 1.0, 0.0)
                         else:
-                            d1, _rate, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
+                            d1, rate1, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)  # noqa: F841
                             out1 = ti.Vector([ti.select(ti.abs(d1[mi]) > b, 1.0, 0.0) for mi in ti.static(range(m))])
                             acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
                         if stage == 0:
                             o0 = out1
                             c0 = outc
                             if sa == 0.0:                       # a sample: the start of a step
+                                for mi in ti.static(range(m)):
+                                    pts = kk > 0 and tflag[mi] == 0
+                                    if ti.static(TR):
+                                        # the drive flank's law alone: the coast flank out of contact (5.22)
+                                        pts = pts and cprev[mi] >= -b and dcs[mi] >= -b
+                                    if pts:
+                                        step_points(stats, v, mi, dprev[mi], rprev[mi], kprev[mi], d1[mi],
+                                                    rate1[mi], ks[mi], h, b, cm[mi], damp_always, f0)
+                                    dprev[mi] = ti.cast(d1[mi], ti.f64)
+                                    rprev[mi] = ti.cast(rate1[mi], ti.f64)
+                                    kprev[mi] = ti.cast(ks[mi], ti.f64)
+                                    cprev[mi] = ti.cast(dcs[mi], ti.f64)
+                                    if ti.static(SPLIT):
+                                        tflag[mi] = touches(jph, mi, r_, S)
                                 for mi in ti.static(range(m)):
                                     kvv = F1[mi] / f0
                                     stats[v, mi, SS_KV_MAX] = ti.max(stats[v, mi, SS_KV_MAX], kvv)
@@ -477,6 +537,29 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                     if bad == 1:
                         st = STATUS_DIVERGED
                         kk = NSTEP + 1
+            if st == STATUS_OK:
+                # The orbit's last step ends on its first sample's phase (5.22), as the ensemble's end sample.
+                kz, ez, edz = excitation(0.0, delay, km, wcode, wea, web, wra, wph, te_a, te_r, te_phi)
+                if ti.static(SPLIT):
+                    kz, ez, edz = sub_excitation(0.0, 0.5 * (next_split(jph, 0, S, 0.0)) * inv_S, jk, delay, km,
+                                                 wcode, wea, web, wra, wph, te_a, te_r, te_phi)
+                dz = ti.Vector.zero(real, m)
+                rz = ti.Vector.zero(real, m)
+                dcz = ti.Vector.zero(real, m)
+                if ti.static(TR):
+                    Fz = ti.Vector.zero(real, m)
+                    accz = fext
+                    tr_orbit.rhs(accz, 0, 0, x, xd, kz, 0, ez, 0, edz, 0, gval, gcval, d0v, ktv, ctv, cm, bv, dav,
+                                 dz, dcz, rz, Fz)
+                else:
+                    dz, rz, _Fz = forces(x, xd, kz, ez, edz, gval, cm, b, damp_always)
+                for mi in ti.static(range(m)):
+                    pts = tflag[mi] == 0
+                    if ti.static(TR):
+                        pts = pts and cprev[mi] >= -b and dcz[mi] >= -b
+                    if pts:
+                        step_points(stats, v, mi, dprev[mi], rprev[mi], kprev[mi], dz[mi], rz[mi], kz[mi], h, b,
+                                    cm[mi], damp_always, f0)
             for i in ti.static(range(n)):
                 final[v, i] = x[i]
                 final[v, n + i] = xd[i]
