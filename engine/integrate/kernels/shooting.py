@@ -364,7 +364,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                                 out1[mi] = ti.select(d1[mi] > b, 1.0, 0.0)
                                 outc[mi] = ti.select(dc1[mi] < -b, 1.0, 0.0)
                         else:
-                            d1, rate1, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)  # noqa: F841
+                            d1, rate1, F1 = forces(xs, xds, ks, es, eds, gval, cm, b, damp_always)
                             out1 = ti.Vector([ti.select(ti.abs(d1[mi]) > b, 1.0, 0.0) for mi in ti.static(range(m))])
                             acc = accel(xs, xds, F1, minv, fext, gval, kt, ct)
                         if stage == 0:
