@@ -42,6 +42,7 @@ from herringbone.viewer.animation import (
     vibratory_coordinates,
 )
 from herringbone.viewer.teeth import build, cylinder
+from herringbone.viewer.wakeup import StreamWakeup
 
 BEARING_PREFIX = "bearing_force_n_"
 
@@ -266,6 +267,7 @@ class ViewerApp:
         self.server.initial_camera.position = (0.0, -0.42, 0.55)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
+        self._wakeup = StreamWakeup(self.server)
         self._build_gui()
         self.select(source.first_stored())
         self.warm_up = None
@@ -739,6 +741,7 @@ class ViewerApp:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        self._wakeup.stop()
         self.server.stop()
 
 
