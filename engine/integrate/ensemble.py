@@ -189,6 +189,9 @@ class BatchResult:
         V = len(self)
         out: dict[str, list] = {}
         for members, cols in self._column_groups():
+            if len(members) == V and _in_order(members):
+                out.update(cols)                       # one group of all variants in order: its lists
+                continue
             for k, vals in cols.items():
                 col = out.get(k)
                 if col is None:
@@ -212,13 +215,13 @@ class BatchResult:
             pm = {k: np.asarray(a[idx, :m], dtype=float) for k, a in self.per_mesh.items()}
             cols: dict[str, list] = {}
             for k, val in kind_columns(pm, model.kind_index, model.kinds).items():
-                cols[k] = [float(x) for x in val]
+                cols[k] = np.asarray(val, dtype=float).tolist()
             for k, val in mesh_columns(pm, model.mesh_names).items():
-                cols[k] = [float(x) for x in val]
+                cols[k] = np.asarray(val, dtype=float).tolist()
             ok = self.status[idx] == "ok"
             regime = regime_of(pm["sep_frac"], pm["back_frac"])
             cols["regime"] = [str(r) if o else "" for r, o in zip(regime, ok)]
-            cols["period"] = [int(p) for p in self.period[idx]]
+            cols["period"] = np.asarray(self.period[idx], dtype=np.int64).tolist()
             cols["dynamics"] = [str(d) for d in dyn[idx]]
             cols["lyapunov_1_s"] = [float(x) if np.isfinite(x) else None for x in self.lyapunov_1_s[idx]]
             cols["status"] = [str(x) for x in self.status[idx]]
@@ -237,6 +240,11 @@ class BatchResult:
                 for k in names:
                     cols[k] = [self.extra_columns[v].get(k) for v in members]
             yield members, cols
+
+
+def _in_order(members: Sequence[int]) -> bool:
+    """members is 0, 1, ..., len - 1."""
+    return all(v == c for c, v in enumerate(members))
 
 
 # ---------------------------------------------------------------------------------------- packing

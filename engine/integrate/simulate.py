@@ -43,11 +43,11 @@ def _table_rows(table: Any) -> list[dict]:
     if isinstance(table, pd.DataFrame):
         if not table.columns.is_unique:
             return table.to_dict(orient="records")
-        # pandas' column lists (the same boxed values as its records) zipped into rows: cheaper than
-        # its records for a table of many rows
-        cols = table.to_dict(orient="list")
-        names = list(cols)
-        return [dict(zip(names, r)) for r in zip(*cols.values())]
+        # each column as a list (numpy columns convert in C to the Python numbers pandas' records box
+        # one by one), zipped into rows: the records' values at a fraction of their cost
+        names = list(table.columns)
+        cols = [_column_values(table[c]) for c in names]
+        return [dict(zip(names, r)) for r in zip(*cols)]
     if isinstance(table, Mapping):
         cols = {k: list(v) for k, v in table.items()}
         n = {len(v) for v in cols.values()}
@@ -56,6 +56,16 @@ def _table_rows(table: Any) -> list[dict]:
         return [{k: cols[k][i] for k in cols} for i in range(n.pop() if n else 0)]
     raise InputError(f"cannot read variants from {type(table).__name__}: give a GearSet, a list of GearSets "
                      f"or mappings, a pandas DataFrame, a pyarrow Table or a dict of columns", key="variants")
+
+
+def _column_values(col: pd.Series) -> list:
+    """The values of a DataFrame column as ``to_dict(orient="records")`` gives them."""
+    if isinstance(col.dtype, np.dtype) and col.dtype.kind in "fiub":
+        return col.to_numpy().tolist()
+    if isinstance(col.dtype, np.dtype) and col.dtype.kind == "O":
+        # the stored objects, numpy scalars among them as Python numbers (what the records box)
+        return [v.item() if isinstance(v, (np.number, np.bool_)) else v for v in col.to_numpy().tolist()]
+    return col.to_frame().to_dict(orient="list")[col.name]
 
 
 def _check_columns(rows: Sequence[Mapping]) -> None:
@@ -313,6 +323,10 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     gsets, run_over, errs = _variants(variants, base_params, model_of.geometry)
     settings_of: dict = {}
     summaries: dict = {}
+    if method == "taichi" and not want and gsets and all(gs is not None for gs in gsets):
+        frame = _simulate_columns(gsets, run_over, base, opts, model_of, settings_of, summaries)
+        if frame is not None:
+            return frame
     rows: list[dict] = [{} for _ in gsets]
     ok_idx, models, settings = [], [], []
     for i, (gs, over, err) in enumerate(zip(gsets, run_over, errs)):
@@ -344,6 +358,48 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     frame = pd.DataFrame(rows)
     # Seconds of the ensemble's preparation, kernel and result reduction (bench/throughput.py reads them).
     frame.attrs["timings_s"] = dict(timings)
+    return frame
+
+
+def _simulate_columns(gsets, run_over, base, opts, model_of, settings_of, summaries):
+    """The frame :func:`simulate` builds row by row, built column by column for a batch whose rows
+    all parse and assemble (the common case of a design over operating points and parameters); rows
+    with result columns of their own (mixed topologies or meshes) are joined row by row. None, before
+    anything runs, if a row fails: the caller then takes the row path, which reports it.
+    ``tests/test_simulate_api.py`` checks that both paths give equal frames."""
+    models, settings, sums = [], [], []
+    for gs, over in zip(gsets, run_over):
+        try:
+            model = model_of(gs)
+            sums.append(_summary(model, summaries))
+            settings.append(_row_settings(base, over, settings_of) if over else base)
+        except (InputError, ValueError, np.linalg.LinAlgError):
+            return None
+        models.append(model)
+    keys = tuple(sums[0])
+    if any(tuple(d) != keys for d in sums):
+        return None
+    res = run_batch(models, settings, initial_states=opts.get("initial_states"),
+                    time_series_rows=opts.get("time_series_rows", ()), decimate=opts.get("decimate", 1),
+                    threads=opts.get("threads"))
+    result = res.columns()
+    if any(v is None for k, vals in result.items() if k != "lyapunov_1_s" for v in vals):
+        # columns that apply to some rows only (mixed topologies or meshes): the rows leave them out
+        rows = [{**_parameter_row(gs), **d, **r} for gs, d, r in zip(gsets, sums, res.rows())]
+        frame = pd.DataFrame(rows)
+        frame.attrs["timings_s"] = dict(res.timings)
+        return frame
+    cols: dict[str, list] = {}
+    for f in PARAMETER_NAMES:
+        vals = [gs.__dict__[f] for gs in gsets]
+        cols[f] = [list(v) if isinstance(v, tuple) else v for v in vals]
+    for k in keys:
+        cols[k] = [d[k] for d in sums]
+    if all(v is None for v in result["lyapunov_1_s"]):
+        del result["lyapunov_1_s"]                     # as the rows leave it out where not computed
+    cols.update(result)
+    frame = pd.DataFrame(cols)
+    frame.attrs["timings_s"] = dict(res.timings)
     return frame
 
 
