@@ -354,14 +354,9 @@ def test_a_late_row_update_does_not_overwrite_a_typed_row(results_dir, chromium)
     while the user types another row, then delivered: the page ends showing the row the server selected,
     the typed one, not the late value. Before, the late update stayed in the box and the server, which
     already held the typed row, sent nothing after it."""
-    from herringbone.integrate.taichi_thread import on_taichi_thread
     from herringbone.viewer.app import ViewerApp, source_from_dir
     from herringbone.viewer.cli import free_port
 
-    # Another app of this process may still be compiling its kernel on the Taichi thread (the module's
-    # session warms one up); a compile holds the interpreter for long stretches and would stall this
-    # test's GUI messages, which are what it times. Wait until that thread is idle.
-    on_taichi_thread(lambda: None)
     # no animation and no kernel warm-up: only the GUI's messages go through the relay
     app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8511), start_loop=False,
                     warm_up=False)

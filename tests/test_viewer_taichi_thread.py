@@ -1,5 +1,6 @@
-"""Every Taichi call of a process runs on its one Taichi thread: the Dask worker's chunks and the viewer's
-on-demand integrations go through the same guard (herringbone.integrate.taichi_thread).
+"""Every Taichi call of a process runs on its one Taichi thread (herringbone.integrate.taichi_thread): the
+Dask worker's chunks go through it. The viewer calls no Taichi itself: its on-demand integrations queue
+in its one integration process (viewer/worker.py), which calls Taichi from one thread.
 
 Taichi cannot be entered from two threads at once: a kernel traced on one thread while another thread
 calls it fails ("nested kernels"). The viewer starts a thread per request, so requests that overlap
@@ -55,7 +56,7 @@ def test_the_dask_worker_uses_the_same_guard():
 
 # A fresh process, so that the requests overlap with the first trace of the kernel in that process.
 _OVERLAPPING_REQUESTS = textwrap.dedent("""
-    import hashlib, json, threading, time
+    import hashlib, json, os, threading, time
     import numpy as np
     from herringbone.integrate.ensemble import run_batch
     from herringbone.integrate.taichi_thread import on_taichi_thread
@@ -84,6 +85,7 @@ _OVERLAPPING_REQUESTS = textwrap.dedent("""
     direct = on_taichi_thread(lambda: run_batch([gs], settings, time_series_rows=[0], decimate=source.decimate))
     digest = lambda a: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
     print("RESULT " + json.dumps({
+        "app_pid": os.getpid(),
         "status": [d.status for d in datas],
         "thread": [d.integrated_on for d in datas],
         "delta": [digest(d.series["delta_um"]) if d.series is not None else None for d in datas],
@@ -98,17 +100,18 @@ _OVERLAPPING_REQUESTS = textwrap.dedent("""
 
 
 @pytest.mark.slow
-def test_overlapping_on_demand_requests_queue_on_the_taichi_thread_and_agree():
+def test_overlapping_on_demand_requests_queue_in_the_integration_process_and_agree():
     """Four on-demand integrations of one variant requested at once (the opening one and three from
-    threads released together): all succeed, all ran on the Taichi thread, and their series are bit for
-    bit the engine's run_batch of that variant at the viewer's settings."""
+    threads released together): all succeed, all ran in the one integration process (not the viewer's),
+    and their series are bit for bit the engine's run_batch of that variant at the viewer's settings."""
     pytest.importorskip("viser")
     proc = subprocess.run([sys.executable, "-c", _OVERLAPPING_REQUESTS], capture_output=True, text=True,
                           timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT "))[7:])
     assert all(s.startswith("integrated on demand") for s in out["status"]), out["status"]
-    assert all(t.startswith(THREAD_NAME_PREFIX) for t in out["thread"]), out["thread"]
+    assert len(set(out["thread"])) == 1 and out["thread"][0].startswith("pid "), out["thread"]
+    assert out["thread"][0] != f"pid {out['app_pid']}"
     assert all(out["finite"])
     assert out["delta"] == [out["direct_delta"]] * 4
     assert out["kv"] == [out["direct_kv"]] * 4

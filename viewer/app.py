@@ -3,7 +3,7 @@
 A :class:`Source` is what is viewed: a results directory (a study's variants, their summary rows,
 Poincare sections and the stored time series of some) or a single gear set. The variant shown is
 chosen by its factor values or its row; a variant without a stored time series is integrated on
-demand (one variant, at the study's settings, on the process's one Taichi thread), the rigid motion
+demand (one variant, at the study's settings, in the viewer's integration process), the rigid motion
 playing meanwhile with grey markers. A planetary set or a pair (``topology: pair``) is drawn.
 """
 
@@ -20,8 +20,6 @@ import numpy as np
 
 import herringbone.results.reader as results_mod
 from herringbone.errors import InputError
-from herringbone.integrate.ensemble import run_batch
-from herringbone.integrate.taichi_thread import on_taichi_thread, submit_on_taichi_thread
 from herringbone.integrate.translational_series import state_from_series
 from herringbone.model.assembly import Model, assemble
 from herringbone.parameters.gearset import GearSet
@@ -43,6 +41,7 @@ from herringbone.viewer.animation import (
 )
 from herringbone.viewer.teeth import build, cylinder
 from herringbone.viewer.wakeup import StreamWakeup
+from herringbone.viewer.worker import OnDemand, submit_integration
 
 BEARING_PREFIX = "bearing_force_n_"
 
@@ -179,7 +178,7 @@ class VariantData:
     poincare: tuple | None = None
     status: str = ""
     run_row: dict = field(default_factory=dict)    # the engine's summary row of an on-demand integration
-    integrated_on: str = ""                        # the thread that ran it (the process's Taichi thread)
+    integrated_on: str = ""                        # where it ran: 'pid N', the integration process
 
     def attach(self, series: dict) -> None:
         self.series = {k: np.asarray(v) for k, v in series.items()}
@@ -205,29 +204,13 @@ class VariantData:
         return max((float(np.max(self.series[BEARING_PREFIX + b])) for b in self.bearing_bodies), default=0.0)
 
 
-@dataclass(frozen=True)
-class OnDemand:
-    """One variant integrated for the viewer: its record-window series, Poincare section and summary row."""
-
-    series: dict
-    poincare: tuple
-    row: dict
-    thread: str
-
-
-def _integrate_here(gs: GearSet, settings: RunSettings, decimate: int) -> OnDemand:
-    res = run_batch([gs], settings, time_series_rows=[0], decimate=decimate)
-    return OnDemand(series=res.series[0],
-                    poincare=(np.asarray(res.poincare_defl_um[0]), np.asarray(res.poincare_rate_mm_s[0])),
-                    row=res.rows()[0], thread=threading.current_thread().name)
-
-
 def integrate_variant(gs: GearSet, settings: RunSettings, decimate: int) -> OnDemand:
-    """Integrate one variant with the engine, on the process's one Taichi thread.
+    """Integrate one variant with the engine in the viewer's integration process (viewer/worker.py).
 
     Requests come from the viewer's per-request threads (and may overlap: a user typing rows, several
-    browser tabs); Taichi must not be entered from two threads at once, so they queue there."""
-    return on_taichi_thread(_integrate_here, gs, settings, decimate)
+    browser tabs); they queue in that process, and a kernel compile there never holds this process's
+    interpreter (the server and the page keep answering)."""
+    return submit_integration(gs, settings, decimate).result()
 
 
 # ---------------------------------------------------------------------------------------------- app
@@ -456,7 +439,7 @@ class ViewerApp:
                     data.status = (f"integrated on demand in {time.perf_counter() - t0:.1f} s "
                                    f"({done.row.get('status', 'ok')})")
                     data.run_row = done.row
-                    data.integrated_on = done.thread
+                    data.integrated_on = done.ran_in
             except Exception as exc:  # noqa: BLE001 - shown in the GUI, the server keeps running
                 data.status = f"integration failed: {exc}"
             finally:
@@ -494,17 +477,18 @@ class ViewerApp:
                 queue("value", h.value)
 
     def _warm_up_kernel(self):
-        """Trace and load the opening variant's kernel on the Taichi thread in the background.
+        """Start the integration process and have it trace and load the opening variant's kernel.
 
         A process pays for Taichi once, at its first kernel call, even with the compiled kernel in the
         offline cache: importing and initialising Taichi, turning the kernel's Python into Taichi IR (the
         cache key) and loading the cached code (seconds; docs/viewer.md). The viewer opens on a stored
-        series, so that time passes while the user looks at it; a later on-demand integration of a
-        variant of the same kernel shape then costs its integration alone. A one-period run has the
-        shape of the full one (the shape depends on the model and the reductions, not on the periods)."""
+        series, so that time passes in the integration process while the user looks at it; a later
+        on-demand integration of a variant of the same kernel shape then costs its integration alone. A
+        one-period run has the shape of the full one (the shape depends on the model and the
+        reductions, not on the periods)."""
         gs, settings = self.source.gearset(self.data.index)
         short = dataclasses.replace(settings, transient_periods=0, record_periods=1)
-        return submit_on_taichi_thread(_integrate_here, gs, short, 1)
+        return submit_integration(gs, short, 1)
 
     def _set_bearings(self, data: VariantData) -> None:
         """One disc per bearing of the shown variant (a batched mesh), made when the set of bodies changes."""
