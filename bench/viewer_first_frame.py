@@ -12,10 +12,9 @@ it is on this host; run once beforehand to have it warm):
   takes R s from the request to its series.
 
     python bench/viewer_first_frame.py [--gearset paper2016] [--dir RESULTS_DIR] [--repeat 2]
-                                       [--taichi-default-trace]
 
-``--taichi-default-trace`` leaves Taichi's per-node source excerpt on (herringbone.integrate.taichi_trace),
-to measure what that costs.
+The integrations run in the viewer's integration process (viewer/worker.py), so the cold numbers
+include starting it (spawn, imports) as well as Taichi's first kernel call there.
 """
 
 from __future__ import annotations
@@ -29,10 +28,7 @@ import time
 _CHILD = r"""
 import json, sys, time
 t_start = float(sys.argv[1])
-target, directory, default_trace = sys.argv[2], sys.argv[3], sys.argv[4] == "1"
-if default_trace:
-    import herringbone.integrate.taichi_trace as tt
-    tt._DONE = True
+target, directory = sys.argv[2], sys.argv[3]
 import dataclasses
 from herringbone.viewer.app import ViewerApp, integrate_variant, source_from_dir, source_from_gearset
 from herringbone.viewer.cli import free_port
@@ -77,10 +73,10 @@ print("RESULT " + json.dumps(out), flush=True)
 """
 
 
-def run_once(gearset: str, directory: str, default_trace: bool) -> dict:
+def run_once(gearset: str, directory: str) -> dict:
     t_start = time.time()
-    proc = subprocess.run([sys.executable, "-c", _CHILD, repr(t_start), gearset, directory or "",
-                           "1" if default_trace else "0"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-c", _CHILD, repr(t_start), gearset, directory or ""],
+                          capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(proc.stderr[-2000:])
     line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT "))
@@ -92,14 +88,13 @@ def main() -> None:
     ap.add_argument("--gearset", default="paper2016")
     ap.add_argument("--dir", default=None, help="also measure `view DIR` on this results directory")
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--taichi-default-trace", action="store_true")
     args = ap.parse_args()
     for _ in range(args.repeat):
-        r = run_once(args.gearset, None, args.taichi_default_trace)
+        r = run_once(args.gearset, None)
         print(f"view {args.gearset}: first series {r['first_series_s']:.2f} s after process start (cold process); "
               f"then on demand {r['warm_on_demand_s']:.3f} s (warm process)  [{r['status']}]", flush=True)
         if args.dir:
-            r = run_once(args.gearset, args.dir, args.taichi_default_trace)
+            r = run_once(args.gearset, args.dir)
             print(f"view {args.dir}: first frame {r['first_frame_s']:.2f} s (stored variant {r['opened_on']}), "
                   f"kernel warm-up done {r.get('warm_up_done_s', float('nan')):.2f} s, then on demand "
                   f"{r.get('on_demand_s', float('nan')):.3f} s  [{r.get('on_demand_status', '-')}]", flush=True)
