@@ -46,3 +46,22 @@ def test_a_failing_row_takes_the_row_path_and_is_reported(monkeypatch):
     cols, rows = _both(monkeypatch, variants, gearset="paper2016")
     pd.testing.assert_frame_equal(cols, rows, check_exact=True)
     assert list(cols["status"]) == ["ok", "failed"]
+
+
+def test_table_rows_are_pandas_records_value_for_value():
+    """The rows read column by column are pandas' records: the same keys in order, values and types
+    (numbers, strings, lists, missing values as pandas gives them) for every dtype a table may hold."""
+    table = pd.DataFrame({
+        "i": [1, 2, 3], "f": [1.5, np.nan, -0.0], "b": [True, False, True],
+        "s_obj": ["x", None, "z"], "s_str": pd.Series(["a", None, "c"], dtype="str"),
+        "s_na": pd.array(["a", None, "c"], dtype="string"), "lists": [[1, 2], [3], []],
+        "mixed": pd.Series([np.float64(1.0), "s", np.int64(3)], dtype=object),
+        "nullable": pd.array([1, None, 3], dtype="Int64"),
+    })
+    got, want = sim._table_rows(table), table.to_dict(orient="records")
+    assert [list(r) for r in got] == [list(r) for r in want]
+    for rg, rw in zip(got, want):
+        for k in rw:
+            a, b = rg[k], rw[k]
+            assert type(a) is type(b), (k, a, b)
+            assert a == b or (a != a and b != b) or (a is b), (k, a, b)

@@ -65,6 +65,8 @@ def _column_values(col: pd.Series) -> list:
     if isinstance(col.dtype, np.dtype) and col.dtype.kind == "O":
         # the stored objects, numpy scalars among them as Python numbers (what the records box)
         return [v.item() if isinstance(v, (np.number, np.bool_)) else v for v in col.to_numpy().tolist()]
+    if isinstance(col.dtype, pd.StringDtype) and col.dtype.na_value is not pd.NA:
+        return col.tolist()                     # str values, NaN where missing, as the records give them
     return col.to_frame().to_dict(orient="list")[col.name]
 
 
