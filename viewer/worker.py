@@ -20,6 +20,7 @@ from __future__ import annotations
 import itertools
 import multiprocessing
 import os
+import signal
 import threading
 import traceback
 from concurrent.futures import Future
@@ -52,7 +53,11 @@ def integrate_here(gs: GearSet, settings: RunSettings, decimate: int) -> OnDeman
 
 
 def _serve(conn) -> None:
-    """The child's loop: (job, fn, args) in, (job, ok, result or error text) out, until the pipe closes."""
+    """The child's loop: (job, fn, args) in, (job, ok, result or error text) out, until the pipe closes.
+
+    Ctrl+C at the terminal reaches the whole process group; the viewer handles it and ends this daemon
+    process itself, so the child ignores it (no second traceback)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     while True:
         try:
             job, fn, args = conn.recv()
