@@ -113,6 +113,125 @@ def _type_row(page, app, i: int):
     box.press("Enter")
 
 
+# The relay test runs before the module's session page opens (tests run in file order): that page
+# keeps drawing its scene in software GL and takes the cores from any other page of the browser
+# (measured: a second page's websocket connected after 14-48 s beside it, 1.5-3.5 s alone).
+
+class _HoldingProxy:
+    """A TCP relay between the page and the viser server on 127.0.0.1 that can hold back what the server
+    sends: while held, the server's bytes are kept in order and delivered on release, as a page that
+    falls behind receives its updates late. (The viser page's websocket lives in a web worker, which
+    Playwright's websocket routing does not reach.)"""
+
+    def __init__(self, upstream_port: int):
+        import socket
+        import threading
+
+        self.upstream = upstream_port
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.port = self.listener.getsockname()[1]
+        self.lock = threading.Lock()
+        self.holding = False
+        self.held: list[tuple[object, bytes]] = []
+        self.held_bytes = 0
+        self.closed = False
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self):
+        import socket
+        import threading
+
+        while not self.closed:
+            try:
+                page_side, _ = self.listener.accept()
+            except OSError:
+                return
+            server_side = socket.create_connection(("127.0.0.1", self.upstream))
+            threading.Thread(target=self._relay, args=(page_side, server_side, False), daemon=True).start()
+            threading.Thread(target=self._relay, args=(server_side, page_side, True), daemon=True).start()
+
+    def _relay(self, src, dst, from_server: bool):
+        try:
+            while True:
+                data = src.recv(65536)
+                if not data:
+                    break
+                with self.lock:
+                    if from_server and self.holding:
+                        self.held.append((dst, data))
+                        self.held_bytes += len(data)
+                        continue
+                dst.sendall(data)
+        except OSError:
+            pass
+        finally:
+            for sock in (src, dst):
+                try:
+                    sock.close()
+                except OSError:
+                    pass
+
+    def hold(self):
+        with self.lock:
+            self.holding = True
+
+    def release(self):
+        with self.lock:
+            for dst, data in self.held:
+                try:
+                    dst.sendall(data)
+                except OSError:
+                    pass
+            self.held.clear()
+            self.holding = False
+
+    def close(self):
+        self.closed = True
+        self.listener.close()
+
+
+@pytest.mark.browser
+def test_a_late_row_update_does_not_overwrite_a_typed_row(results_dir, chromium):
+    """The server's update of the row box is held back on its way to the page (a TCP relay between them)
+    while the user types another row, then delivered: the page ends showing the row the server selected,
+    the typed one, not the late value. Before, the late update stayed in the box and the server, which
+    already held the typed row, sent nothing after it."""
+    from herringbone.viewer.app import ViewerApp, source_from_dir
+    from herringbone.viewer.cli import free_port
+
+    # no animation and no kernel warm-up: only the GUI's messages go through the relay
+    app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8511), start_loop=False,
+                    warm_up=False)
+    proxy = _HoldingProxy(app.port)
+    page = chromium.new_page(viewport={"width": W, "height": H})
+    try:
+        page.set_default_timeout(LIMIT_S * 1000)
+        page.goto(f"http://127.0.0.1:{proxy.port}")
+        wait_for(app.server.get_clients, "the page to connect to the viser server through the relay")
+        box = page.locator(f'[id="{app.row_input._impl.uuid}"]')
+        start = app.selected
+        assert start not in (2, 3)
+        wait_for(lambda: box.input_value() == str(start), f"the page to show the opening row {start}")
+        proxy.hold()
+        app.select(2)                           # the server's update of the row box: held back
+        wait_for(lambda: proxy.held_bytes > 0, "the server to send the page its selection of row 2")
+        assert box.input_value() == str(start)  # the page has not seen it
+        box.fill("3")
+        box.press("Enter")
+        wait_for(lambda: app.selected == 3, "the server to select the typed row 3",
+                  lambda: f"server on variant {app.selected}")
+        proxy.release()                         # row 2 arrives now, after the typed 3
+        marker = "late-update marker: every earlier update has been applied"
+        app.status_md.content = marker
+        wait_for(lambda: page.get_by_text(marker).count() > 0, "the page to show a text sent after the held updates")
+        assert box.input_value() == str(app.selected) == "3", (
+            f"the page's row box shows {box.input_value()}, the server holds {app.selected}")
+    finally:
+        page.close()
+        proxy.close()
+        app.stop()
+
+
 @pytest.mark.browser
 def test_page_loads_and_gears_are_drawn_where_they_are(session, tmp_path):
     app, page, client = session
@@ -273,121 +392,6 @@ def test_high_force_mesh_colour_differs_from_low_force_mesh(session, tmp_path):
         print("PROJ", [project(client, np.array([[centres[m, 0], centres[m, 1], z_top]]))[0] for m in (hi, lo)],
               project(client, np.array([[0, 0, 0.04]])), client.camera.fov, client.camera.aspect, client.camera.wxyz,
               client.camera.position)
-
-
-class _HoldingProxy:
-    """A TCP relay between the page and the viser server on 127.0.0.1 that can hold back what the server
-    sends: while held, the server's bytes are kept in order and delivered on release, as a page that
-    falls behind receives its updates late. (The viser page's websocket lives in a web worker, which
-    Playwright's websocket routing does not reach.)"""
-
-    def __init__(self, upstream_port: int):
-        import socket
-        import threading
-
-        self.upstream = upstream_port
-        self.listener = socket.create_server(("127.0.0.1", 0))
-        self.port = self.listener.getsockname()[1]
-        self.lock = threading.Lock()
-        self.holding = False
-        self.held: list[tuple[object, bytes]] = []
-        self.held_bytes = 0
-        self.closed = False
-        threading.Thread(target=self._accept, daemon=True).start()
-
-    def _accept(self):
-        import socket
-        import threading
-
-        while not self.closed:
-            try:
-                page_side, _ = self.listener.accept()
-            except OSError:
-                return
-            server_side = socket.create_connection(("127.0.0.1", self.upstream))
-            threading.Thread(target=self._relay, args=(page_side, server_side, False), daemon=True).start()
-            threading.Thread(target=self._relay, args=(server_side, page_side, True), daemon=True).start()
-
-    def _relay(self, src, dst, from_server: bool):
-        try:
-            while True:
-                data = src.recv(65536)
-                if not data:
-                    break
-                with self.lock:
-                    if from_server and self.holding:
-                        self.held.append((dst, data))
-                        self.held_bytes += len(data)
-                        continue
-                dst.sendall(data)
-        except OSError:
-            pass
-        finally:
-            for sock in (src, dst):
-                try:
-                    sock.close()
-                except OSError:
-                    pass
-
-    def hold(self):
-        with self.lock:
-            self.holding = True
-
-    def release(self):
-        with self.lock:
-            for dst, data in self.held:
-                try:
-                    dst.sendall(data)
-                except OSError:
-                    pass
-            self.held.clear()
-            self.holding = False
-
-    def close(self):
-        self.closed = True
-        self.listener.close()
-
-
-@pytest.mark.browser
-def test_a_late_row_update_does_not_overwrite_a_typed_row(results_dir, chromium):
-    """The server's update of the row box is held back on its way to the page (a TCP relay between them)
-    while the user types another row, then delivered: the page ends showing the row the server selected,
-    the typed one, not the late value. Before, the late update stayed in the box and the server, which
-    already held the typed row, sent nothing after it."""
-    from herringbone.viewer.app import ViewerApp, source_from_dir
-    from herringbone.viewer.cli import free_port
-
-    # no animation and no kernel warm-up: only the GUI's messages go through the relay
-    app = ViewerApp(source_from_dir(results_dir), port=free_port("127.0.0.1", 8511), start_loop=False,
-                    warm_up=False)
-    proxy = _HoldingProxy(app.port)
-    page = chromium.new_page(viewport={"width": W, "height": H})
-    try:
-        page.set_default_timeout(LIMIT_S * 1000)
-        page.goto(f"http://127.0.0.1:{proxy.port}")
-        wait_for(app.server.get_clients, "the page to connect to the viser server through the relay")
-        box = page.locator(f'[id="{app.row_input._impl.uuid}"]')
-        start = app.selected
-        assert start not in (2, 3)
-        wait_for(lambda: box.input_value() == str(start), f"the page to show the opening row {start}")
-        proxy.hold()
-        app.select(2)                           # the server's update of the row box: held back
-        wait_for(lambda: proxy.held_bytes > 0, "the server to send the page its selection of row 2")
-        assert box.input_value() == str(start)  # the page has not seen it
-        box.fill("3")
-        box.press("Enter")
-        wait_for(lambda: app.selected == 3, "the server to select the typed row 3",
-                  lambda: f"server on variant {app.selected}")
-        proxy.release()                         # row 2 arrives now, after the typed 3
-        marker = "late-update marker: every earlier update has been applied"
-        app.status_md.content = marker
-        wait_for(lambda: page.get_by_text(marker).count() > 0, "the page to show a text sent after the held updates")
-        assert box.input_value() == str(app.selected) == "3", (
-            f"the page's row box shows {box.input_value()}, the server holds {app.selected}")
-    finally:
-        page.close()
-        proxy.close()
-        app.stop()
 
 
 # ------------------------------------------------------------------ the command line (no browser needed)
