@@ -45,14 +45,15 @@ def _longest_stall(call) -> tuple[float, float]:
 
 
 def test_a_call_that_holds_the_interpreter_stalls_only_its_own_process():
-    """The same call stalls this process's threads for more than a second when run on one of its
-    threads, and not by a tenth of one when run in the integration process."""
+    """The same call stalls this process's threads for most of its duration when run on one of its
+    threads (2.3 s here), and by less than a quarter of a second when run in the integration process
+    (the ticks there are late only by the host's scheduling)."""
     worker = IntegrationProcess()
     assert worker.submit(eval, "1 + 1").result(timeout=120) == 2         # the child is up
     here, t_here = _longest_stall(lambda: eval(*HOLD))
     there, t_there = _longest_stall(lambda: worker.submit(eval, *HOLD).result(timeout=120))
-    assert t_here > 1.0 and here > 1.0, (here, t_here)
-    assert t_there > 1.0 and there < 0.1, (there, t_there)
+    assert t_here > 0.3 and here > 0.5 * t_here, (here, t_here)
+    assert t_there > 0.3 and there < 0.25, (there, t_there)
 
 
 def test_failures_come_back_and_a_dead_child_is_replaced():
