@@ -189,7 +189,7 @@ class BatchResult:
         V = len(self)
         out: dict[str, list] = {}
         for members, cols in self._column_groups():
-            if len(members) == V and _in_order(members):
+            if members == list(range(V)):
                 out.update(cols)                       # one group of all variants in order: its lists
                 continue
             for k, vals in cols.items():
@@ -240,11 +240,6 @@ class BatchResult:
                 for k in names:
                     cols[k] = [self.extra_columns[v].get(k) for v in members]
             yield members, cols
-
-
-def _in_order(members: Sequence[int]) -> bool:
-    """members is 0, 1, ..., len - 1."""
-    return all(v == c for c, v in enumerate(members))
 
 
 # ---------------------------------------------------------------------------------------- packing

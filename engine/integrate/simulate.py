@@ -325,32 +325,37 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     gsets, run_over, errs = _variants(variants, base_params, model_of.geometry)
     settings_of: dict = {}
     summaries: dict = {}
-    if method == "taichi" and not want and gsets and all(gs is not None for gs in gsets):
-        frame = _simulate_columns(gsets, run_over, base, opts, model_of, settings_of, summaries)
-        if frame is not None:
-            return frame
-    rows: list[dict] = [{} for _ in gsets]
-    ok_idx, models, settings = [], [], []
+    # Per row: its model, summary columns and run settings, or why it failed (with the summary, if that
+    # much was computed).
+    ok_idx, models, settings, sums = [], [], [], []
+    failed: dict[int, tuple[dict | None, str]] = {}
     for i, (gs, over, err) in enumerate(zip(gsets, run_over, errs)):
         if gs is None:
-            rows[i] = {"status": "failed", "status_detail": err}
+            failed[i] = (None, err)
             continue
-        row = _parameter_row(gs)
-        if row.get("planet_angles_deg") is not None:
-            row["planet_angles_deg"] = list(row["planet_angles_deg"])
+        summary = None
         try:
             model = model_of(gs)
-            row.update(_summary(model, summaries))
+            summary = _summary(model, summaries)
             st = _row_settings(base, over, settings_of) if over else base
         except (InputError, ValueError, np.linalg.LinAlgError) as exc:
-            row.update(status="failed", status_detail=str(exc))
-            rows[i] = row
+            failed[i] = (summary, str(exc))
             continue
-        rows[i] = row
         ok_idx.append(i)
         models.append(model)
         settings.append(st)
+        sums.append(summary)
 
+    if method == "taichi" and not want and not failed and models:
+        return _frame_by_columns(gsets, sums, _run_batch(models, settings, opts))
+    rows: list[dict] = [{} for _ in gsets]
+    for i, (summary, err) in failed.items():
+        if gsets[i] is None:
+            rows[i] = {"status": "failed", "status_detail": err}
+        else:
+            rows[i] = {**_parameter_row(gsets[i]), **(summary or {}), "status": "failed", "status_detail": err}
+    for i, summary in zip(ok_idx, sums):
+        rows[i] = {**_parameter_row(gsets[i]), **summary}
     timings: dict = {}
     if ok_idx:
         if method == "taichi":
@@ -363,44 +368,34 @@ def simulate(variants: Any, solver: str | Mapping[str, Any] | None = None,
     return frame
 
 
-def _simulate_columns(gsets, run_over, base, opts, model_of, settings_of, summaries):
-    """The frame :func:`simulate` builds row by row, built column by column for a batch whose rows
-    all parse and assemble (the common case of a design over operating points and parameters); rows
-    with result columns of their own (mixed topologies or meshes) are joined row by row. None, before
-    anything runs, if a row fails: the caller then takes the row path, which reports it.
-    ``tests/test_simulate_api.py`` checks that both paths give equal frames."""
-    models, settings, sums = [], [], []
-    for gs, over in zip(gsets, run_over):
-        try:
-            model = model_of(gs)
-            sums.append(_summary(model, summaries))
-            settings.append(_row_settings(base, over, settings_of) if over else base)
-        except (InputError, ValueError, np.linalg.LinAlgError):
-            return None
-        models.append(model)
-    keys = tuple(sums[0])
-    if any(tuple(d) != keys for d in sums):
-        return None
-    res = run_batch(models, settings, initial_states=opts.get("initial_states"),
-                    time_series_rows=opts.get("time_series_rows", ()), decimate=opts.get("decimate", 1),
-                    threads=opts.get("threads"))
+def _run_batch(models, settings, opts):
+    return run_batch(models, settings, initial_states=opts.get("initial_states"),
+                     time_series_rows=opts.get("time_series_rows", ()), decimate=opts.get("decimate", 1),
+                     threads=opts.get("threads"))
+
+
+def _frame_by_columns(gsets, sums, res) -> pd.DataFrame:
+    """The frame of a batch whose rows all ran, built column by column: the same frame as the rows'
+    (``tests/test_simulate_frame.py``) without a dict per row. Columns that apply to some rows only
+    (mixed topologies or meshes) are left out of the rows without them, so such a batch is joined row
+    by row."""
     result = res.columns()
-    if any(v is None for k, vals in result.items() if k != "lyapunov_1_s" for v in vals):
-        # columns that apply to some rows only (mixed topologies or meshes): the rows leave them out
-        rows = [{**_parameter_row(gs), **d, **r} for gs, d, r in zip(gsets, sums, res.rows())]
-        frame = pd.DataFrame(rows)
-        frame.attrs["timings_s"] = dict(res.timings)
-        return frame
-    cols: dict[str, list] = {}
-    for f in PARAMETER_NAMES:
-        vals = [gs.__dict__[f] for gs in gsets]
-        cols[f] = [list(v) if isinstance(v, tuple) else v for v in vals]
-    for k in keys:
-        cols[k] = [d[k] for d in sums]
-    if all(v is None for v in result["lyapunov_1_s"]):
-        del result["lyapunov_1_s"]                     # as the rows leave it out where not computed
-    cols.update(result)
-    frame = pd.DataFrame(cols)
+    keys = tuple(sums[0])
+    if any(tuple(d) != keys for d in sums) or any(
+            v is None for k, vals in result.items() if k != "lyapunov_1_s" for v in vals):
+        frame = pd.DataFrame([{**_parameter_row(gs), **d, **r} for gs, d, r in zip(gsets, sums, res.rows())])
+    else:
+        cols: dict[str, list] = {}
+        for f in PARAMETER_NAMES:
+            vals = [gs.__dict__[f] for gs in gsets]
+            cols[f] = [list(v) if isinstance(v, tuple) else v for v in vals]
+        for k in keys:
+            cols[k] = [d[k] for d in sums]
+        if all(v is None for v in result["lyapunov_1_s"]):
+            del result["lyapunov_1_s"]                 # as the rows leave it out where not computed
+        cols.update(result)
+        frame = pd.DataFrame(cols)
+    # Seconds of the ensemble's preparation, kernel and result reduction (bench/throughput.py reads them).
     frame.attrs["timings_s"] = dict(res.timings)
     return frame
 
@@ -436,9 +431,7 @@ def _row_settings(base: RunSettings, over: dict, cache: dict) -> RunSettings:
 
 
 def _run_taichi(models, settings, ok_idx, rows, want, opts) -> dict:
-    res = run_batch(models, settings, initial_states=opts.get("initial_states"),
-                    time_series_rows=opts.get("time_series_rows", ()), decimate=opts.get("decimate", 1),
-                    threads=opts.get("threads"))
+    res = _run_batch(models, settings, opts)
     for k, (i, row) in enumerate(zip(ok_idx, res.rows())):
         rows[i].update(row)
         m = models[k].n_meshes
