@@ -842,6 +842,25 @@ def flops_dense(shape, S, T, P) -> float:
 # per point the clamp, the cubic, its slope, the stiffness and the force 21, per crossing of +-b the
 # chord, one Newton step and the slope 22, and the ten extreme updates.
 POINT_FLOPS = 23 + 10 + 3 * 21 + 2 * 22 + 10
+# The engine's test of whether a step's points can move an extreme (rk4.points_needed): the cubic's
+# coefficients 11, the deflection and rate bounds 9, the dead zone at both ends 2, the four corner
+# products and the scaling 6, the damper and the margins 14, the three extremes in force units 6, the
+# three comparisons 12. The engine runs POINT_FLOPS only where the test says so (the kernel counts it).
+POINT_TEST_FLOPS = 11 + 9 + 2 + 6 + 14 + 6 + 12
+
+
+def point_share(out: dict, V: int, m: int, S: int, P: int) -> float:
+    """Of the record steps with interpolated points (all but each window's first sample, per variant
+    and mesh), the share whose points the engine evaluated (raw kernel outputs, STAT_POINT_STEPS)."""
+    from herringbone.integrate.kernels.rk4 import STAT_POINT_STEPS
+
+    return float(out["stats"][:V, :, STAT_POINT_STEPS].sum()) / max(V * m * (P * S - 1), 1)
+
+
+def engine_point_flops(m: int, S: int, T: int, P: int, share: float) -> float:
+    """FLOPs per step the engine does not execute of :func:`reduction_flops`' points (negative: the
+    test costs more than it saves), amortised over T + P periods."""
+    return P / (T + P) * m * (POINT_FLOPS * (1.0 - share) - POINT_TEST_FLOPS)
 
 
 def reduction_flops(m, S, T, P) -> float:
@@ -1080,7 +1099,11 @@ def main(argv=None) -> None:
         rate_ti = V * steps / wall
         # The engine fills a worker slot's stiffness table once while the packs repeat its parameters
         # (all variants here share the geometry and S): count at most one fill per slot, not per variant.
-        fl_ti = fl_sparse - stiff_flops(shape, S, T, P) * (1.0 - min(1.0, worker_slots() / V))
+        share = point_share(o, V, shape.m, S, P)
+        fl_ti = (fl_sparse - stiff_flops(shape, S, T, P) * (1.0 - min(1.0, worker_slots() / V))
+                 - engine_point_flops(shape.m, S, T, P, share))
+        print(f"# {V} variants: the engine evaluated the interpolated points at {100 * share:.1f} % of the record "
+              f"steps (FLOPs per step {fl_ti:.0f} against the peers' {fl_sparse:.0f})", flush=True)
         rows.append(("taichi-sparse", V, cold, wall, cpu, rate_ti, 1.0, 0.0, rate_ti * fl_ti))
         fma_fraction = rate_ti * fl_ti / peak
         GP, KR, CR, FR, Y0 = dense_blocks(models, shape, pr, z0)
@@ -1103,7 +1126,9 @@ def main(argv=None) -> None:
                                 reps)
         kv_tr = o_tr["stats"][:, :, 0]
         rate_tr = V * steps / wall
-        fl_ti_tr = fl_tr - stiff_flops(shape_tr, S, T, P) * (1.0 - min(1.0, worker_slots() / V))
+        share_tr = point_share(o_tr, V, shape_tr.m, S, P)
+        fl_ti_tr = (fl_tr - stiff_flops(shape_tr, S, T, P) * (1.0 - min(1.0, worker_slots() / V))
+                    - engine_point_flops(shape_tr.m, S, T, P, share_tr))
         rows.append(("taichi-translational", V, cold, wall, cpu, rate_tr, 1.0, 0.0, rate_tr * fl_ti_tr))
         fma_fraction_tr = rate_tr * fl_ti_tr / peak
 

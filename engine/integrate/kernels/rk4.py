@@ -126,9 +126,11 @@ def lanes_for(precision: str, translational: bool = False) -> int:
 def shape_lanes(shape) -> int:
     """Variants per pack of a kernel shape (:func:`lanes_for` of its precision and model)."""
     return lanes_for(shape.precision, bool(getattr(shape, "translational", False)))
-N_STATS = 9                  # per-mesh running reductions, see STAT_*
+N_STATS = 10                 # per-mesh running reductions, see STAT_*
 (STAT_KV_MAX, STAT_KV_MIN, STAT_KV_SUM, STAT_KV2_SUM, STAT_BACK_KV_MIN, STAT_D_MAX, STAT_D_MIN,
- STAT_SEP_SUM, STAT_BACK_SUM) = range(N_STATS)
+ STAT_SEP_SUM, STAT_BACK_SUM, STAT_POINT_STEPS) = range(N_STATS)
+# STAT_POINT_STEPS counts the record steps whose interpolated points (docs/model.md (5.22)) the kernel
+# evaluated for the lane's pack and mesh (the work done; bench/throughput.py counts FLOPs with it).
 BIG = 1e300                  # "no sample yet" for running minima and maxima
 # pint columns (per-variant integers; a pack's lanes share the first three and the decimation)
 PI_STEPS, PI_TRANSIENT, PI_RECORD, PI_SERIES_SLOT, PI_DECIMATE = range(5)
@@ -172,6 +174,9 @@ class KernelShape:
     axial: tuple[int, ...] = ()                      # axial coordinates
     n_rigid: int = 1                                 # rigid-body modes removed in f32
     split_jumps: bool = False     # spur stiffness jumps: steps containing them are split, docs/model.md (5.21)
+    # Evaluate the interpolated points of (5.22) at every record step, also where they cannot move an
+    # extreme (the same results; tests compare the two kernels bit for bit).
+    every_point: bool = False
 
     @property
     def m(self) -> int:
@@ -865,15 +870,30 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
         # back-side Kv minimum, the contact-interval shares of that step (5.6); translational: the coast
         # flank's back-side contact (8.10).
         for mi in ti.static(range(m)):
+            # The interpolated points of the step for the pack's four lanes at once, skipped where a
+            # bound shows that none of them can move an extreme (their with_point updates would all be
+            # no-ops, so the results are the same bit for bit).
+            need = 0
+            for l in range(W):
+                c = mi * W + l
+                pts = points_on(kk, c, l, act, TSl, jtouch, dc_prev, dccur, b64)
+                if ti.static(shape.every_point):
+                    need += ti.select(pts, 1, 0)
+                else:
+                    need += points_needed(c, pts, kb, d_prev, r_prev, k_prev, dcur, rcur, h[l], b64[l], cm[c],
+                                          f0[l], sts)
+            if need > 0:
+                for l in range(W):
+                    c = mi * W + l
+                    pts = points_on(kk, c, l, act, TSl, jtouch, dc_prev, dccur, b64)
+                    step_points(c, pts, rcur, kb, d_prev, r_prev, k_prev, dcur, h[l], b64[l], cm[c], da[l],
+                                f0[l], sts)
+                    sts[STAT_POINT_STEPS * MW + c] += 1.0
+        for mi in ti.static(range(m)):
             for l in range(W):
                 c = mi * W + l
                 on = act[l] == 1
                 first = kk == TSl[l]
-                pts = on and not first and jtouch[c] == 0
-                if ti.static(TR):
-                    # the drive flank's law alone: the coast flank out of contact at both ends (5.22)
-                    pts = pts and dc_prev[c] >= -b64[l] and ti.cast(dccur[c], ti.f64) >= -b64[l]
-                step_points(c, pts, rcur, kb, d_prev, r_prev, k_prev, dcur, h[l], b64[l], cm[c], da[l], f0[l], sts)
                 kv = ti.cast(Fcur[c], ti.f64) / f0[l]
                 dm = ti.cast(dcur[c], ti.f64)
                 bb = b64[l]
@@ -900,6 +920,58 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
                 d_prev[c] = ti.select(on, dm, d_prev[c])
                 r_prev[c] = ti.select(on, ti.cast(rcur[c], ti.f64), r_prev[c])
                 k_prev[c] = ti.select(on, ti.cast(kb[c], ti.f64), k_prev[c])
+
+    @ti.func
+    def points_on(kk, c, l, act: ti.template(), TSl: ti.template(), jtouch: ti.template(), dc_prev: ti.template(),
+                  dccur: ti.template(), b64: ti.template()):
+        # Whether the step ending at record sample kk takes mesh-lane c's interpolated points (5.22): not
+        # at the window's first sample, nor after a spur jump (the jump's own forces join the peaks).
+        pts = act[l] == 1 and kk != TSl[l] and jtouch[c] == 0
+        if ti.static(TR):
+            # the drive flank's law alone: the coast flank out of contact at both ends (5.22)
+            pts = pts and dc_prev[c] >= -b64[l] and ti.cast(dccur[c], ti.f64) >= -b64[l]
+        return pts
+
+    @ti.func
+    def points_needed(c, on, kb: ti.template(), d_prev: ti.template(), r_prev: ti.template(), k_prev: ti.template(),
+                      dcur: ti.template(), rcur: ti.template(), hl, bb, cc, f0l, sts: ti.template()):
+        # 1 where a point of (5.22) in this step may move mesh-lane c's Kv extremes, 0 where none can.
+        # Over the step the interpolant's deflection lies within d0 +- (|a1| + |a2| + |a3|) and its rate
+        # times h within +-(|a1| + 2 |a2| + 3 |a3|); the stiffness between k0 and k1. So every point's
+        # force, and the step's start force, lies in [flo - dmp, fhi + dmp] / h: the dead zone h(delta)
+        # is monotone and k h(delta) bilinear, the damper at most c |rate|. The margins (1e-9 of the
+        # terms' sizes) exceed the rounding of the points' own arithmetic by far. Anything not finite,
+        # or f0 <= 0, fails the comparisons and evaluates the points.
+        d0 = d_prev[c]
+        r0 = r_prev[c]
+        d1 = ti.cast(dcur[c], ti.f64)
+        r1 = ti.cast(rcur[c], ti.f64)
+        k0 = k_prev[c]
+        k1 = ti.cast(kb[c], ti.f64)
+        hh = ti.cast(hl, ti.f64)
+        a1 = hh * r0
+        a2 = 3.0 * (d1 - d0) - hh * (2.0 * r0 + r1)
+        a3 = 2.0 * (d0 - d1) + hh * (r0 + r1)
+        e_d = ti.abs(a1) + ti.abs(a2) + ti.abs(a3)
+        dlo = d0 - e_d
+        dhi = d0 + e_d
+        hlo = dlo - ti.min(ti.max(dlo, -bb), bb)
+        hhi = dhi - ti.min(ti.max(dhi, -bb), bb)
+        p1 = k0 * hlo
+        p2 = k1 * hlo
+        p3 = k0 * hhi
+        p4 = k1 * hhi
+        fhi = ti.max(ti.max(p1, p2), ti.max(p3, p4)) * hh
+        flo = ti.min(ti.min(p1, p2), ti.min(p3, p4)) * hh
+        dmp = ti.abs(ti.cast(cc, ti.f64)) * (ti.abs(a1) + 2.0 * ti.abs(a2) + 3.0 * ti.abs(a3) + ti.abs(hh * r1))
+        tol = 1e-9 * ((ti.abs(k0) + ti.abs(k1)) * (ti.abs(d0) + e_d + bb) * hh + dmp)
+        kmax_f = sts[STAT_KV_MAX * MW + c] * f0l * hh
+        kmin_f = sts[STAT_KV_MIN * MW + c] * f0l * hh
+        bmin_f = sts[STAT_BACK_KV_MIN * MW + c] * f0l * hh
+        below_max = fhi + dmp + tol + 1e-9 * ti.abs(kmax_f) < kmax_f
+        above_min = flo - dmp - tol - 1e-9 * ti.abs(kmin_f) > kmin_f
+        no_back = (dlo - 1e-9 * (ti.abs(d0) + e_d + bb) > -bb) or (flo - dmp - tol - 1e-9 * ti.abs(bmin_f) > bmin_f)
+        return ti.select(on and not (f0l > 0.0 and below_max and above_min and no_back), 1, 0)
 
     @ti.func
     def step_points(c, on, rcur: ti.template(), kb: ti.template(), d_prev: ti.template(), r_prev: ti.template(),
