@@ -842,7 +842,7 @@ def flops_dense(shape, S, T, P) -> float:
 # per point the clamp, the cubic, its slope, the stiffness and the force 21, per crossing of +-b the
 # chord, one Newton step and the slope 22, and the ten extreme updates.
 POINT_FLOPS = 23 + 10 + 3 * 21 + 2 * 22 + 10
-# The engine's test of whether a step's points can move an extreme (rk4.points_needed): the cubic's
+# The engine's test of whether a step's points can move an extreme (mechanics.points_may_move): the cubic's
 # coefficients 11, the deflection and rate bounds 9, the dead zone at both ends 2, the four corner
 # products and the scaling 6, the damper and the margins 14, the three extremes in force units 6, the
 # three comparisons 12. The engine runs POINT_FLOPS only where the test says so (the kernel counts it).

@@ -181,14 +181,49 @@ def mesh_functions(shape, real):
         return ti.max(sep_d + back_d - back_c, 0.0), back_c
 
     @ti.func
+    def hermite(d0, r0, d1, r1, hh):
+        # D(theta) = d0 + a1 theta + a2 theta^2 + a3 theta^3 over one step, docs/model.md (5.22)
+        a1 = hh * r0
+        a2 = 3.0 * (d1 - d0) - hh * (2.0 * r0 + r1)
+        a3 = 2.0 * (d0 - d1) + hh * (r0 + r1)
+        return a1, a2, a3
+
+    @ti.func
+    def points_may_move(d0, r0, d1, r1, k0, k1, hh, b, c, kmax_f, kmin_f, bmin_f):
+        """Whether a point of :func:`force_points` may reach the Kv extremes kmax_f, kmin_f (and the
+        back-side minimum bmin_f), all given as force times h (docs/model.md, after (5.22)). Over the step
+        the interpolant's deflection lies within d0 +- (|a1| + |a2| + |a3|) and its rate times h within
+        +-(|a1| + 2 |a2| + 3 |a3|), the stiffness between k0 and k1; the dead zone is monotone, so k h(delta)
+        lies between the products at the corners, and the damper adds at most c |rate|. That bounds every
+        point's force and the step's start force. The margins (1e-9 of the terms' sizes) exceed the
+        rounding of the points' own arithmetic by far; anything not finite fails the comparisons (True)."""
+        a1, a2, a3 = hermite(d0, r0, d1, r1, hh)
+        e_d = ti.abs(a1) + ti.abs(a2) + ti.abs(a3)
+        dlo = d0 - e_d
+        dhi = d0 + e_d
+        # the dead zone h(delta) of (P5) at both ends, in f64 (mesh_force works in the kernel's precision)
+        hlo = dlo - ti.min(ti.max(dlo, -b), b)
+        hhi = dhi - ti.min(ti.max(dhi, -b), b)
+        p1 = k0 * hlo
+        p2 = k1 * hlo
+        p3 = k0 * hhi
+        p4 = k1 * hhi
+        fhi = ti.max(ti.max(p1, p2), ti.max(p3, p4)) * hh
+        flo = ti.min(ti.min(p1, p2), ti.min(p3, p4)) * hh
+        dmp = ti.abs(c) * (ti.abs(a1) + 2.0 * ti.abs(a2) + 3.0 * ti.abs(a3) + ti.abs(hh * r1))
+        tol = 1e-9 * ((ti.abs(k0) + ti.abs(k1)) * (ti.abs(d0) + e_d + b) * hh + dmp)
+        below_max = fhi + dmp + tol + 1e-9 * ti.abs(kmax_f) < kmax_f
+        above_min = flo - dmp - tol - 1e-9 * ti.abs(kmin_f) > kmin_f
+        no_back = (dlo - 1e-9 * (ti.abs(d0) + e_d + b) > -b) or (flo - dmp - tol - 1e-9 * ti.abs(bmin_f) > bmin_f)
+        return not (below_max and above_min and no_back)
+
+    @ti.func
     def force_points(d0, r0, d1, r1, k0, k1, hh, b, c, damp_always):
         """The force of delta's cubic Hermite interpolant over one step at the three points where its force
         is stationary (two in contact, the damper's in the gap) and where it crosses +b and -b (the contact
         side's), docs/model.md (5.22): (F_1, D_1, ..., F_5, D_5), in f64, the operations of
         metrics.interpolated_force_points. Branch-free, so that it vectorises across lanes."""
-        a1 = hh * r0
-        a2 = 3.0 * (d1 - d0) - hh * (2.0 * r0 + r1)
-        a3 = 2.0 * (d0 - d1) + hh * (r0 + r1)
+        a1, a2, a3 = hermite(d0, r0, d1, r1, hh)
         km = 0.5 * (k0 + k1)
         ch = c / hh
         A = 3.0 * km * a3
@@ -229,7 +264,8 @@ def mesh_functions(shape, real):
 
     return SimpleNamespace(mesh_force=mesh_force, interval2=interval2, non_finite=non_finite, non_finite64=non_finite64,
                            wave_ratio=wave_ratio, excitation=excitation, forces=forces, accel=accel, load=load,
-                           interval=interval, force_points=force_points)
+                           interval=interval, force_points=force_points,
+                           points_may_move=points_may_move)
 
 
 def translational_functions(shape, real, lanes: int, param_lanes: int):

@@ -286,6 +286,7 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     non_finite, non_finite64, wave_ratio, interval = f.non_finite, f.non_finite64, f.wave_ratio, f.interval
     mesh_force = f.mesh_force
     force_points = f.force_points
+    points_may_move = f.points_may_move
     interval2 = f.interval2
     # Translational model (docs/model.md section 8): compile-time patterns, empty for the rotational one.
     TR = shape.translational
@@ -870,24 +871,25 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
         # back-side Kv minimum, the contact-interval shares of that step (5.6); translational: the coast
         # flank's back-side contact (8.10).
         for mi in ti.static(range(m)):
-            # The interpolated points of the step for the pack's four lanes at once, skipped where a
+            # The interpolated points of the step for all lanes of the pack at once, skipped where a
             # bound shows that none of them can move an extreme (their with_point updates would all be
             # no-ops, so the results are the same bit for bit).
             need = 0
+            pon = ti.Vector.zero(ti.i32, W)
             for l in range(W):
                 c = mi * W + l
                 pts = points_on(kk, c, l, act, TSl, jtouch, dc_prev, dccur, b64)
+                pon[l] = ti.select(pts, 1, 0)
                 if ti.static(shape.every_point):
-                    need += ti.select(pts, 1, 0)
+                    need += pon[l]
                 else:
                     need += points_needed(c, pts, kb, d_prev, r_prev, k_prev, dcur, rcur, h[l], b64[l], cm[c],
                                           f0[l], sts)
             if need > 0:
                 for l in range(W):
                     c = mi * W + l
-                    pts = points_on(kk, c, l, act, TSl, jtouch, dc_prev, dccur, b64)
-                    step_points(c, pts, rcur, kb, d_prev, r_prev, k_prev, dcur, h[l], b64[l], cm[c], da[l],
-                                f0[l], sts)
+                    step_points(c, pon[l] == 1, rcur, kb, d_prev, r_prev, k_prev, dcur, h[l], b64[l], cm[c],
+                                da[l], f0[l], sts)
                     sts[STAT_POINT_STEPS * MW + c] += 1.0
         for mi in ti.static(range(m)):
             for l in range(W):
@@ -935,43 +937,14 @@ def _build(shape: KernelShape):  # noqa: C901 - one kernel, written out so it un
     @ti.func
     def points_needed(c, on, kb: ti.template(), d_prev: ti.template(), r_prev: ti.template(), k_prev: ti.template(),
                       dcur: ti.template(), rcur: ti.template(), hl, bb, cc, f0l, sts: ti.template()):
-        # 1 where a point of (5.22) in this step may move mesh-lane c's Kv extremes, 0 where none can.
-        # Over the step the interpolant's deflection lies within d0 +- (|a1| + |a2| + |a3|) and its rate
-        # times h within +-(|a1| + 2 |a2| + 3 |a3|); the stiffness between k0 and k1. So every point's
-        # force, and the step's start force, lies in [flo - dmp, fhi + dmp] / h: the dead zone h(delta)
-        # is monotone and k h(delta) bilinear, the damper at most c |rate|. The margins (1e-9 of the
-        # terms' sizes) exceed the rounding of the points' own arithmetic by far. Anything not finite,
-        # or f0 <= 0, fails the comparisons and evaluates the points.
-        d0 = d_prev[c]
-        r0 = r_prev[c]
-        d1 = ti.cast(dcur[c], ti.f64)
-        r1 = ti.cast(rcur[c], ti.f64)
-        k0 = k_prev[c]
-        k1 = ti.cast(kb[c], ti.f64)
+        # 1 where a point of (5.22) in this step may move mesh-lane c's Kv extremes, 0 where none can
+        # (f0 <= 0 or not finite: 1).
         hh = ti.cast(hl, ti.f64)
-        a1 = hh * r0
-        a2 = 3.0 * (d1 - d0) - hh * (2.0 * r0 + r1)
-        a3 = 2.0 * (d0 - d1) + hh * (r0 + r1)
-        e_d = ti.abs(a1) + ti.abs(a2) + ti.abs(a3)
-        dlo = d0 - e_d
-        dhi = d0 + e_d
-        hlo = dlo - ti.min(ti.max(dlo, -bb), bb)
-        hhi = dhi - ti.min(ti.max(dhi, -bb), bb)
-        p1 = k0 * hlo
-        p2 = k1 * hlo
-        p3 = k0 * hhi
-        p4 = k1 * hhi
-        fhi = ti.max(ti.max(p1, p2), ti.max(p3, p4)) * hh
-        flo = ti.min(ti.min(p1, p2), ti.min(p3, p4)) * hh
-        dmp = ti.abs(ti.cast(cc, ti.f64)) * (ti.abs(a1) + 2.0 * ti.abs(a2) + 3.0 * ti.abs(a3) + ti.abs(hh * r1))
-        tol = 1e-9 * ((ti.abs(k0) + ti.abs(k1)) * (ti.abs(d0) + e_d + bb) * hh + dmp)
-        kmax_f = sts[STAT_KV_MAX * MW + c] * f0l * hh
-        kmin_f = sts[STAT_KV_MIN * MW + c] * f0l * hh
-        bmin_f = sts[STAT_BACK_KV_MIN * MW + c] * f0l * hh
-        below_max = fhi + dmp + tol + 1e-9 * ti.abs(kmax_f) < kmax_f
-        above_min = flo - dmp - tol - 1e-9 * ti.abs(kmin_f) > kmin_f
-        no_back = (dlo - 1e-9 * (ti.abs(d0) + e_d + bb) > -bb) or (flo - dmp - tol - 1e-9 * ti.abs(bmin_f) > bmin_f)
-        return ti.select(on and not (f0l > 0.0 and below_max and above_min and no_back), 1, 0)
+        may = points_may_move(d_prev[c], r_prev[c], ti.cast(dcur[c], ti.f64), ti.cast(rcur[c], ti.f64), k_prev[c],
+                              ti.cast(kb[c], ti.f64), hh, bb, ti.cast(cc, ti.f64),
+                              sts[STAT_KV_MAX * MW + c] * f0l * hh, sts[STAT_KV_MIN * MW + c] * f0l * hh,
+                              sts[STAT_BACK_KV_MIN * MW + c] * f0l * hh)
+        return ti.select(on and (may or not f0l > 0.0), 1, 0)
 
     @ti.func
     def step_points(c, on, rcur: ti.template(), kb: ti.template(), d_prev: ti.template(), r_prev: ti.template(),
